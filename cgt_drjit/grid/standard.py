@@ -1,0 +1,221 @@
+"""The standard grid (the paper's baseline): a 4-byte reference per cell a sphere's box overlaps.
+
+Same CSR layout and macrocells as the sphere-center grid, same resolution
+rule, but particle records stay in input order and each cell lists the
+indices of all spheres whose bounding box touches it. No r_max neighbourhood
+is needed to traverse it; the price is a particle stored many times over.
+
+Build phases (Table IV's columns):
+
+* insert: per particle, a loop over the cells of its bounding box, an atomic
+  increment per cell giving the reference's slot;
+* merge: prefix sums (cell starts, and each particle's first reference),
+  then one scatter of the references into cell order;
+* macrocells: count and attribute min/max of every reference's macrocell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import drjit as dr
+import numpy as np
+from drjit.llvm import Array3f, Array3u, Float, UInt32
+
+from ..particles import ParticleSet
+from .layout import (
+    DEFAULT_LAMBDA,
+    DEFAULT_MACROCELL,
+    GridLayout,
+    GridParams,
+    cell_coords,
+    cell_of_linear,
+    linear_cell,
+    linear_macrocell,
+    macro_coords,
+    resolution,
+)
+from .macrocells import Macrocells, reduce_macrocells
+from .particle_data import RECORD_FLOATS, gather_records, upload_records
+from .phases import PhaseTimer
+
+
+def overlap_box(record: object, g: GridParams) -> tuple[Array3u, Array3u]:
+    """First cell and cell extent (per axis) of a sphere's bounding box, clamped to the grid."""
+    center = Array3f(record[0], record[1], record[2])
+    r = record[3]
+    first = cell_coords(center - r, g)
+    last = cell_coords(center + r, g)
+    return first, last - first + 1
+
+
+def box_cell(first: Array3u, extent: Array3u, j: UInt32) -> Array3u:
+    """The j-th cell (x fastest) of a box of cells."""
+    jx = j % extent.x
+    jyz = j // extent.x
+    return first + Array3u(jx, jyz % extent.y, jyz // extent.y)
+
+
+@dataclass
+class StandardGrid:
+    """Per-cell lists of 4-byte particle indices (CSR), records in input order, macrocells.
+
+    ================  ==========================  ==================================
+    field             type                        meaning
+    ================  ==========================  ==================================
+    layout            GridLayout                  origin, cell size, dimensions
+    records           Float (8 N)                 x y z r v0..v3 per particle, input order
+    cell_start        UInt32 (ncells + 1)         first reference of each cell
+    refs              UInt32 (n_refs)             particle index per reference, cell order
+    macrocells        Macrocells                  count (references) and attribute bounds
+    ================  ==========================  ==================================
+    """
+
+    layout: GridLayout
+    records: Float
+    cell_start: UInt32
+    refs: UInt32
+    macrocells: Macrocells
+    n: int
+    r_max: float
+    attribute_names: tuple[str, ...]
+    phase_ms: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def build(
+        cls,
+        particles: ParticleSet,
+        lambda_: float = DEFAULT_LAMBDA,
+        macrocell: int = DEFAULT_MACROCELL,
+        records: Float | None = None,
+    ) -> StandardGrid:
+        """Build from a ParticleSet (``records`` may pass an already uploaded copy)."""
+        lo, hi = particles.center_bounds
+        layout = resolution(lo, hi, particles.n, lambda_, macrocell, particles.r_max)
+        if records is None:
+            records = upload_records(particles)
+        return cls.build_from_records(
+            records, layout, particles.n, particles.r_max, particles.attribute_names
+        )
+
+    @classmethod
+    def build_from_records(
+        cls,
+        records: Float,
+        layout: GridLayout,
+        n: int,
+        r_max: float,
+        attribute_names: tuple[str, ...] = (),
+    ) -> StandardGrid:
+        """Reference each of ``n`` records in every cell its bounding box overlaps."""
+        g = layout.kernel_params()
+        timer = PhaseTimer()
+        timer.start()
+
+        # Insert: each particle's cell box, and one slot per overlapped cell.
+        index = dr.arange(UInt32, n)
+        record = gather_records(records, index)
+        first, extent = overlap_box(record, g)
+        n_cells_touched = extent.x * extent.y * extent.z
+        ref_start = dr.prefix_sum(n_cells_touched)
+        dr.eval(ref_start)
+        n_refs = int(dr.sum(n_cells_touched)[0])
+        counts = dr.zeros(UInt32, layout.ncells + 1)
+        ref_cell, ref_slot, ref_owner = _insert_references(
+            counts, index, first, extent, n_cells_touched, ref_start, n_refs, g
+        )
+        timer.stop("insert", counts, ref_cell, ref_slot, ref_owner)
+
+        # Merge: CSR cell starts, then each reference scattered into cell order.
+        cell_start = dr.prefix_sum(counts)
+        dest = dr.gather(UInt32, cell_start, ref_cell) + ref_slot
+        refs = dr.empty(UInt32, n_refs)
+        dr.scatter(refs, ref_owner, dest)
+        timer.stop("merge", cell_start, refs)
+
+        # Macrocells: every reference counts toward the macrocell of its cell.
+        cell_xyz = cell_of_linear(ref_cell, g)
+        macro = linear_macrocell(macro_coords(cell_xyz, g), g)
+        values = [
+            dr.gather(Float, records, ref_owner * RECORD_FLOATS + 4 + a)
+            for a in range(len(attribute_names))
+        ]
+        macrocells = reduce_macrocells(layout, macro, values)
+        timer.stop("macrocells", macrocells.count, *macrocells.vmin, *macrocells.vmax)
+
+        return cls(
+            layout=layout,
+            records=records,
+            cell_start=cell_start,
+            refs=refs,
+            macrocells=macrocells,
+            n=n,
+            r_max=float(r_max),
+            attribute_names=tuple(attribute_names),
+            phase_ms=dict(timer.ms),
+        )
+
+    @property
+    def n_refs(self) -> int:
+        return dr.width(self.refs)
+
+    @property
+    def build_ms(self) -> float:
+        return sum(self.phase_ms.values())
+
+    @property
+    def memory_bytes(self) -> int:
+        """Bytes a traversal reads: records, cell starts, references, macrocells."""
+        return (
+            4 * dr.width(self.records)
+            + 4 * dr.width(self.cell_start)
+            + 4 * dr.width(self.refs)
+            + self.macrocells.memory_bytes
+        )
+
+    def summary(self) -> dict[str, object]:
+        """Plain-number description for CLIs and JSON reports."""
+        return {
+            "kind": "standard",
+            "particles": self.n,
+            "references": self.n_refs,
+            "refs_per_particle": self.n_refs / self.n,
+            "dims": list(self.layout.dims),
+            "cells": self.layout.ncells,
+            "cell_size": self.layout.h,
+            "macrocell": self.layout.macrocell,
+            "r_max": self.r_max,
+            "memory_bytes": self.memory_bytes,
+            "bytes_per_particle": self.memory_bytes / self.n,
+            "phase_ms": dict(self.phase_ms),
+        }
+
+    def cell_counts_numpy(self) -> np.ndarray:
+        """References per cell (host copy)."""
+        return np.diff(self.cell_start.numpy().astype(np.int64))
+
+
+@dr.syntax
+def _insert_references(
+    counts: UInt32,
+    index: UInt32,
+    first: Array3u,
+    extent: Array3u,
+    n_cells_touched: UInt32,
+    ref_start: UInt32,
+    n_refs: int,
+    g: GridParams,
+) -> tuple[UInt32, UInt32, UInt32]:
+    """Loop over each particle's box of cells: count it there and record (cell, slot, owner)."""
+    ref_cell = dr.empty(UInt32, n_refs)
+    ref_slot = dr.empty(UInt32, n_refs)
+    ref_owner = dr.empty(UInt32, n_refs)
+    j = UInt32(0)
+    while dr.hint(j < n_cells_touched, label="standard_grid_insert"):
+        cell = linear_cell(box_cell(first, extent, j), g)
+        slot = dr.scatter_inc(counts, cell)
+        dr.scatter(ref_cell, cell, ref_start + j)
+        dr.scatter(ref_slot, slot, ref_start + j)
+        dr.scatter(ref_owner, index, ref_start + j)
+        j += 1
+    return ref_cell, ref_slot, ref_owner

@@ -1,0 +1,211 @@
+"""Grid invariants against host (numpy) references: the sphere-center grid and the standard grid."""
+
+from __future__ import annotations
+
+import drjit as dr
+import numpy as np
+import pytest
+
+from cgt_drjit import ParticleSet
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution
+from cgt_drjit.grid.layout import cell_coords_numpy, linear_cell_numpy
+from cgt_drjit.grid.particle_data import records_numpy
+
+
+def random_scene(n: int, seed: int = 0, polydisperse: bool = False, k: int = 2) -> ParticleSet:
+    rng = np.random.default_rng(seed)
+    pos = rng.random((n, 3)) * np.array([40.0, 25.0, 10.0]) - 7.0
+    radii = rng.uniform(0.1, 1.0, n) if polydisperse else 0.5
+    attrs = {f"a{i}": rng.normal(i, 1.0 + i, n) for i in range(k)}
+    return ParticleSet(pos, radii, attrs)
+
+
+SCENES = {
+    "uniform": lambda: random_scene(5000),
+    "polydisperse": lambda: random_scene(3000, seed=1, polydisperse=True, k=4),
+    "no-attributes": lambda: random_scene(2000, seed=2, k=0),
+    "single": lambda: ParticleSet(np.array([[1.0, 2.0, 3.0]]), 0.25, {"t": [7.0]}),
+    "one-point": lambda: ParticleSet(np.ones((50, 3)), 0.3, {"t": np.arange(50.0)}),
+    "flat": lambda: ParticleSet(
+        np.c_[np.random.default_rng(3).random((800, 2)) * 30, np.full(800, 4.0)], 0.4
+    ),
+    "line": lambda: ParticleSet(np.c_[np.linspace(0, 10, 300), np.zeros((300, 2))], 0.1),
+}
+
+
+def sorted_cells(grid) -> np.ndarray:
+    """Cell of each stored entry, read off the CSR starts."""
+    counts = grid.cell_counts_numpy()
+    return np.repeat(np.arange(len(counts)), counts)
+
+
+# -- 1. resolution rule -------------------------------------------------------
+
+
+def test_01_resolution_rule_matches_paper():
+    lo, hi = np.zeros(3), np.array([102.0, 50.0, 25.0])
+    layout = resolution(lo, hi, 1020, lambda_=1.0)
+    h = (102 * 50 * 25 / 1020) ** (1 / 3)  # = 5: cubic cells holding lambda particles each
+    assert layout.h == pytest.approx(h)
+    assert layout.dims == (21, 10, 5)  # ceil(d / h)
+    denser = resolution(lo, hi, 1020, lambda_=8.0)
+    assert denser.h == pytest.approx(h / 2)
+    assert denser.dims == (41, 20, 10)
+
+
+def test_02_resolution_rejects_bad_lambda():
+    with pytest.raises(ValueError, match="lambda_"):
+        resolution(np.zeros(3), np.ones(3), 10, lambda_=0.0)
+
+
+# -- 2. sphere-center grid ----------------------------------------------------
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_10_each_particle_in_the_cell_of_its_centre(name):
+    ps = SCENES[name]()
+    grid = SphereCenterGrid.build(ps)
+    ids = grid.ids.numpy().astype(np.int64)
+    assert np.array_equal(np.sort(ids), np.arange(ps.n)), "ids must be a permutation"
+    cells = sorted_cells(grid)
+    assert grid.cell_start.numpy()[-1] == ps.n  # CSR sums to N
+    assert len(cells) == ps.n
+    # Exactly the kernel's float32 rounding ...
+    expect32 = linear_cell_numpy(
+        cell_coords_numpy(ps.positions[ids], grid.layout, np.float32), grid.layout
+    )
+    assert np.array_equal(cells, expect32)
+    # ... which differs from exact float64 arithmetic only next to a cell boundary.
+    c64 = cell_coords_numpy(ps.positions[ids], grid.layout, np.float64)
+    c32 = cell_coords_numpy(ps.positions[ids], grid.layout, np.float32)
+    off = np.any(c64 != c32, axis=1)
+    if off.any():
+        f = (ps.positions[ids][off] - np.asarray(grid.layout.lo)) / grid.layout.h
+        assert np.all(np.abs(c64[off] - c32[off]) <= 1)
+        assert np.all(np.min(np.abs(f - np.round(f)), axis=1) < 1e-4)
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_11_records_are_the_input_in_cell_order(name):
+    ps = SCENES[name]()
+    grid = SphereCenterGrid.build(ps)
+    ids = grid.ids.numpy()
+    rec = records_numpy(grid.records)
+    k = len(ps.attribute_names)
+    assert np.array_equal(rec[:, :3], ps.positions[ids])
+    assert np.array_equal(rec[:, 3], ps.radii[ids])
+    assert np.array_equal(rec[:, 4 : 4 + k], ps.attributes[ids])
+    assert np.all(rec[:, 4 + k :] == 0)
+
+
+@pytest.mark.parametrize("name", ["uniform", "polydisperse", "one-point", "flat"])
+@pytest.mark.parametrize("macrocell", [1, 3, 6])
+def test_12_macrocell_counts_and_bounds_exact(name, macrocell):
+    ps = SCENES[name]()
+    grid = SphereCenterGrid.build(ps, macrocell=macrocell)
+    lay = grid.layout
+    ids = grid.ids.numpy()
+    c = cell_coords_numpy(ps.positions[ids], lay, np.float32) // macrocell
+    mx, my, _ = lay.macro_dims
+    macro = c[:, 0] + mx * (c[:, 1] + my * c[:, 2])
+    mc = grid.macrocells.numpy()
+    assert np.array_equal(mc["count"], np.bincount(macro, minlength=lay.nmacrocells))
+    for a in range(len(ps.attribute_names)):
+        vals = ps.attributes[ids, a]
+        lo = np.full(lay.nmacrocells, np.inf, np.float32)
+        hi = np.full(lay.nmacrocells, -np.inf, np.float32)
+        np.minimum.at(lo, macro, vals)
+        np.maximum.at(hi, macro, vals)
+        assert np.array_equal(mc["vmin"][a], lo)
+        assert np.array_equal(mc["vmax"][a], hi)
+    assert np.all(np.isinf(mc["vmin"][len(ps.attribute_names) :]))
+
+
+def test_13_memory_accounting():
+    ps = SCENES["uniform"]()
+    grid = SphereCenterGrid.build(ps)
+    expected = 32 * ps.n + 4 * (grid.layout.ncells + 1) + 4 * ps.n + grid.macrocells.memory_bytes
+    assert grid.memory_bytes == expected
+    assert set(grid.phase_ms) == {"insert", "merge", "macrocells"}
+    assert all(v >= 0 for v in grid.phase_ms.values())
+
+
+def test_14_second_build_of_another_scene_compiles_nothing():
+    SphereCenterGrid.build(random_scene(3000, seed=5))
+    StandardGrid.build(random_scene(3000, seed=5))
+    other = ParticleSet(
+        np.random.default_rng(9).random((7777, 3)) * [3, 90, 7],
+        0.2,
+        {"a0": np.ones(7777), "a1": np.zeros(7777)},
+    )
+    dr.flush_kernel_cache()  # keep only the on-disk/in-memory cache effects out of it
+    SphereCenterGrid.build(random_scene(3000, seed=5))
+    StandardGrid.build(random_scene(3000, seed=5))
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    try:
+        dr.kernel_history()
+        g1 = SphereCenterGrid.build(other)
+        g2 = StandardGrid.build(other)
+        history = dr.kernel_history((dr.KernelType.JIT,))
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    assert g1.layout.dims != SphereCenterGrid.build(random_scene(3000, seed=5)).layout.dims
+    assert g2.n_refs > 0
+    assert history, "the builds launched no JIT kernel at all?"
+    missed = [k for k in history if not k.get("cache_hit")]
+    assert not missed, f"{len(missed)} kernel(s) compiled for a grid of other dimensions"
+
+
+# -- 3. standard grid ---------------------------------------------------------
+
+
+def numpy_references(ps: ParticleSet, layout) -> set[tuple[int, int]]:
+    """Every (cell, particle) pair whose cell the particle's bounding box overlaps."""
+    r = ps.radii[:, None]
+    lo = cell_coords_numpy(ps.positions - r, layout, np.float32)
+    hi = cell_coords_numpy(ps.positions + r, layout, np.float32)
+    pairs = set()
+    for i in range(ps.n):
+        xs, ys, zs = (range(lo[i, a], hi[i, a] + 1) for a in range(3))
+        for z in zs:
+            for y in ys:
+                for x in xs:
+                    pairs.add((int(linear_cell_numpy(np.array([x, y, z]), layout)), i))
+    return pairs
+
+
+@pytest.mark.parametrize("name", ["uniform", "polydisperse", "single", "one-point", "flat"])
+def test_20_standard_grid_references_equal_enumeration(name):
+    ps = SCENES[name]()
+    grid = StandardGrid.build(ps)
+    cells = sorted_cells(grid)
+    refs = grid.refs.numpy()
+    got = set(zip(cells.tolist(), refs.tolist(), strict=True))
+    assert len(got) == len(refs), "a particle is referenced twice in one cell"
+    assert got == numpy_references(ps, grid.layout)
+    assert grid.cell_start.numpy()[-1] == grid.n_refs
+
+
+def test_21_standard_grid_macrocells_cover_references():
+    ps = SCENES["polydisperse"]()
+    grid = StandardGrid.build(ps, macrocell=4)
+    lay = grid.layout
+    cells = sorted_cells(grid)
+    refs = grid.refs.numpy()
+    nx, ny, _ = lay.dims
+    cx, cy, cz = cells % nx, (cells // nx) % ny, cells // (nx * ny)
+    mx, my, _ = lay.macro_dims
+    macro = cx // 4 + mx * (cy // 4 + my * (cz // 4))
+    mc = grid.macrocells.numpy()
+    assert np.array_equal(mc["count"], np.bincount(macro, minlength=lay.nmacrocells))
+    for a in range(4):
+        lo = np.full(lay.nmacrocells, np.inf, np.float32)
+        np.minimum.at(lo, macro, ps.attributes[refs, a])
+        assert np.array_equal(mc["vmin"][a], lo)
+
+
+def test_22_standard_grid_uses_more_memory_than_sphere_center():
+    ps = SCENES["uniform"]()
+    std, sc = StandardGrid.build(ps), SphereCenterGrid.build(ps)
+    assert std.n_refs >= ps.n
+    assert std.memory_bytes > sc.memory_bytes - 4 * ps.n  # the id map is the only extra of sc
