@@ -12,8 +12,9 @@ Per packet, in the paper's order:
    the sphere-center grid enlarges the frustum by r_max, since spheres are
    filed by centre only; the standard grid needs no enlargement;
 2. slice loop along K, with early termination shifted by the enlargement;
-3. cell loop over the slice's [u0,u1] x [v0,v1] range, skipping empty
-   macrocells a macrocell row at a time;
+3. cell loop over the slice's [a0,a1] x [b0,b1] range as runs of cells along
+   A (one contiguous particle range each), cut at macrocell bounds so that
+   empty macrocells are skipped;
 4. cull mask: a sphere whose centre lies farther than its radius outside
    one of the four frustum planes is not tested;
 5. ray/sphere intersection (``intersect.py``), nearest t wins.
@@ -22,12 +23,19 @@ Per packet, in the paper's order:
 from __future__ import annotations
 
 import drjit as dr
-from drjit.llvm import Array3f, Array3u, Array4f, Bool, Float, Int32, UInt32
+from drjit.llvm import Array3f, Array4f, Bool, Float, Int32, UInt32
 
-from ..grid.layout import GridParams, linear_cell, linear_macrocell, macro_coords
+from ..grid.layout import GridParams
 from ..grid.sphere_center import SphereCenterGrid
 from ..grid.standard import StandardGrid
-from .frustum import axis_component, major_axis, setup_packets
+from .frustum import (
+    axis_component,
+    cross_axes,
+    grid_upper,
+    major_axis,
+    ray_box_interval,
+    setup_packets,
+)
 from .hits import NO_HIT, Hits, finish_hits
 from .intersect import intersect_sphere
 
@@ -93,12 +101,9 @@ def trace_cgt(
     return hits
 
 
-def _select_axes(k: UInt32, a_k: object, a_u: object, a_v: object) -> tuple:
-    """(x, y, z) of a point given in the packet axes (K, U = K+1, V = K+2)."""
-    x = dr.select(k == 0, a_k, dr.select(k == 1, a_v, a_u))
-    y = dr.select(k == 0, a_u, dr.select(k == 1, a_k, a_v))
-    z = dr.select(k == 0, a_v, dr.select(k == 1, a_u, a_k))
-    return x, y, z
+def _macro_of(c: Int32, inv_m: Float) -> Int32:
+    """Macrocell coordinate of a cell coordinate, by a float multiply instead of a division."""
+    return Int32(dr.floor((Float(c) + 0.5) * inv_m))
 
 
 def _cell_range(
@@ -117,9 +122,8 @@ def _cell_range(
     shift_hi = enlarge * dr.sqrt(dr.fma(s_max, s_max, 1.0))
     u_lo = o_axis + dr.minimum(s_min * ta, s_min * tb) - shift_lo
     u_hi = o_axis + dr.maximum(s_max * ta, s_max * tb) + shift_hi
-    top = Float(n_axis) - 1.0
-    c0 = Int32(dr.clip(dr.floor((u_lo - lo_axis) * inv_h), -1.0, top + 1.0))
-    c1 = Int32(dr.clip(dr.floor((u_hi - lo_axis) * inv_h), -1.0, top + 1.0))
+    c0 = Int32(dr.clip(dr.floor((u_lo - lo_axis) * inv_h), -1.0, n_axis))
+    c1 = Int32(dr.clip(dr.floor((u_hi - lo_axis) * inv_h), -1.0, n_axis))
     return dr.maximum(c0, 0), dr.minimum(c1, Int32(n_axis) - 1)
 
 
@@ -131,10 +135,10 @@ def _traverse(
     axis: UInt32,
     sign: Float,
     coherent: Bool,
-    s_u_min: Float,
-    s_u_max: Float,
-    s_v_min: Float,
-    s_v_max: Float,
+    s_a_min: Float,
+    s_a_max: Float,
+    s_b_min: Float,
+    s_b_max: Float,
     tk_start: Float,
     tk_end: Float,
     g: GridParams,
@@ -146,52 +150,46 @@ def _traverse(
     culling: Bool,
     stats: bool,
 ) -> tuple[Float, UInt32, list[UInt32]]:
-    """Per-lane slice / cell / sphere loops over a packet frustum (see module docstring)."""
+    """Per-lane slice / cell-run / sphere loops over a packet frustum (see module docstring)."""
     # -- packet set-up, per lane: incoherent packets fall back to the lane's own ray
     own_axis = major_axis(d)
-    own_sign = dr.select(axis_component(d, own_axis) >= 0, Float(1.0), Float(-1.0))
+    coherent &= active
     k = dr.select(coherent, axis, own_axis)
-    sgn = dr.select(coherent, sign, own_sign)
+    sgn = dr.select(coherent, sign, dr.select(axis_component(d, own_axis) >= 0, 1.0, -1.0))
+    ka, kb = cross_axes(k)
     d_k = axis_component(d, k) * sgn  # > 0: travel speed along K
     inv_dk = dr.rcp(d_k)
-    own_su = axis_component(d, (k + 1) % 3) * inv_dk
-    own_sv = axis_component(d, (k + 2) % 3) * inv_dk
-    su0 = dr.select(coherent, s_u_min, own_su)
-    su1 = dr.select(coherent, s_u_max, own_su)
-    sv0 = dr.select(coherent, s_v_min, own_sv)
-    sv1 = dr.select(coherent, s_v_max, own_sv)
+    sa0 = dr.select(coherent, s_a_min, axis_component(d, ka) * inv_dk)
+    sa1 = dr.select(coherent, s_a_max, axis_component(d, ka) * inv_dk)
+    sb0 = dr.select(coherent, s_b_min, axis_component(d, kb) * inv_dk)
+    sb1 = dr.select(coherent, s_b_max, axis_component(d, kb) * inv_dk)
     if ~coherent:
-        grid_hi = g.lo + Array3f(g.dims) * g.h
-        inv = dr.rcp(d)
-        lo_t = (g.lo - enlarge - o) * inv
-        hi_t = (grid_hi + enlarge - o) * inv
-        lo_t = dr.select(dr.isnan(lo_t), -dr.inf, lo_t)
-        hi_t = dr.select(dr.isnan(hi_t), dr.inf, hi_t)
-        t_in = dr.maximum(dr.max(dr.minimum(lo_t, hi_t)), 0.0)
-        t_out = dr.min(dr.maximum(lo_t, hi_t))
+        t_in, t_out = ray_box_interval(o, d, g.lo - enlarge, grid_upper(g) + enlarge)
+        t_in = dr.maximum(t_in, 0.0)
         tk_start = dr.select(t_in <= t_out, t_in * d_k - enlarge, dr.inf)
         tk_end = dr.select(t_in <= t_out, t_out * d_k + enlarge, -dr.inf)
 
-    o_k = axis_component(o, k)
-    o_u = axis_component(o, (k + 1) % 3)
-    o_v = axis_component(o, (k + 2) % 3)
-    lo_k = axis_component(g.lo, k)
-    lo_u = axis_component(g.lo, (k + 1) % 3)
-    lo_v = axis_component(g.lo, (k + 2) % 3)
-    dims_f = Array3f(g.dims)
-    n_k = UInt32(axis_component(dims_f, k))
-    n_u = UInt32(axis_component(dims_f, (k + 1) % 3))
-    n_v = UInt32(axis_component(dims_f, (k + 2) % 3))
-    # Cull planes: u - s * tk = 0 with unit normals; keep a sphere within r of the inside.
-    nu0 = dr.rsqrt(dr.fma(su0, su0, 1.0))
-    nu1 = dr.rsqrt(dr.fma(su1, su1, 1.0))
-    nv0 = dr.rsqrt(dr.fma(sv0, sv0, 1.0))
-    nv1 = dr.rsqrt(dr.fma(sv1, sv1, 1.0))
+    o_k, o_a, o_b = axis_component(o, k), axis_component(o, ka), axis_component(o, kb)
+    lo_k, lo_a, lo_b = axis_component(g.lo, k), axis_component(g.lo, ka), axis_component(g.lo, kb)
+    dims = Array3f(g.dims)
+    n_k, n_a, n_b = axis_component(dims, k), axis_component(dims, ka), axis_component(dims, kb)
+    strides = Array3f(1.0, dims.x, dims.x * dims.y)
+    stride_k, stride_a = Int32(axis_component(strides, k)), Int32(axis_component(strides, ka))
+    stride_b = Int32(axis_component(strides, kb))
+    contiguous = stride_a == 1  # cells along A are consecutive: a run is one particle range
+    mdims = Array3f(g.macro_dims)
+    mstrides = Array3f(1.0, mdims.x, mdims.x * mdims.y)
+    mstride_k, mstride_a = Int32(axis_component(mstrides, k)), Int32(axis_component(mstrides, ka))
+    mstride_b = Int32(axis_component(mstrides, kb))
+    m = Int32(g.macrocell)
+    inv_m = dr.rcp(Float(g.macrocell))
+    # Cull planes a - s * tk = 0 with unit normals: keep a sphere within r of the inside.
+    na0, na1 = dr.rsqrt(dr.fma(sa0, sa0, 1.0)), dr.rsqrt(dr.fma(sa1, sa1, 1.0))
+    nb0, nb1 = dr.rsqrt(dr.fma(sb0, sb0, 1.0)), dr.rsqrt(dr.fma(sb1, sb1, 1.0))
 
     # Slices j_first .. j_last along K in the direction of travel.
-    top_k = Float(n_k) - 1.0
-    j_first = Int32(dr.clip(dr.floor((o_k + sgn * tk_start - lo_k) * g.inv_h), 0.0, top_k))
-    j_last = Int32(dr.clip(dr.floor((o_k + sgn * tk_end - lo_k) * g.inv_h), 0.0, top_k))
+    j_first = Int32(dr.clip(dr.floor((o_k + sgn * tk_start - lo_k) * g.inv_h), 0.0, n_k - 1))
+    j_last = Int32(dr.clip(dr.floor((o_k + sgn * tk_end - lo_k) * g.inv_h), 0.0, n_k - 1))
     step = Int32(sgn)
     n_slices = dr.select(active & (tk_start <= tk_end), (j_last - j_first) * step + 1, 0)
 
@@ -200,7 +198,6 @@ def _traverse(
     # Statistics counters (only incremented, and so only compiled, when stats=True).
     n_slices_seen, n_cells_seen, n_macro_skips = UInt32(0), UInt32(0), UInt32(0)
     n_visits, n_culled, n_tests = UInt32(0), UInt32(0), UInt32(0)
-    m = g.macrocell
     i = Int32(0)
     # -- slice loop
     while i < n_slices:
@@ -210,31 +207,30 @@ def _traverse(
         tb = ta + g.h
         # Early termination: nothing filed in this or a later slice can come closer.
         done = t_best * d_k < ta - enlarge
-        cu0, cu1 = _cell_range(su0, su1, ta, tb, o_u, enlarge, lo_u, g.inv_h, n_u)
-        cv0, cv1 = _cell_range(sv0, sv1, ta, tb, o_v, enlarge, lo_v, g.inv_h, n_v)
-        width = dr.maximum(cu1 - cu0 + 1, 1)  # >= 1: masked lanes still divide by it
-        n_cells = dr.select(done | (cu1 < cu0), 0, width * dr.maximum(cv1 - cv0 + 1, 0))
+        ca0, ca1 = _cell_range(sa0, sa1, ta, tb, o_a, enlarge, lo_a, g.inv_h, n_a)
+        cb0, cb1 = _cell_range(sb0, sb1, ta, tb, o_b, enlarge, lo_b, g.inv_h, n_b)
         if stats:
             n_slices_seen += UInt32(~done)
-        c = Int32(0)
-        # -- cell loop, row by row along U
-        while c < n_cells:
-            cu = cu0 + c % width
-            cv = cv0 + c // width
-            x, y, z = _select_axes(k, UInt32(j), UInt32(cu), UInt32(cv))
-            cell_xyz = Array3u(x, y, z)
-            macro_empty = (
-                dr.gather(UInt32, macro_count, linear_macrocell(macro_coords(cell_xyz, g), g)) == 0
-            )
-            cell = linear_cell(cell_xyz, g)
+        slice_cell = j * stride_k
+        slice_macro = _macro_of(j, inv_m) * mstride_k
+        ca = ca0
+        cb = dr.select(done | (ca1 < ca0), cb1 + 1, cb0)
+        # -- cell loop: rows along B, each a run of cells along A cut at macrocell bounds
+        while cb <= cb1:
+            ma = _macro_of(ca, inv_m)
+            run_end = dr.select(contiguous, dr.minimum((ma + 1) * m, ca1 + 1), ca + 1)
+            macro = slice_macro + ma * mstride_a + _macro_of(cb, inv_m) * mstride_b
+            macro_empty = dr.gather(UInt32, macro_count, UInt32(macro)) == 0
+            cell = UInt32(slice_cell + ca * stride_a + cb * stride_b)
             p = dr.gather(UInt32, cell_start, cell)
-            p_end = dr.select(macro_empty, p, dr.gather(UInt32, cell_start, cell + 1))
-            # An empty macrocell skips the rest of its row of cells.
-            row_end = dr.minimum((Int32(UInt32(cu) // m) + 1) * Int32(m), cu1 + 1)
-            c += dr.select(macro_empty, row_end - cu, 1)
+            p_end = dr.gather(UInt32, cell_start, cell + UInt32(run_end - ca), ~macro_empty)
+            p_end = dr.select(macro_empty, p, p_end)
             if stats:
-                n_cells_seen += UInt32(~macro_empty)
+                n_cells_seen += dr.select(macro_empty, 0, UInt32(run_end - ca))
                 n_macro_skips += UInt32(macro_empty)
+            wrap = run_end > ca1
+            ca = dr.select(wrap, ca0, run_end)
+            cb = dr.select(wrap, cb + 1, cb)
             # -- sphere loop: cull mask, then intersection
             while p < p_end:
                 rec = p if refs is None else dr.gather(UInt32, refs, p)
@@ -242,13 +238,13 @@ def _traverse(
                 center = Array3f(sphere.x, sphere.y, sphere.z)
                 r = sphere.w
                 tc = (axis_component(center, k) - o_k) * sgn
-                uc = axis_component(center, (k + 1) % 3) - o_u
-                vc = axis_component(center, (k + 2) % 3) - o_v
+                ac = axis_component(center, ka) - o_a
+                bc = axis_component(center, kb) - o_b
                 inside = (
-                    ((uc - su0 * tc) * nu0 >= -r)
-                    & ((su1 * tc - uc) * nu1 >= -r)
-                    & ((vc - sv0 * tc) * nv0 >= -r)
-                    & ((sv1 * tc - vc) * nv1 >= -r)
+                    ((ac - sa0 * tc) * na0 >= -r)
+                    & ((sa1 * tc - ac) * na1 >= -r)
+                    & ((bc - sb0 * tc) * nb0 >= -r)
+                    & ((sb1 * tc - bc) * nb1 >= -r)
                 )
                 keep = inside | ~culling
                 hit, t = intersect_sphere(o, d, center, r)

@@ -4,9 +4,10 @@ A packet is ``packet_lanes`` consecutive lanes (a P x P tile, tile-major ray
 order) whose rays share an origin. Its frustum is described in the packet's
 own axes: K, the major axis of its mean direction, travelled in the
 direction ``sign`` (so the travel coordinate ``tk = (k - o_K) * sign`` grows
-along every ray), and U, V the other two axes. In the U-K plane the packet
-is bounded by the lines ``u = o_U + s * tk`` for the smallest and largest
-slope ``s = d_U / |d_K|`` of its rays (likewise V). A linear-fractional
+along every ray), and A, B the other two axes (``cross_axes``; "U" and "V"
+in the paper). In the A-K plane the packet is bounded by the lines
+``a = o_A + s * tk`` for the smallest and largest slope ``s = d_A / |d_K|``
+of its rays (likewise B). A linear-fractional
 slope over a pixel rectangle is extreme at its corners, so the min/max over
 the rays is the exact frustum.
 
@@ -14,7 +15,7 @@ A packet whose rays do not all travel the same way along K is *incoherent*:
 each lane then uses a frustum of its own ray only (a 1x1 packet).
 
 Enlarging the frustum by ``r`` (the paper's shift) moves each bounding line
-by ``S = r * sqrt(1 + s^2)`` along U, which contains every point within
+by ``S = r * sqrt(1 + s^2)`` along A (or B), which contains every point within
 ``r`` of the original frustum.
 """
 
@@ -31,6 +32,15 @@ from ..grid.layout import GridParams
 def axis_component(v: Array3f, axis: UInt32) -> Float:
     """Component ``axis`` (0, 1, 2; per lane) of a vector."""
     return dr.select(axis == 0, v.x, dr.select(axis == 1, v.y, v.z))
+
+
+def cross_axes(k: UInt32) -> tuple[UInt32, UInt32]:
+    """The two axes other than K, as (A, B) with A the lower one.
+
+    When K is not x, A is x: cells along A are then consecutive in the grid's
+    row-major order, so a run of them is one contiguous range of particles.
+    """
+    return dr.select(k == 0, UInt32(1), UInt32(0)), dr.select(k == 2, UInt32(1), UInt32(2))
 
 
 def major_axis(v: Array3f) -> UInt32:
@@ -55,6 +65,11 @@ def ray_box_interval(o: Array3f, d: Array3f, lo: Array3f, hi: Array3f) -> tuple[
     near = dr.minimum(t0, t1)
     far = dr.maximum(t0, t1)
     return dr.max(near), dr.min(far)
+
+
+def grid_upper(g: GridParams) -> Array3f:
+    """The grid's maximum corner."""
+    return g.lo + Array3f(g.dims) * g.h
 
 
 @dataclass
@@ -87,10 +102,11 @@ def setup_packets(
     forward = (d_k > 0) | ~active
     coherent = dr.block_reduce(dr.ReduceOp.And, UInt32(forward), packet_lanes) != 0
 
-    # Slopes of every ray in the packet's (U, V) axes relative to travel along K.
+    # Slopes of every ray in the packet's cross axes (A, B) relative to travel along K.
     inv_dk = dr.rcp(dr.maximum(d_k, 1e-30))
-    s_u = axis_component(d, (lane_axis + 1) % 3) * inv_dk
-    s_v = axis_component(d, (lane_axis + 2) % 3) * inv_dk
+    axis_a, axis_b = cross_axes(lane_axis)
+    s_u = axis_component(d, axis_a) * inv_dk
+    s_v = axis_component(d, axis_b) * inv_dk
     big = Float(dr.inf)
     s_u_min = dr.block_reduce(dr.ReduceOp.Min, dr.select(active, s_u, big), packet_lanes)
     s_u_max = dr.block_reduce(dr.ReduceOp.Max, dr.select(active, s_u, -big), packet_lanes)
@@ -98,8 +114,7 @@ def setup_packets(
     s_v_max = dr.block_reduce(dr.ReduceOp.Max, dr.select(active, s_v, -big), packet_lanes)
 
     # Travel-coordinate range of centres that can touch a ray inside the enlarged grid.
-    grid_hi = g.lo + Array3f(g.dims) * g.h
-    t_in, t_out = ray_box_interval(o, d, g.lo - enlarge, grid_hi + enlarge)
+    t_in, t_out = ray_box_interval(o, d, g.lo - enlarge, grid_upper(g) + enlarge)
     t_in = dr.maximum(t_in, 0.0)
     meets = active & (t_in <= t_out)
     tk_in = t_in * d_k - enlarge
