@@ -1,0 +1,498 @@
+"""Pinhole camera with Mitsuba 3 ``perspective`` conventions, and its primary rays.
+
+Conventions (they are Mitsuba's, so that both renderers trace the same rays):
+
+* Frame: ``forward = normalize(target - origin)``, ``left = normalize(cross(up, forward))``,
+  ``up' = cross(forward, left)`` (Mitsuba's ``look_at``). Camera-space +x is *left*, +y is up'.
+* Image: pixel (0, 0) is the top-left one; x grows to the right, y downwards. The ray of pixel
+  (x, y) goes through the film position ``((x + 0.5) / W, (y + 0.5) / H)``, i.e. the camera-space
+  direction ``(tan_x * (1 - 2 (x + .5) / W), tan_y * (1 - 2 (y + .5) / H), 1)`` with
+  ``tan_y = tan_x * H / W`` (square pixels).
+* ``fov`` (degrees) spans the axis ``fov_axis`` names: ``"x"`` (Mitsuba's default), ``"y"``,
+  ``"diagonal"``, ``"smaller"`` or ``"larger"`` (the smaller/larger image side).
+* Our rays start at the eye. Mitsuba's sensor starts the same ray at its near plane, i.e. at
+  ``t = near_clip / dot(d, forward)`` (near_clip = 0.01 by default); everything else is equal.
+
+Ray generation runs in Dr.Jit (float32) or in numpy (float64). In Dr.Jit every camera parameter
+enters the kernel as an opaque variable, so a second camera (another origin, fov, resolution or
+tile size) reuses the compiled kernel.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import operator
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import drjit as dr
+import numpy as np
+from drjit.llvm import Array3f, Float, UInt32
+
+FOV_AXES = ("x", "y", "diagonal", "smaller", "larger")
+ORDERS = ("scanline", "tile")
+_FIELDS = ("origin", "target", "up", "fov", "fov_axis", "width", "height")
+_REQUIRED = ("origin", "target", "up", "fov", "width", "height")
+_MAX_SIZE = 2**24
+_PARALLEL_EPS = 1e-6  # |sin(angle)| between up and the view direction below which we refuse
+
+
+class CameraError(ValueError):
+    """Invalid camera; the message names the source (file) and the field."""
+
+
+def _vec3(value: object, source: str, name: str) -> tuple[float, float, float]:
+    if isinstance(value, (str, bytes, dict)) or not isinstance(value, Sequence | np.ndarray):
+        raise CameraError(f"{source}: field '{name}' is {value!r}; expected a list of 3 numbers")
+    items = list(value)
+    if len(items) != 3:
+        raise CameraError(
+            f"{source}: field '{name}' has {len(items)} entries ({items!r}); expected 3 numbers"
+        )
+    out = []
+    for item in items:
+        if isinstance(item, bool) or not isinstance(item, int | float | np.integer | np.floating):
+            raise CameraError(f"{source}: field '{name}' holds {item!r}; expected 3 numbers")
+        number = float(item)
+        if not math.isfinite(number):
+            raise CameraError(f"{source}: field '{name}' holds {item!r}; expected finite numbers")
+        out.append(number)
+    return out[0], out[1], out[2]
+
+
+def _positive_int(value: object, source: str, name: str) -> int:
+    if isinstance(value, bool) or isinstance(value, float | np.floating):
+        raise CameraError(f"{source}: field '{name}' is {value!r}; expected a positive integer")
+    try:
+        number = operator.index(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise CameraError(
+            f"{source}: field '{name}' is {value!r}; expected a positive integer"
+        ) from None
+    if number <= 0:
+        raise CameraError(f"{source}: field '{name}' is {number}; expected a positive integer")
+    return number
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera (Mitsuba 3 ``perspective``); validated on construction.
+
+    Example::
+
+        cam = Camera(origin=(0, -5, 1), target=(0, 0, 0), up=(0, 0, 1), fov=40,
+                     width=640, height=480)
+        rays = cam.generate_rays(order="tile", tile=8)
+    """
+
+    origin: tuple[float, float, float]
+    target: tuple[float, float, float]
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    fov: float = 40.0
+    fov_axis: str = "x"
+    width: int = 512
+    height: int = 512
+    source: str = field(default="<memory>", compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        src = self.source
+        origin = _vec3(self.origin, src, "origin")
+        target = _vec3(self.target, src, "target")
+        up = _vec3(self.up, src, "up")
+        if isinstance(self.fov, bool) or not isinstance(self.fov, int | float | np.number):
+            raise CameraError(f"{src}: field 'fov' is {self.fov!r}; expected degrees in (0, 180)")
+        fov = float(self.fov)
+        if not (0.0 < fov < 180.0):  # also rejects NaN
+            raise CameraError(f"{src}: field 'fov' is {self.fov!r}; expected degrees in (0, 180)")
+        if not isinstance(self.fov_axis, str) or self.fov_axis.lower() not in FOV_AXES:
+            raise CameraError(
+                f"{src}: field 'fov_axis' is {self.fov_axis!r}; expected one of {list(FOV_AXES)}"
+            )
+        width = _positive_int(self.width, src, "width")
+        height = _positive_int(self.height, src, "height")
+        for name, size in (("width", width), ("height", height)):
+            if size > _MAX_SIZE:  # pixel coordinates must be exact in float32
+                raise CameraError(f"{src}: field '{name}' is {size}; at most {_MAX_SIZE}")
+        view = np.subtract(target, origin)
+        scale = max(1.0, float(np.abs(origin).max()), float(np.abs(target).max()))
+        if float(np.linalg.norm(view)) <= 1e-12 * scale:
+            raise CameraError(
+                f"{src}: fields 'origin' and 'target' coincide ({list(origin)}): "
+                "the view direction has zero length"
+            )
+        if float(np.linalg.norm(up)) == 0.0:
+            raise CameraError(f"{src}: field 'up' is the zero vector")
+        sin_angle = float(np.linalg.norm(np.cross(_unit(np.array(up)), _unit(view))))
+        if sin_angle < _PARALLEL_EPS:
+            raise CameraError(
+                f"{src}: field 'up' {list(up)} is parallel to the view direction "
+                f"{_unit(view).tolist()} (target - origin); choose another up vector"
+            )
+        for name, value in (
+            ("origin", origin),
+            ("target", target),
+            ("up", up),
+            ("fov", fov),
+            ("fov_axis", self.fov_axis.lower()),
+            ("width", width),
+            ("height", height),
+        ):
+            object.__setattr__(self, name, value)
+
+    # -- geometry ---------------------------------------------------------------
+    @property
+    def aspect(self) -> float:
+        """Width over height."""
+        return self.width / self.height
+
+    @property
+    def fov_x(self) -> float:
+        """Horizontal field of view in degrees (Mitsuba's ``parse_fov`` conversion)."""
+        axis, aspect = self.fov_axis, self.aspect
+        if axis == "smaller":
+            axis = "y" if aspect > 1 else "x"
+        elif axis == "larger":
+            axis = "x" if aspect > 1 else "y"
+        half = math.tan(math.radians(self.fov) / 2)
+        if axis == "x":
+            return self.fov
+        if axis == "y":
+            return math.degrees(2 * math.atan(half * aspect))
+        return math.degrees(2 * math.atan(half / math.sqrt(1 + 1 / aspect**2)))  # diagonal
+
+    def tan_half_fov(self) -> tuple[float, float]:
+        """(tan_x, tan_y): half extents of the image plane at unit distance."""
+        tan_x = math.tan(math.radians(self.fov_x) / 2)
+        return tan_x, tan_x / self.aspect
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(left, up, forward) as float64 unit vectors: Mitsuba's look_at frame."""
+        forward = _unit(np.subtract(self.target, self.origin))
+        left = _unit(np.cross(self.up, forward))
+        return left, np.cross(forward, left), forward
+
+    # -- ray generation -----------------------------------------------------------
+    def _layout(self, order: str, tile: int) -> tuple[int, int, int]:
+        if order not in ORDERS:
+            raise ValueError(f"order is {order!r}; expected one of {list(ORDERS)}")
+        p = 1 if order == "scanline" else _positive_int(tile, "generate_rays", "tile")
+        tiles_x, tiles_y = -(-self.width // p), -(-self.height // p)
+        if tiles_x * tiles_y * p * p >= 2**32:
+            raise ValueError(f"{tiles_x * tiles_y * p * p} rays do not fit 32-bit lane indices")
+        return p, tiles_x, tiles_y
+
+    def ray_count(self, order: str = "scanline", tile: int = 8) -> int:
+        """Number of lanes generate_rays produces (W*H for scanline; whole tiles otherwise)."""
+        p, tiles_x, tiles_y = self._layout(order, tile)
+        return tiles_x * tiles_y * p * p
+
+    def generate_rays(self, order: str = "scanline", tile: int = 8) -> Rays:
+        """Primary rays in Dr.Jit (float32), unevaluated (``dr.eval`` them or fuse them on).
+
+        ``order="scanline"``: lane = y * W + x. ``order="tile"``: tiles of ``tile`` x ``tile``
+        pixels in row-major tile order, the lanes of one tile consecutive (row-major inside the
+        tile). Every tile has exactly tile**2 lanes; lanes outside the image have
+        ``valid=False`` and carry the ray of the clamped (nearest border) pixel, so they stay
+        finite. ``pixel`` is the image index y * W + x (clamped for invalid lanes). Camera
+        values enter as opaque variables: other cameras reuse the same kernel.
+        """
+        p, tiles_x, tiles_y = self._layout(order, tile)
+        n = tiles_x * tiles_y * p * p
+        left, up, forward = self.basis()
+        tan_x, tan_y = self.tan_half_fov()
+        w = dr.opaque(UInt32, self.width)
+        h = dr.opaque(UInt32, self.height)
+        size = dr.opaque(UInt32, p)
+        lanes = dr.opaque(UInt32, p * p)
+        tiles_row = dr.opaque(UInt32, tiles_x)
+        scale_x = dr.opaque(Float, tan_x / self.width)
+        scale_y = dr.opaque(Float, tan_y / self.height)
+        e_left = dr.opaque(Array3f, left.tolist())
+        e_up = dr.opaque(Array3f, up.tolist())
+        e_fwd = dr.opaque(Array3f, forward.tolist())
+        eye = dr.opaque(Array3f, list(self.origin))
+
+        lane = dr.arange(UInt32, n)
+        tile_index = lane // lanes
+        in_tile = lane - tile_index * lanes
+        tile_y = tile_index // tiles_row
+        tile_x = tile_index - tile_y * tiles_row
+        in_y = in_tile // size
+        x = tile_x * size + (in_tile - in_y * size)
+        y = tile_y * size + in_y
+        valid = (x < w) & (y < h)
+        x = dr.minimum(x, w - 1)
+        y = dr.minimum(y, h - 1)
+        # (W - 2x - 1) is an exact integer in float32 (W < 2^24): one rounding per axis.
+        cx = (Float(w) - 2.0 * Float(x) - 1.0) * scale_x
+        cy = (Float(h) - 2.0 * Float(y) - 1.0) * scale_y
+        d = dr.normalize(e_left * cx + e_up * cy + e_fwd)
+        o = eye + dr.zeros(Array3f, n)
+        pixel = y * w + x
+        return Rays(o, d, pixel, valid, width=self.width, height=self.height, tile=p)
+
+    def generate_rays_numpy(
+        self, order: str = "scanline", tile: int = 8
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Float64 twin of generate_rays: (o (M, 3), d (M, 3) unit, pixel int64, valid bool)."""
+        p, tiles_x, tiles_y = self._layout(order, tile)
+        lane = np.arange(tiles_x * tiles_y * p * p, dtype=np.int64)
+        tile_index, in_tile = np.divmod(lane, p * p)
+        tile_y, tile_x = np.divmod(tile_index, tiles_x)
+        in_y, in_x = np.divmod(in_tile, p)
+        x, y = tile_x * p + in_x, tile_y * p + in_y
+        valid = (x < self.width) & (y < self.height)
+        x, y = np.minimum(x, self.width - 1), np.minimum(y, self.height - 1)
+        left, up, forward = self.basis()
+        tan_x, tan_y = self.tan_half_fov()
+        cx = (self.width - 2.0 * x - 1.0) * (tan_x / self.width)
+        cy = (self.height - 2.0 * y - 1.0) * (tan_y / self.height)
+        d = cx[:, None] * left + cy[:, None] * up + forward
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        o = np.broadcast_to(np.asarray(self.origin), d.shape).copy()
+        return o, d, y * self.width + x, valid
+
+    # -- relation to a box --------------------------------------------------------
+    def inside(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> bool:
+        """Whether the eye lies inside the closed box [lo, hi] (allowed, but worth reporting)."""
+        lo, hi = _box(bounds_lo, bounds_hi)
+        o = np.asarray(self.origin)
+        return bool(np.all(lo <= o) and np.all(o <= hi))
+
+    def behind(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> bool:
+        """Whether the whole box lies behind the eye (no point with dot(p - o, forward) > 0)."""
+        lo, hi = _box(bounds_lo, bounds_hi)
+        _, _, forward = self.basis()
+        return bool(np.all((_corners(lo, hi) - self.origin) @ forward <= 0))
+
+    def sees(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> bool:
+        """False only when the box certainly lies outside the view frustum.
+
+        Conservative (the classic corner-vs-plane test): a box outside the frustum only near
+        one of its edges may still count as seen; a visible box never counts as unseen.
+        """
+        return self._unseen_reason(bounds_lo, bounds_hi) is None
+
+    def check_sees(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> None:
+        """Raise ValueError if the box lies entirely behind the camera or outside its view."""
+        reason = self._unseen_reason(bounds_lo, bounds_hi)
+        if reason is not None:
+            _, _, forward = self.basis()
+            raise ValueError(
+                f"{self.source}: the data bounds {np.asarray(bounds_lo).tolist()}.."
+                f"{np.asarray(bounds_hi).tolist()} lie {reason} of the camera at "
+                f"{list(self.origin)} looking along {forward.round(6).tolist()}; "
+                "nothing would be visible (check origin/target, or use Camera.auto_frame)"
+            )
+
+    def _unseen_reason(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> str | None:
+        lo, hi = _box(bounds_lo, bounds_hi)
+        if self.inside(lo, hi):
+            return None
+        left, up, forward = self.basis()
+        tan_x, tan_y = self.tan_half_fov()
+        v = _corners(lo, hi) - self.origin
+        x, y, z = v @ left, v @ up, v @ forward
+        if np.all(z <= 0):
+            return "entirely behind"
+        for outside in (x > tan_x * z, -x > tan_x * z, y > tan_y * z, -y > tan_y * z):
+            if np.all(outside):
+                return "entirely outside the field of view"
+        return None
+
+    # -- construction helpers -----------------------------------------------------
+    @classmethod
+    def auto_frame(
+        cls,
+        bounds_lo: Sequence[float],
+        bounds_hi: Sequence[float],
+        width: int,
+        height: int,
+        fov: float = 40.0,
+        azimuth: float = 45.0,
+        elevation: float = 30.0,
+        up: Sequence[float] = (0.0, 0.0, 1.0),
+        margin: float = 1.05,
+    ) -> Camera:
+        """A camera looking at the box centre that sees the box's whole bounding sphere.
+
+        ``fov`` spans the smaller image side (``fov_axis="smaller"``); the eye sits at distance
+        ``margin * R / sin(fov / 2)`` from the centre (R = half the box diagonal), hence always
+        outside the box. Angles in degrees: ``elevation`` above the plane normal to ``up``;
+        ``azimuth`` turns counter-clockwise about ``up`` from the world x axis projected onto
+        that plane (world y if up is parallel to x). With up = +z: azimuth 0 looks from +x,
+        azimuth 90 from +y.
+        """
+        lo, hi = _box(bounds_lo, bounds_hi)
+        if not (0.0 < float(fov) < 180.0):
+            raise ValueError(f"auto_frame: fov is {fov!r}; expected degrees in (0, 180)")
+        if not (-90.0 < float(elevation) < 90.0):
+            raise ValueError(
+                f"auto_frame: elevation is {elevation!r}; expected (-90, 90) degrees "
+                "(at +-90 the view direction is parallel to up)"
+            )
+        if not (math.isfinite(float(azimuth)) and float(margin) >= 1.0):
+            raise ValueError(f"auto_frame: azimuth {azimuth!r} must be finite, margin >= 1")
+        e_up = np.asarray(_vec3(up, "auto_frame", "up"))
+        if np.linalg.norm(e_up) == 0:
+            raise ValueError("auto_frame: up is the zero vector")
+        e_up = _unit(e_up)
+        ref = np.array([1.0, 0.0, 0.0])
+        if np.linalg.norm(np.cross(ref, e_up)) < 1e-3:
+            ref = np.array([0.0, 1.0, 0.0])
+        e1 = _unit(ref - (ref @ e_up) * e_up)
+        e2 = np.cross(e_up, e1)
+        az, el = math.radians(azimuth), math.radians(elevation)
+        towards_eye = math.cos(el) * (math.cos(az) * e1 + math.sin(az) * e2) + math.sin(el) * e_up
+        centre = 0.5 * (lo + hi)
+        radius = 0.5 * float(np.linalg.norm(hi - lo))
+        radius = max(radius, 1e-6 * max(1.0, float(np.abs(centre).max())))
+        distance = float(margin) * radius / math.sin(math.radians(fov) / 2)
+        origin = centre + distance * towards_eye
+        return cls(
+            origin=tuple(origin.tolist()),
+            target=tuple(centre.tolist()),
+            up=tuple(e_up.tolist()),
+            fov=float(fov),
+            fov_axis="smaller",
+            width=width,
+            height=height,
+        )
+
+    # -- serialisation ---------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON schema: origin, target, up, fov (degrees), fov_axis, width, height."""
+        return {
+            "origin": list(self.origin),
+            "target": list(self.target),
+            "up": list(self.up),
+            "fov": self.fov,
+            "fov_axis": self.fov_axis,
+            "width": self.width,
+            "height": self.height,
+        }
+
+    @classmethod
+    def from_dict(cls, data: object, source: str = "<dict>") -> Camera:
+        """Build from the JSON schema; fov_axis may be omitted (Mitsuba's default "x")."""
+        if not isinstance(data, dict):
+            raise CameraError(
+                f"{source}: expected a JSON object with fields {list(_FIELDS)}, "
+                f"got {type(data).__name__}"
+            )
+        unknown = sorted(set(data) - set(_FIELDS))
+        if unknown:
+            raise CameraError(
+                f"{source}: unknown field(s) {unknown}; the camera fields are {list(_FIELDS)}"
+            )
+        missing = [name for name in _REQUIRED if name not in data]
+        if missing:
+            raise CameraError(f"{source}: missing field(s) {missing}")
+        return cls(
+            origin=data["origin"],
+            target=data["target"],
+            up=data["up"],
+            fov=data["fov"],
+            fov_axis=data.get("fov_axis", "x"),
+            width=data["width"],
+            height=data["height"],
+            source=source,
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> Camera:
+        """Read a camera JSON file; errors name the file and the field."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as error:
+            raise CameraError(f"{path}: cannot read camera file: {error.strerror}") from error
+        except UnicodeDecodeError as error:
+            raise CameraError(f"{path}: camera file is not UTF-8 text") from error
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise CameraError(
+                f"{path}: not valid JSON ({error.msg} at line {error.lineno}, column {error.colno})"
+            ) from error
+        return cls.from_dict(data, source=str(path))
+
+    def save(self, path: str | Path) -> None:
+        """Write the camera as JSON (the schema of to_dict)."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+
+    def to_mitsuba(
+        self, near_clip: float = 0.01, far_clip: float = 10000.0, sample_count: int = 1
+    ) -> dict[str, Any]:
+        """Mitsuba 3 sensor dict (perspective, hdrfilm with a box filter) that traces our rays.
+
+        With ``sample_count=1`` the sampler is ``stratified`` without jitter, so the one sample
+        of every pixel lies at its centre and a render uses exactly generate_rays' rays (an
+        ``independent`` sampler would jitter them across the pixel); a larger count gives an
+        ``independent`` sampler. Mitsuba starts each ray at the near plane (module notes) and
+        ends it at far_clip: raise far_clip for data more than 10^4 units away.
+        """
+        from .mitsuba_scene import ensure_variant
+
+        mi = ensure_variant()
+        count = _positive_int(sample_count, "to_mitsuba", "sample_count")
+        sampler: dict[str, Any] = (
+            {"type": "stratified", "sample_count": 1, "jitter": False}
+            if count == 1
+            else {"type": "independent", "sample_count": count}
+        )
+        return {
+            "type": "perspective",
+            "fov": self.fov,
+            "fov_axis": self.fov_axis,
+            "near_clip": float(near_clip),
+            "far_clip": float(far_clip),
+            "to_world": mi.ScalarTransform4f().look_at(
+                origin=list(self.origin), target=list(self.target), up=list(self.up)
+            ),
+            "film": {
+                "type": "hdrfilm",
+                "width": self.width,
+                "height": self.height,
+                "rfilter": {"type": "box"},
+            },
+            "sampler": sampler,
+        }
+
+
+@dataclass
+class Rays:
+    """Primary rays as Dr.Jit arrays, one lane a ray (see Camera.generate_rays for the order)."""
+
+    o: Any  # drjit.llvm.Array3f, the eye
+    d: Any  # drjit.llvm.Array3f, unit directions
+    pixel: Any  # drjit.llvm.UInt32, image index y * width + x
+    valid: Any  # drjit.llvm.Bool, False for lanes of border tiles outside the image
+    width: int
+    height: int
+    tile: int  # tile edge in pixels (1 = scanline order)
+
+    @property
+    def count(self) -> int:
+        """Number of lanes."""
+        return dr.width(self.d)
+
+
+def _box(bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.asarray(_vec3(bounds_lo, "bounds", "lo"))
+    hi = np.asarray(_vec3(bounds_hi, "bounds", "hi"))
+    if np.any(lo > hi):
+        raise ValueError(f"bounds: lo {lo.tolist()} exceeds hi {hi.tolist()} on some axis")
+    return lo, hi
+
+
+def _corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    pick = np.array([[i >> k & 1 for k in range(3)] for i in range(8)], dtype=bool)
+    return np.where(pick, hi, lo)
