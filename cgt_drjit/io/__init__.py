@@ -1,0 +1,163 @@
+"""Scene files in and out: one entry point per job, dispatching on the file.
+
+* ``load_scene(path, step=None)``: one ParticleSet.
+* ``load_series(path)``: a lazy TimeSeries (a folder of ``.npz`` files in
+  natural name order, a multi-step LAMMPS dump, a multi-frame XYZ file).
+* ``save_scene(path, particles)``: write by extension.
+
+Formats: ``.npz`` (the native format, see :mod:`.npz`); LAMMPS text dumps
+(``.lammpstrj``, ``.dump``, ``.lammps``, or any file starting with ``ITEM:``,
+see :mod:`.lammps`); XYZ and extended XYZ (``.xyz``, ``.extxyz``, see
+:mod:`.xyz`). Readers raise FormatError (a ValueError) naming the file, the
+line and the problem.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+from collections.abc import Sequence
+from functools import partial
+from pathlib import Path
+
+from ..particles import ParticleSet, TimeSeries
+from .errors import FormatError
+from .lammps import open_lammps_series, read_lammps_dump, scan_lammps_dump, write_lammps_dump
+from .npz import read_npz, write_npz
+from .xyz import open_xyz_series, read_xyz, scan_xyz, write_xyz
+
+__all__ = [
+    "FormatError",
+    "detect_format",
+    "load_scene",
+    "load_series",
+    "open_lammps_series",
+    "open_xyz_series",
+    "read_lammps_dump",
+    "read_npz",
+    "read_xyz",
+    "save_scene",
+    "scan_lammps_dump",
+    "scan_xyz",
+    "write_lammps_dump",
+    "write_npz",
+    "write_xyz",
+]
+
+LAMMPS_SUFFIXES = (".lammpstrj", ".dump", ".lammps")
+XYZ_SUFFIXES = (".xyz", ".extxyz")
+_SUPPORTED = "supported: .npz, LAMMPS dumps (.lammpstrj, .dump, .lammps), XYZ (.xyz, .extxyz)"
+
+
+def detect_format(path: str | os.PathLike[str]) -> str:
+    """'npz', 'lammps', 'xyz' or 'folder', from the extension, else from the first bytes."""
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(errno.ENOENT, "no such scene file or folder", os.fspath(path))
+    if p.is_dir():
+        return "folder"
+    suffix = p.suffix.lower()
+    if suffix == ".npz":
+        return "npz"
+    if suffix in LAMMPS_SUFFIXES:
+        return "lammps"
+    if suffix in XYZ_SUFFIXES:
+        return "xyz"
+    with open(p, "rb") as f:
+        head = f.read(512)
+    if head.startswith(b"PK\x03\x04"):
+        return "npz"
+    if head.lstrip().startswith(b"ITEM:"):
+        return "lammps"
+    if head.split(b"\n", 1)[0].strip().isdigit() and b"\n" in head:
+        return "xyz"
+    raise FormatError(
+        path, f"unknown scene format (suffix {suffix!r}, content not recognised); {_SUPPORTED}"
+    )
+
+
+def _natural_key(path: Path) -> list[int | str]:
+    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", path.name)]
+
+
+def _npz_folder(path: str | os.PathLike[str]) -> TimeSeries:
+    files = sorted((f for f in Path(path).glob("*.npz") if f.is_file()), key=_natural_key)
+    if not files:
+        raise FormatError(path, "the folder holds no .npz files")
+    return TimeSeries([partial(read_npz, f) for f in files], source=os.fspath(path))
+
+
+def _select(ps: ParticleSet, attributes: Sequence[str] | None) -> ParticleSet:
+    if attributes is None:
+        return ps
+    radii = ps.radius_scalar if ps.radius_scalar is not None else ps.radii
+    columns = {name: ps.attribute(name) for name in attributes}
+    return ParticleSet(ps.positions, radii, columns, source=ps.source)
+
+
+def _selected_step(series: TimeSeries, k: int, attributes: Sequence[str]) -> ParticleSet:
+    return _select(series[k], attributes)
+
+
+def load_scene(
+    path: str | os.PathLike[str],
+    step: int | None = None,
+    *,
+    attributes: Sequence[str] | None = None,
+    default_radius: float = 0.5,
+) -> ParticleSet:
+    """One scene: a file's step ``step`` (default the first; negative counts from the end).
+
+    ``attributes`` chooses attribute columns; ``default_radius`` applies to
+    text formats without a radius column.
+    """
+    kind = detect_format(path)
+    if kind == "lammps":
+        return read_lammps_dump(path, step, default_radius=default_radius, attributes=attributes)
+    if kind == "xyz":
+        return read_xyz(path, step, default_radius=default_radius, attributes=attributes)
+    if kind == "folder":
+        return _select(_npz_folder(path)[0 if step is None else step], attributes)
+    if step not in (None, 0, -1):
+        raise IndexError(f"{os.fspath(path)}: step {step} out of range; a .npz holds one step")
+    return _select(read_npz(path), attributes)
+
+
+def load_series(
+    path: str | os.PathLike[str],
+    *,
+    attributes: Sequence[str] | None = None,
+    default_radius: float = 0.5,
+) -> TimeSeries:
+    """A lazy series: a folder of ``.npz`` files (natural order), a dump, or an XYZ file."""
+    kind = detect_format(path)
+    if kind == "lammps":
+        return open_lammps_series(path, default_radius=default_radius, attributes=attributes)
+    if kind == "xyz":
+        return open_xyz_series(path, default_radius=default_radius, attributes=attributes)
+    series = _npz_folder(path) if kind == "folder" else TimeSeries([partial(read_npz, path)])
+    if attributes is None:
+        return series
+    loaders = [partial(_selected_step, series, k, attributes) for k in range(len(series))]
+    return TimeSeries(loaders, series.times, source=series.source)
+
+
+def save_scene(
+    path: str | os.PathLike[str], particles: ParticleSet | Sequence[ParticleSet]
+) -> None:
+    """Write by extension: ``.npz`` (one step), a LAMMPS dump or extended XYZ (one or more)."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".npz":
+        if not isinstance(particles, ParticleSet):
+            raise ValueError(
+                f"{os.fspath(path)}: a .npz holds one step; save a series as a "
+                f"folder of .npz files or as a dump"
+            )
+        write_npz(path, particles)
+    elif suffix in LAMMPS_SUFFIXES:
+        write_lammps_dump(path, particles)
+    elif suffix in XYZ_SUFFIXES:
+        write_xyz(path, particles, extended=True)
+    else:
+        raise FormatError(path, f"unknown scene format (suffix {suffix!r}); {_SUPPORTED}")

@@ -1,0 +1,223 @@
+"""Shared machinery of the text readers: line-exact scanning and fast column parsing.
+
+Text dumps of a million atoms per step must be scanned without parsing every
+atom (a series is indexed once, then loaded step by step) and parsed with
+numpy's C tokenizer rather than a Python loop. Python loops run only on the
+error path, to find the line to blame.
+"""
+
+from __future__ import annotations
+
+import io
+import mmap
+import os
+import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+
+import numpy as np
+
+from ..particles import MAX_ATTRIBUTES
+from .errors import FormatError
+
+_CHUNK_MIN = 1 << 16
+_CHUNK_MAX = 1 << 25
+
+
+@contextmanager
+def mapped(path: str) -> Iterator[bytes | mmap.mmap]:
+    """The file's bytes as a read-only memory map (an empty bytes object for an empty file)."""
+    with open(path, "rb") as f:
+        if os.fstat(f.fileno()).st_size == 0:
+            yield b""
+            return
+        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            yield mm
+
+
+class LineCursor:
+    """Walks a buffer line by line, tracking the byte offset and the 1-based line number.
+
+    ``pos`` is the offset of the next unread line and ``line`` its number.
+    """
+
+    def __init__(self, buf: bytes | mmap.mmap, pos: int = 0, line: int = 1) -> None:
+        self.buf = buf
+        self.size = len(buf)
+        self.pos = pos
+        self.line = line
+
+    @property
+    def at_eof(self) -> bool:
+        return self.pos >= self.size
+
+    def readline(self) -> bytes | None:
+        """The next line without its line break, or None at the end of the file."""
+        if self.pos >= self.size:
+            return None
+        end = self.buf.find(b"\n", self.pos)
+        nxt = end + 1 if end >= 0 else self.size
+        text = self.buf[self.pos : end if end >= 0 else self.size]
+        self.pos = nxt
+        self.line += 1
+        return text.rstrip(b"\r")
+
+    def skip_lines(self, n: int, bytes_per_line: int = 100) -> int:
+        """Skip up to ``n`` lines without splitting them; return how many were skipped.
+
+        Counts line breaks chunk by chunk (sized from ``bytes_per_line``), so a
+        million-atom block costs a memory scan, not a million Python calls.
+        An unterminated last line counts as a line.
+        """
+        remaining = n
+        while remaining > 0 and self.pos < self.size:
+            want = min(max(remaining * max(bytes_per_line, 1), _CHUNK_MIN), _CHUNK_MAX)
+            end = min(self.pos + want, self.size)
+            chunk = self.buf[self.pos : end]
+            count = chunk.count(b"\n")
+            if count >= remaining:
+                breaks = np.flatnonzero(np.frombuffer(chunk, dtype=np.uint8) == 10)
+                self.pos += int(breaks[remaining - 1]) + 1
+                self.line += remaining
+                remaining = 0
+            elif end == self.size:
+                tail = len(chunk) - (chunk.rfind(b"\n") + 1)
+                lines = count + (1 if tail > 0 else 0)
+                self.pos = self.size
+                self.line += lines
+                remaining -= lines
+            else:
+                self.pos = end
+                self.line += count
+                remaining -= count
+        return n - max(remaining, 0)
+
+    def skip_blank_tail(self) -> bool:
+        """True (and at the end) if only blank lines remain; else False and nothing consumed."""
+        pos, line = self.pos, self.line
+        while (text := self.readline()) is not None:
+            if text.strip():
+                self.pos, self.line = pos, line
+                return False
+        return True
+
+
+def shorten(text: bytes | str, limit: int = 60) -> str:
+    """A line or token for an error message: decoded, stripped and cut to ``limit`` characters."""
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", errors="replace")
+    text = text.strip()
+    return repr(text if len(text) <= limit else text[: limit - 3] + "...")
+
+
+def parse_columns(
+    path: str,
+    data: bytes,
+    first_line: int,
+    nrows: int,
+    columns: Sequence[str],
+    usecols: Sequence[int],
+    exact_fields: bool = True,
+) -> np.ndarray:
+    """Parse the columns ``usecols`` of a whitespace table of ``nrows`` rows as float64.
+
+    ``columns`` names every field of a row (for messages); with ``exact_fields``
+    a row must have exactly that many fields, else at least that many. Raises
+    FormatError naming the line, the column and the token when a row is bad.
+    """
+    usecols = list(usecols)
+    if nrows == 0:
+        return np.zeros((0, len(usecols)), dtype=np.float64)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            table = np.loadtxt(
+                io.BytesIO(data), dtype=np.float64, usecols=usecols, ndmin=2, comments=None
+            )
+    except ValueError:
+        table = None
+    if table is not None and table.shape == (nrows, len(usecols)):
+        return table
+    raise locate_bad_row(path, data, first_line, nrows, columns, usecols, exact_fields)
+
+
+def locate_bad_row(
+    path: str,
+    data: bytes,
+    first_line: int,
+    nrows: int,
+    columns: Sequence[str],
+    usecols: Sequence[int],
+    exact_fields: bool = True,
+) -> FormatError:
+    """The FormatError for the first bad row of a table (the slow path, run only on failure)."""
+    ncols = len(columns)
+    rows = data.split(b"\n")
+    for i in range(min(nrows, len(rows))):
+        raw = rows[i].rstrip(b"\r")
+        line = first_line + i
+        fields = raw.split()
+        if not fields:
+            return FormatError(path, f"blank line inside a block of {nrows} rows", line)
+        if len(fields) < ncols or (exact_fields and len(fields) != ncols):
+            expect = f"{ncols}" if exact_fields else f"at least {ncols}"
+            return FormatError(
+                path,
+                f"expected {expect} fields ({' '.join(columns)}), found {len(fields)}: "
+                f"{shorten(raw)}",
+                line,
+            )
+        for c in usecols:
+            try:
+                float(fields[c])
+            except ValueError:
+                return FormatError(
+                    path, f"column '{columns[c]}' holds {shorten(fields[c])}, not a number", line
+                )
+    return FormatError(path, f"cannot parse the block of {nrows} rows", first_line)
+
+
+def choose_attributes(
+    path: str,
+    line: int,
+    candidates: Sequence[str],
+    available: Sequence[str],
+    requested: Sequence[str] | None,
+) -> list[str]:
+    """The attribute columns to keep: ``requested``, or the first candidates that fit.
+
+    ``candidates`` are the default choice in file order; ``available`` is
+    everything that may be asked for.
+    """
+    if requested is None:
+        return list(candidates[:MAX_ATTRIBUTES])
+    if isinstance(requested, str | bytes):
+        raise TypeError(f"attributes must be a sequence of names, not the string {requested!r}")
+    chosen = [str(name) for name in requested]
+    if len(chosen) > MAX_ATTRIBUTES:
+        raise ValueError(
+            f"{len(chosen)} attributes requested {chosen}; at most {MAX_ATTRIBUTES} fit a particle"
+        )
+    for name in chosen:
+        if name not in available:
+            raise FormatError(
+                path,
+                f"no column {name!r} to use as an attribute; available: {list(available)}",
+                line,
+            )
+    return chosen
+
+
+def file_stamp(path: str) -> tuple[int, int]:
+    """Size and modification time: a lazy loader checks the file is still the one it indexed."""
+    st = os.stat(path)
+    return st.st_size, st.st_mtime_ns
+
+
+def read_span(path: str, start: int, end: int, stamp: tuple[int, int]) -> bytes:
+    """The bytes ``start:end`` of a file indexed earlier; FormatError if it changed since."""
+    if file_stamp(path) != stamp:
+        raise FormatError(path, "the file changed after it was indexed; open it again")
+    with open(path, "rb") as f:
+        f.seek(start)
+        return f.read(end - start)
