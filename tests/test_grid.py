@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import drjit as dr
 import numpy as np
 import pytest
+from jit_checks import compiled_kernels
 
 from cgt_drjit import ParticleSet
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution
@@ -138,22 +138,19 @@ def test_14_second_build_of_another_scene_compiles_nothing():
         0.2,
         {"a0": np.ones(7777), "a1": np.zeros(7777)},
     )
-    dr.flush_kernel_cache()  # keep only the on-disk/in-memory cache effects out of it
     SphereCenterGrid.build(random_scene(3000, seed=5))
     StandardGrid.build(random_scene(3000, seed=5))
-    dr.set_flag(dr.JitFlag.KernelHistory, True)
-    try:
-        dr.kernel_history()
-        g1 = SphereCenterGrid.build(other)
-        g2 = StandardGrid.build(other)
-        history = dr.kernel_history((dr.KernelType.JIT,))
-    finally:
-        dr.set_flag(dr.JitFlag.KernelHistory, False)
-    assert g1.layout.dims != SphereCenterGrid.build(random_scene(3000, seed=5)).layout.dims
-    assert g2.n_refs > 0
+    built = {}
+
+    def second_build():
+        built["sc"] = SphereCenterGrid.build(other)
+        built["std"] = StandardGrid.build(other)
+
+    history, compiled = compiled_kernels(second_build)
+    assert built["sc"].layout.dims != SphereCenterGrid.build(random_scene(3000, seed=5)).layout.dims
+    assert built["std"].n_refs > 0
     assert history, "the builds launched no JIT kernel at all?"
-    missed = [k for k in history if not k.get("cache_hit")]
-    assert not missed, f"{len(missed)} kernel(s) compiled for a grid of other dimensions"
+    assert not compiled, f"{len(compiled)} kernel(s) compiled for a grid of other dimensions"
 
 
 # -- 3. standard grid ---------------------------------------------------------

@@ -90,7 +90,8 @@ class StandardGrid:
         records: Float | None = None,
     ) -> StandardGrid:
         """Build from a ParticleSet (``records`` may pass an already uploaded copy)."""
-        lo, hi = particles.center_bounds
+        # The grid spans the spheres, not just their centres: every reference lies inside it.
+        lo, hi = particles.bounds
         layout = resolution(lo, hi, particles.n, lambda_, macrocell, particles.r_max)
         if records is None:
             records = upload_records(particles)

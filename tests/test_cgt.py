@@ -1,0 +1,227 @@
+"""CGT packet traversal against the float64 oracle, across packet sizes, grids and cameras."""
+
+from __future__ import annotations
+
+import drjit as dr
+import numpy as np
+import pytest
+from hit_checks import compare_with_reference
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from jit_checks import compiled_kernels
+
+from cgt_drjit import ParticleSet
+from cgt_drjit.camera import Camera
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from cgt_drjit.traversal import trace_cgt
+from cgt_drjit.traversal.frustum import setup_packets
+
+GRIDS = {"sphere-center": SphereCenterGrid, "standard": StandardGrid}
+
+
+def trace(grid, camera: Camera, packet: int, culling: bool = True, stats: bool = False):
+    rays = camera.generate_rays("tile", packet)
+    hits = trace_cgt(grid, rays.o, rays.d, rays.valid, packet * packet, culling, stats)
+    valid = rays.valid.numpy()
+    o = np.stack([rays.o[i].numpy() for i in range(3)], 1)[valid]
+    d = np.stack([rays.d[i].numpy() for i in range(3)], 1)[valid]
+    h = hits.numpy()
+    return h["ids"][valid], h["t"][valid], o, d, hits
+
+
+def check(ps: ParticleSet, grid, camera: Camera, packet: int, culling: bool = True):
+    ids, t, o, d, _ = trace(grid, camera, packet, culling)
+    agreement = compare_with_reference(ids, t, o, d, ps.positions.astype(np.float64), ps.radii)
+    # Tolerance: no difference other than float32 ties/grazes (see hit_checks), and t
+    # within 1e-5 relative (median 1e-6) of the float64 oracle on the same float32 rays.
+    assert agreement.errors == 0, agreement
+    assert agreement.median_rel_t <= 1e-6, agreement
+    assert agreement.max_rel_t <= 1e-4, agreement
+    return agreement
+
+
+def scene(kind: str, seed: int = 0) -> ParticleSet:
+    rng = np.random.default_rng(seed)
+    if kind == "uniform":
+        return ParticleSet(rng.random((1500, 3)) * 12, 0.35, {"a": rng.random(1500)})
+    if kind == "polydisperse":  # radii vary 10x
+        return ParticleSet(rng.random((800, 3)) * 12, rng.uniform(0.08, 0.8, 800))
+    if kind == "single":
+        return ParticleSet(np.array([[0.5, -0.2, 0.3]]), 0.7)
+    if kind == "one-cell":  # all particles in one cell (coincident-ish centres)
+        return ParticleSet(rng.normal(0, 1e-3, (40, 3)) + 2.0, rng.uniform(0.1, 0.5, 40))
+    if kind == "flat":  # a one-cell-thick grid
+        pos = np.c_[rng.random((600, 2)) * 15, np.zeros(600)]
+        return ParticleSet(pos, 0.3)
+    if kind == "lattice":  # dense MPM-like packing, exact ties between touching spheres
+        g = np.arange(10) * 0.5
+        pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+        return ParticleSet(pos, 0.25)
+    raise KeyError(kind)
+
+
+def framing(ps: ParticleSet, w: int = 40, h: int = 30, **kw) -> Camera:
+    lo, hi = ps.bounds
+    return Camera.auto_frame(lo, hi, w, h, **kw)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+@pytest.mark.parametrize(
+    "kind", ["uniform", "polydisperse", "single", "one-cell", "flat", "lattice"]
+)
+@pytest.mark.parametrize("packet", [1, 2, 4, 8, 16])
+def test_01_matches_oracle(grid_kind, kind, packet):
+    ps = scene(kind)
+    grid = GRIDS[grid_kind].build(ps)
+    a = check(ps, grid, framing(ps, azimuth=30, elevation=25), packet)
+    assert a.hits > 0
+
+
+@pytest.mark.parametrize("culling", [True, False])
+def test_02_culling_does_not_change_hits(culling):
+    ps = scene("uniform", 3)
+    grid = SphereCenterGrid.build(ps)
+    cam = framing(ps)
+    ids_on, t_on, *_ = trace(grid, cam, 4, culling=True)
+    ids, t, *_ = trace(grid, cam, 4, culling=culling)
+    assert np.array_equal(ids, ids_on) and np.array_equal(t, t_on)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+@pytest.mark.parametrize("packet", [1, 4, 8])
+def test_03_camera_inside_the_grid(grid_kind, packet):
+    ps = scene("uniform", 4)
+    grid = GRIDS[grid_kind].build(ps)
+    cam = Camera(origin=(6.0, 6.1, 5.9), target=(0.0, 1.0, 2.0), up=(0, 0, 1), fov=90,
+                 width=32, height=24)  # fmt: skip
+    check(ps, grid, cam, packet)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+def test_04_axis_aligned_rays_with_zero_components(grid_kind):
+    ps = scene("lattice")
+    grid = GRIDS[grid_kind].build(ps)
+    # Odd image: the central row/column of rays have direction components of exactly 0.
+    cam = Camera(origin=(2.25, 2.25, 30.0), target=(2.25, 2.25, 0.0), up=(0, 1, 0), fov=12,
+                 width=33, height=33)  # fmt: skip
+    rays = cam.generate_rays("tile", 4)
+    dx = rays.d.x.numpy()
+    assert (dx == 0).any()
+    for packet in (1, 4, 8):
+        check(ps, grid, cam, packet)
+
+
+@pytest.mark.parametrize("packet", [8, 16])
+def test_05_packets_whose_rays_differ_in_sign_on_the_major_axis(packet):
+    ps = scene("uniform", 5)
+    grid = SphereCenterGrid.build(ps)
+    # A 170 degree view of odd size: the central packet spans the image centre line.
+    cam = Camera(origin=(6.0, 6.0, 6.0), target=(6.0, 0.0, 6.0), up=(0, 0, 1), fov=170,
+                 width=20, height=20)  # fmt: skip
+    rays = cam.generate_rays("tile", packet)
+    enlarge = dr.opaque(dr.llvm.Float, grid.r_max)
+    g = grid.layout.kernel_params()
+    frustum = setup_packets(rays.o, rays.d, rays.valid, packet * packet, g, enlarge)
+    assert not frustum.coherent.numpy().all(), "the test needs incoherent packets"
+    check(ps, grid, cam, packet)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+def test_06_rays_that_miss_or_look_away(grid_kind):
+    ps = scene("uniform", 6)
+    grid = GRIDS[grid_kind].build(ps)
+    away = Camera(origin=(30.0, 6, 6), target=(60.0, 6, 6), up=(0, 0, 1), fov=40, width=16,
+                  height=16)  # fmt: skip
+    ids, t, *_ = trace(grid, away, 4)
+    assert np.all(ids == 0xFFFFFFFF) and np.all(np.isinf(t))
+    beside = Camera(origin=(30.0, 6, 6), target=(30.0, 60, 6), up=(0, 0, 1), fov=20, width=16,
+                    height=16)  # fmt: skip
+    ids, *_ = trace(grid, beside, 4)
+    assert np.all(ids == 0xFFFFFFFF)
+
+
+def test_07_far_camera_grazing_rays():
+    ps = scene("polydisperse", 7)
+    grid = SphereCenterGrid.build(ps)
+    cam = framing(ps, w=48, h=48, azimuth=10, elevation=80)
+    far = Camera(origin=tuple(np.asarray(cam.origin) * 8 - 7 * np.asarray(cam.target)),
+                 target=cam.target, up=cam.up, fov=cam.fov / 8, width=48, height=48)  # fmt: skip
+    check(ps, grid, far, 8)
+
+
+@pytest.mark.parametrize("lambda_", [0.25, 1.0, 4.0])
+@pytest.mark.parametrize("macrocell", [1, 6])
+def test_08_resolution_and_macrocell_parameters(lambda_, macrocell):
+    ps = scene("polydisperse", 8)
+    grid = SphereCenterGrid.build(ps, lambda_=lambda_, macrocell=macrocell)
+    check(ps, grid, framing(ps), 4)
+
+
+def test_09_statistics_are_consistent_and_off_by_default():
+    ps = scene("uniform", 9)
+    grid = SphereCenterGrid.build(ps)
+    cam = framing(ps)
+    *_, plain = trace(grid, cam, 4)
+    assert plain.stats == {}
+    *_, on = trace(grid, cam, 4, stats=True)
+    *_, off = trace(grid, cam, 4, culling=False, stats=True)
+    s = on.stats
+    assert s["sphere_visits"] == s["culled"] + s["ray_sphere_tests"]
+    assert s["culled"] > 0 and off.stats["culled"] == 0
+    assert s["packet_sphere_tests"] <= s["sphere_visits"]
+    assert s["packets"] == cam.ray_count("tile", 4) // 16
+
+
+def test_10_second_frame_and_other_scene_compile_nothing():
+    ps = scene("uniform", 10)
+    grid = SphereCenterGrid.build(ps)
+    std = StandardGrid.build(ps)
+    for g in (grid, std):
+        trace(g, framing(ps), 4)
+        trace(g, framing(ps), 8)
+        trace(g, framing(ps), 8, stats=True)
+    other = scene("polydisperse", 11)
+    other_grid = SphereCenterGrid.build(other, lambda_=2.0)
+    other_std = StandardGrid.build(other)
+    cam2 = Camera(origin=(-20.0, 3, 4), target=(5.0, 5, 5), up=(0, 1, 0), fov=55, width=24,
+                  height=20)  # fmt: skip
+
+    def second_frames():
+        for g in (grid, std, other_grid, other_std):
+            trace(g, cam2, 4)
+            trace(g, cam2, 8)
+            trace(g, cam2, 8, stats=True)
+
+    history, compiled = compiled_kernels(second_frames)
+    assert history
+    assert not compiled, f"{len(compiled)} kernels compiled for another camera/scene/packet"
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    n=st.integers(1, 60),
+    seed=st.integers(0, 2**16),
+    spread=st.floats(0.5, 20.0),
+    r_hi=st.floats(0.05, 2.0),
+    poly=st.booleans(),
+    azimuth=st.floats(0, 360),
+    elevation=st.floats(-89, 89),
+    packet=st.sampled_from([1, 2, 4, 8]),
+    inside=st.booleans(),
+    grid_kind=st.sampled_from(list(GRIDS)),
+)
+def test_11_property_random_tiny_scenes(
+    n, seed, spread, r_hi, poly, azimuth, elevation, packet, inside, grid_kind
+):
+    rng = np.random.default_rng(seed)
+    pos = rng.random((n, 3)) * spread
+    radii = rng.uniform(r_hi / 10, r_hi, n) if poly else r_hi
+    ps = ParticleSet(pos, radii)
+    grid = GRIDS[grid_kind].build(ps)
+    if inside:
+        c = pos.mean(0)
+        cam = Camera(origin=tuple(c + 1e-3), target=tuple(c + [np.cos(azimuth), np.sin(azimuth),
+                     0.3]), up=(0, 0, 1), fov=100, width=16, height=12)  # fmt: skip
+    else:
+        cam = framing(ps, 16, 12, azimuth=azimuth, elevation=elevation)
+    check(ps, grid, cam, packet)
