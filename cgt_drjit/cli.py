@@ -1,0 +1,176 @@
+"""``cgt-render``: load particles, build the grid, render, report timings.
+
+SCENE is a file (.npz, LAMMPS dump, XYZ/extended XYZ) or a built-in dataset
+name (cylinder, jp8, bullet, thunder, foam, bullettorso; ``--scale``,
+``--seed``). Bad input ends with a one-line message and exit code 2 (a
+traceback only with ``--debug``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+EXIT_BAD_INPUT = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="cgt-render",
+        description="Ray trace particles with coherent grid traversal (Dr.Jit LLVM backend).",
+    )
+    p.add_argument("scene", help="particle file (.npz, LAMMPS dump, .xyz) or built-in dataset")
+    p.add_argument("--scale", type=float, default=1.0, help="built-in dataset size factor")
+    p.add_argument("--seed", type=int, default=0, help="built-in dataset seed")
+    p.add_argument("--step", type=int, default=None, help="time step of a multi-step file")
+    p.add_argument("--camera", type=Path, help="camera JSON (else auto-framed)")
+    p.add_argument("--view", type=float, nargs=2, metavar=("AZIMUTH", "ELEVATION"),
+                   default=(45.0, 30.0), help="auto-framing direction in degrees")  # fmt: skip
+    p.add_argument("--width", type=int, default=1024)
+    p.add_argument("--height", type=int, default=1024)
+    p.add_argument("--fov", type=float, default=40.0, help="auto-framing field of view")
+    p.add_argument("--out", type=Path, help="output image (.png 8-bit sRGB, .exr float + AOVs)")
+    p.add_argument("--method", choices=("cgt", "single", "standard"), default="cgt")
+    p.add_argument("--packet", type=int, default=4, help="packet edge P (P x P rays)")
+    p.add_argument("--no-culling", action="store_true", help="disable the frustum cull mask")
+    p.add_argument("--lambda", dest="lambda_", type=float, default=1.0, help="cells per particle")
+    p.add_argument("--macrocell", type=int, default=6, help="macrocell edge in cells")
+    p.add_argument("--repeat", type=int, default=1, help="timed frames after the warm-up")
+    p.add_argument("--timing-json", action="store_true", help="print one JSON timing object")
+    p.add_argument("--stats", action="store_true", help="collect traversal statistics")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    return p
+
+
+def load_particles(args: argparse.Namespace):
+    """A ParticleSet from a file or a built-in dataset name."""
+    from .datasets import DATASETS, make_dataset
+    from .io import load_scene
+
+    path = Path(args.scene)
+    if path.exists():
+        return load_scene(path, step=args.step)
+    if args.scene.lower() in DATASETS:
+        if not args.scale > 0:
+            raise ValueError(f"--scale must be > 0, got {args.scale}")
+        return make_dataset(args.scene, scale=args.scale, seed=args.seed)
+    raise ValueError(
+        f"{args.scene}: no such file, and not a built-in dataset ({', '.join(DATASETS)})"
+    )
+
+
+def make_camera(args: argparse.Namespace, particles):
+    from .camera import Camera
+
+    lo, hi = particles.bounds
+    if args.camera is not None:
+        camera = Camera.load(args.camera)
+    else:
+        camera = Camera.auto_frame(lo, hi, args.width, args.height, fov=args.fov,
+                                   azimuth=args.view[0], elevation=args.view[1])  # fmt: skip
+    camera.check_sees(lo, hi)
+    if camera.inside(lo, hi):
+        print(
+            f"cgt-render: note: the camera at {camera.origin} is inside the data", file=sys.stderr
+        )
+    return camera
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    import drjit as dr
+
+    from .image_io import write_exr, write_png
+    from .render import Settings, grid_for_method, render
+
+    if args.repeat < 1:
+        raise ValueError(f"--repeat must be >= 1, got {args.repeat}")
+    if args.out is not None and args.out.suffix.lower() not in (".png", ".exr"):
+        raise ValueError(f"{args.out}: unknown image extension; use .png or .exr")
+    t0 = time.perf_counter()
+    particles = load_particles(args)
+    load_ms = (time.perf_counter() - t0) * 1e3
+    camera = make_camera(args, particles)
+    settings = Settings(method=args.method, packet=args.packet, culling=not args.no_culling)
+
+    grid = grid_for_method(args.method).build(particles, args.lambda_, args.macrocell)
+    # Warm-up frame: compiles the kernels (their compile time is read off the history).
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    dr.kernel_history()
+    frame = render(grid, camera, settings)
+    warm = dr.kernel_history((dr.KernelType.JIT,))
+    compile_ms = sum(k.get("codegen_time", 0.0) + k.get("backend_time", 0.0) for k in warm)
+    warmup_ms = frame.render_ms
+    times = []
+    for _ in range(args.repeat):
+        frame = render(grid, camera, settings)
+        times.append(frame.render_ms)
+    later = dr.kernel_history((dr.KernelType.JIT,))
+    dr.set_flag(dr.JitFlag.KernelHistory, False)
+    recompiled = sum(1 for k in later if not k.get("cache_hit") or k.get("cache_disk"))
+    stats: dict[str, int] = {}
+    if args.stats or args.timing_json:
+        stats = render(grid, camera, Settings(**{**vars(settings), "stats": True})).stats
+
+    if args.out is not None:
+        if args.out.suffix.lower() == ".png":
+            write_png(args.out, frame.rgb)
+        else:
+            write_exr(args.out, frame.rgb, frame.hit.astype("float32"), frame.depth,
+                      frame.normal, frame.ids)  # fmt: skip
+    summary = grid.summary()
+    return {
+        "scene": str(args.scene),
+        "particles": particles.n,
+        "method": args.method,
+        "packet": args.packet,
+        "culling": settings.culling,
+        "width": camera.width,
+        "height": camera.height,
+        "rays": camera.width * camera.height,
+        "load_ms": load_ms,
+        "build_ms": grid.build_ms,
+        "build_phase_ms": grid.phase_ms,
+        "compile_ms": compile_ms,
+        "warmup_ms": warmup_ms,
+        "render_ms": statistics.median(times),
+        "render_ms_all": times,
+        "kernels_compiled_after_warmup": recompiled,
+        "hit_pixels": int(frame.hit.sum()),
+        "grid": summary,
+        "memory_bytes": summary["memory_bytes"],
+        "stats": stats,
+        "threads": dr.thread_count(),
+        "out": str(args.out) if args.out else None,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        report = run(args)
+    except (ValueError, KeyError, OSError, TypeError) as exc:
+        if args.debug:
+            raise
+        print(f"cgt-render: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.timing_json:
+        print(json.dumps(report))
+    else:
+        print(
+            f"{report['scene']}: {report['particles']:,} particles, grid "
+            f"{'x'.join(map(str, report['grid']['dims']))} ({report['memory_bytes'] / 2**20:.1f} "
+            f"MiB), build {report['build_ms']:.1f} ms, render {report['render_ms']:.1f} ms "
+            f"({report['method']}, {args.packet}x{args.packet} packets), "
+            f"{report['hit_pixels']:,} pixels hit"
+            + (f" -> {report['out']}" if report["out"] else "")
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

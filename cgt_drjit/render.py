@@ -1,0 +1,155 @@
+"""The one entry point: ``render(grid, camera, settings) -> Frame``.
+
+It ties a grid, a camera and a Settings together: primary rays in tile
+order, the chosen traversal, shading, and the scatter of every lane into the
+image. All per-frame values reach the kernels as opaque variables, so a new
+camera or new settings compile nothing.
+
+=============  ======  ========  ===================================================
+Settings       type    default   meaning
+=============  ======  ========  ===================================================
+method         str     "cgt"     "cgt" (sphere-center grid), "standard" (CGT over the
+                                 standard grid) or "single" (per-ray 3D-DDA)
+packet         int     4         packet edge P (P x P rays); 4 x 4 fills one AVX2 vector
+culling        bool    True      sphere/frustum cull mask
+stats          bool    False     collect traversal statistics (a separate kernel)
+base_color     RGB     0.8 grey  colour of every particle
+ambient        float   0.15      ambient term of the headlight shading
+background     RGB     white     colour of pixels that hit nothing
+=============  ======  ========  ===================================================
+
+Example::
+
+    grid = SphereCenterGrid.build(particles)
+    frame = render(grid, Camera.auto_frame(*particles.bounds, 512, 512), Settings(packet=8))
+    write_png("out.png", frame.rgb)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, fields
+
+import drjit as dr
+import numpy as np
+from drjit.llvm import Array3f, Float, UInt32
+
+from .camera import Camera
+from .grid import SphereCenterGrid, StandardGrid
+from .traversal import NO_HIT, Hits, trace_cgt
+
+METHODS = ("cgt", "standard", "single")
+PACKET_SIZES = (1, 2, 4, 8, 16)
+
+
+@dataclass
+class Settings:
+    """Every per-frame choice of a render (see the module docstring for the table)."""
+
+    method: str = "cgt"
+    packet: int = 4
+    culling: bool = True
+    stats: bool = False
+    base_color: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    ambient: float = 0.15
+    background: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"settings: method is {self.method!r}; expected one of {METHODS}")
+        if not isinstance(self.packet, int) or not 1 <= self.packet <= 64:
+            raise ValueError(f"settings: packet is {self.packet!r}; expected an int in 1..64")
+        if not 0.0 <= self.ambient <= 1.0:
+            raise ValueError(f"settings: ambient is {self.ambient}; expected 0..1")
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+@dataclass
+class Frame:
+    """A rendered image and its buffers, all (H, W[, 3]) numpy arrays."""
+
+    rgb: np.ndarray  # float32 linear RGB
+    depth: np.ndarray  # float32 ray distance t, +inf where nothing is hit
+    normal: np.ndarray  # float32 unit world-space normal, 0 where nothing is hit
+    ids: np.ndarray  # uint32 particle index (input order), NO_HIT where nothing is hit
+    render_ms: float  # traversal + shading + image scatter, evaluated and synced
+    stats: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.ids != NO_HIT
+
+
+def grid_for_method(method: str) -> type[SphereCenterGrid] | type[StandardGrid]:
+    """The grid a method traverses: CGT and single-ray use the sphere-center grid."""
+    if method not in METHODS:
+        raise ValueError(f"method is {method!r}; expected one of {METHODS}")
+    return StandardGrid if method == "standard" else SphereCenterGrid
+
+
+def trace(
+    grid: SphereCenterGrid | StandardGrid, o: Array3f, d: Array3f, active, settings: Settings
+) -> Hits:
+    """Nearest hits of tile-ordered rays with the method ``settings`` names."""
+    expected = grid_for_method(settings.method)
+    if settings.method != "single" and not isinstance(grid, expected):
+        raise TypeError(f"method {settings.method!r} needs a {expected.__name__}")
+    if settings.method == "single":
+        from .traversal.single_ray import trace_single_ray
+
+        return trace_single_ray(grid, o, d, active, stats=settings.stats)
+    lanes = settings.packet * settings.packet
+    return trace_cgt(grid, o, d, active, lanes, settings.culling, settings.stats)
+
+
+def shade_headlight(hits: Hits, d: Array3f, settings: Settings) -> Array3f:
+    """Lambertian with a light at the eye: ambient + (1 - ambient) |n . d|."""
+    base = dr.opaque(Array3f, settings.base_color)
+    ambient = dr.opaque(Float, settings.ambient)
+    background = dr.opaque(Array3f, settings.background)
+    lit = base * dr.fma(1.0 - ambient, dr.abs(dr.dot(hits.normal, d)), ambient)
+    return dr.select(hits.hit, lit, background)
+
+
+def render(grid: SphereCenterGrid | StandardGrid, camera: Camera, settings: Settings) -> Frame:
+    """Trace, shade and assemble one frame (timed after eval + sync)."""
+    w, h = camera.width, camera.height
+    rays = camera.generate_rays("tile", settings.packet)
+    dr.eval(rays.o, rays.d, rays.valid, rays.pixel)
+    dr.sync_thread()
+    start = time.perf_counter()
+    hits = trace(grid, rays.o, rays.d, rays.valid, settings)
+    rgb = shade_headlight(hits, rays.d, settings)
+    image = _scatter_image(rays.pixel, rays.valid, w * h, rgb, hits)
+    dr.eval(image)
+    dr.sync_thread()
+    render_ms = (time.perf_counter() - start) * 1e3
+    rgb_img, depth, normal, ids = image
+    return Frame(
+        rgb=_to_numpy(rgb_img, h, w),
+        depth=depth.numpy().reshape(h, w),
+        normal=_to_numpy(normal, h, w),
+        ids=ids.numpy().reshape(h, w),
+        render_ms=render_ms,
+        stats=dict(hits.stats),
+    )
+
+
+def _scatter_image(pixel: UInt32, valid, n_pixels: int, rgb: Array3f, hits: Hits) -> tuple:
+    """Write every valid lane's values to its pixel (tile padding lanes write nothing)."""
+    rgb_img = dr.zeros(Array3f, n_pixels)
+    depth = dr.full(Float, dr.inf, n_pixels)
+    normal = dr.zeros(Array3f, n_pixels)
+    ids = dr.full(UInt32, NO_HIT, n_pixels)
+    dr.scatter(rgb_img, rgb, pixel, valid)
+    dr.scatter(depth, hits.t, pixel, valid)
+    dr.scatter(normal, hits.normal, pixel, valid)
+    dr.scatter(ids, hits.ids, pixel, valid)
+    return rgb_img, depth, normal, ids
+
+
+def _to_numpy(v: Array3f, h: int, w: int) -> np.ndarray:
+    return np.stack([v[i].numpy() for i in range(3)], axis=-1).reshape(h, w, 3)
