@@ -11,7 +11,8 @@ Per packet, in the paper's order:
 1. set-up: major axis K, frustum slopes, slab of slices (``frustum.py``);
    the sphere-center grid enlarges the frustum by r_max, since spheres are
    filed by centre only; the standard grid needs no enlargement;
-2. slice loop along K, with early termination shifted by the enlargement;
+2. slice loop along K, with early termination shifted by the enlargement,
+   skipping whole slabs of M slices whose macrocells in the frustum are empty;
 3. cell loop over the slice's [a0,a1] x [b0,b1] range as runs of cells along
    A (one contiguous particle range each), cut at macrocell bounds so that
    empty macrocells are skipped;
@@ -39,7 +40,15 @@ from .frustum import (
 from .hits import NO_HIT, Hits, finish_hits
 from .intersect import intersect_sphere
 
-STAT_NAMES = ("slices", "cells", "macrocell_skips", "sphere_visits", "culled", "ray_sphere_tests")
+STAT_NAMES = (
+    "slices",
+    "slab_skips",
+    "cells",
+    "macrocell_skips",
+    "sphere_visits",
+    "culled",
+    "ray_sphere_tests",
+)
 
 
 def trace_cgt(
@@ -93,8 +102,8 @@ def trace_cgt(
     if stats:
         dr.eval(t, ids, normal, counters)
         hits.stats = {name: int(dr.sum(c)[0]) for name, c in zip(STAT_NAMES, counters, strict=True)}
-        visits = dr.block_reduce(dr.ReduceOp.Max, counters[3], packet_lanes)
-        culled = dr.block_reduce(dr.ReduceOp.Max, counters[4], packet_lanes)
+        visits = dr.block_reduce(dr.ReduceOp.Max, counters[4], packet_lanes)
+        culled = dr.block_reduce(dr.ReduceOp.Max, counters[5], packet_lanes)
         hits.stats["packet_sphere_tests"] = int(dr.sum(visits)[0])
         hits.stats["packet_culled"] = int(dr.sum(culled)[0])
         hits.stats["packets"] = dr.width(d) // packet_lanes
@@ -104,6 +113,31 @@ def trace_cgt(
 def _macro_of(c: Int32, inv_m: Float) -> Int32:
     """Macrocell coordinate of a cell coordinate, by a float multiply instead of a division."""
     return Int32(dr.floor((Float(c) + 0.5) * inv_m))
+
+
+@dr.syntax
+def _slab_is_empty(
+    range_a: tuple[Int32, Int32],
+    range_b: tuple[Int32, Int32],
+    slab_macro: Int32,
+    mstride_a: Int32,
+    mstride_b: Int32,
+    inv_m: Float,
+    macro_count: UInt32,
+) -> Bool:
+    """Whether every macrocell of a slab that the cell ranges touch holds no particle."""
+    ma0, ma1 = _macro_of(range_a[0], inv_m), _macro_of(range_a[1], inv_m)
+    mb0, mb1 = _macro_of(range_b[0], inv_m), _macro_of(range_b[1], inv_m)
+    empty = Bool(True)
+    ma = Int32(ma0)
+    mb = dr.select(range_a[1] < range_a[0], mb1 + 1, mb0)
+    while empty & (mb <= mb1):
+        macro = UInt32(slab_macro + ma * mstride_a + mb * mstride_b)
+        empty = dr.gather(UInt32, macro_count, macro) == 0
+        wrap = ma >= ma1
+        ma = dr.select(wrap, ma0, ma + 1)
+        mb = dr.select(wrap, mb + 1, mb)
+    return empty
 
 
 def _cell_range(
@@ -197,24 +231,44 @@ def _traverse(
     best = UInt32(NO_HIT)
     # Statistics counters (only incremented, and so only compiled, when stats=True).
     n_slices_seen, n_cells_seen, n_macro_skips = UInt32(0), UInt32(0), UInt32(0)
+    n_slab_skips = UInt32(0)
     n_visits, n_culled, n_tests = UInt32(0), UInt32(0), UInt32(0)
     i = Int32(0)
+    slab_next = Int32(0)  # slice index at which the next macrocell slab starts
     # -- slice loop
     while i < n_slices:
         j = j_first + step * i
         k0 = dr.fma(Float(j), g.h, lo_k)
         ta = dr.minimum((k0 - o_k) * sgn, (k0 + g.h - o_k) * sgn)
-        tb = ta + g.h
         # Early termination: nothing filed in this or a later slice can come closer.
         done = t_best * d_k < ta - enlarge
+        # Empty-space skipping: on entering a slab of M slices (one macrocell layer), look
+        # at the macrocells the frustum covers over the rest of the slab; skip it if empty.
+        slab_start = ~done & (i >= slab_next)
+        mk = _macro_of(j, inv_m)
+        j_slab = dr.select(
+            step > 0, dr.minimum((mk + 1) * m - 1, j_last), dr.maximum(mk * m, j_last)
+        )
+        slab_slices = (j_slab - j) * step + 1
+        skip = Bool(False)
+        if slab_start:
+            slab_next = i + slab_slices
+            tb_slab = ta + Float(slab_slices) * g.h
+            skip = _slab_is_empty(
+                _cell_range(sa0, sa1, ta, tb_slab, o_a, enlarge, lo_a, g.inv_h, n_a),
+                _cell_range(sb0, sb1, ta, tb_slab, o_b, enlarge, lo_b, g.inv_h, n_b),
+                mk * mstride_k, mstride_a, mstride_b, inv_m, macro_count,
+            )  # fmt: skip
+        tb = ta + g.h
         ca0, ca1 = _cell_range(sa0, sa1, ta, tb, o_a, enlarge, lo_a, g.inv_h, n_a)
         cb0, cb1 = _cell_range(sb0, sb1, ta, tb, o_b, enlarge, lo_b, g.inv_h, n_b)
         if stats:
-            n_slices_seen += UInt32(~done)
+            n_slices_seen += UInt32(~done & ~skip)
+            n_slab_skips += UInt32(skip)
         slice_cell = j * stride_k
         slice_macro = _macro_of(j, inv_m) * mstride_k
         ca = ca0
-        cb = dr.select(done | (ca1 < ca0), cb1 + 1, cb0)
+        cb = dr.select(done | skip | (ca1 < ca0), cb1 + 1, cb0)
         # -- cell loop: rows along B, each a run of cells along A cut at macrocell bounds
         while cb <= cb1:
             ma = _macro_of(ca, inv_m)
@@ -247,15 +301,21 @@ def _traverse(
                     & ((sb1 * tc - bc) * nb1 >= -r)
                 )
                 keep = inside | ~culling
-                hit, t = intersect_sphere(o, d, center, r)
-                closer = keep & hit & (t < t_best)
-                t_best = dr.select(closer, t, t_best)
-                best = dr.select(closer, rec, best)
+                # A loop that runs at most once is a real branch: when the cull mask rejects
+                # the sphere for every lane of a vector (one packet), no lane tests it.
+                pending = Bool(keep)
+                while pending:
+                    hit, t = intersect_sphere(o, d, center, r)
+                    closer = hit & (t < t_best)
+                    t_best = dr.select(closer, t, t_best)
+                    best = dr.select(closer, rec, best)
+                    pending = Bool(False)
                 if stats:
                     n_visits += 1
                     n_culled += UInt32(~keep)
                     n_tests += UInt32(keep)
                 p += 1
-        i = dr.select(done, n_slices, i + 1)
-    counters = [n_slices_seen, n_cells_seen, n_macro_skips, n_visits, n_culled, n_tests]
+        i = dr.select(done, n_slices, dr.select(skip, slab_next, i + 1))
+    counters = [n_slices_seen, n_slab_skips, n_cells_seen, n_macro_skips, n_visits, n_culled]
+    counters.append(n_tests)
     return t_best, best, counters

@@ -1,0 +1,296 @@
+"""Single-ray grid traversal: the paper's "RTRT single-ray grid" baseline (Bigler et al.).
+
+One lane per ray, a 3D-DDA (Amanatides & Woo) over the same grids and particle
+records as CGT, with the nearest hit kept and an early exit. Written as one
+Dr.Jit kernel per grid kind; every grid and camera value is an opaque
+variable, so other scenes, grid resolutions and cameras reuse the kernel.
+
+Conventions shared by both grids:
+
+* The ray is clipped to the grid box enlarged by ``reach`` (the largest
+  radius plus a rounding margin), so a sphere that pokes out of the box is
+  found even by a ray that never enters the box; t is clamped at 0 (the eye
+  may be inside). The ray origin is then moved to that entry point and t is
+  measured from there (the float32 precision of the ray/sphere test depends
+  on ``|o - c|``); the entry t is added back at the end.
+* Virtual cell coordinates run over ``[-1, n]`` per axis: -1 and n stand for
+  the whole outside on that side (the DDA never steps further out), and a
+  cell lookup clamps them to the border cell.
+* Cell walls are recomputed from the cell index at every step
+  (``t = (lo + i h - o) / d``) instead of accumulated, so the DDA does not
+  drift over hundreds of cells. Components of exactly 0 never step.
+* Early exit: a hit at t no later than where the ray leaves the current cell
+  is final (every sphere that meets the ray before that point was tested).
+
+Standard grid: each visited cell's reference list is tested (a cell reached
+twice in a row through the outside is skipped). Sphere-center grid: a sphere
+is filed under its centre only, so it can be hit from up to
+``w = ceil(reach / h)`` cells away. The kernel keeps, along the DDA walk, the
+union of the (2w+1)^3 blocks around the visited cells: the first cell adds its
+whole block, each step adds only the face of the block that the step exposes
+(the blocks of a monotone cell walk shift by one cell per step, so every cell
+enters the union exactly once and no sphere is tested twice). Each row of
+cells along x in those blocks is trimmed to the cells whose centre region
+lies within ``reach`` of the ray segment [0, nearest hit], and skipped when
+that is empty. The early exit needs no shift by r_max: a sphere hit inside
+the visited cells has its centre within w cells of one of them, hence in the
+union already.
+"""
+
+from __future__ import annotations
+
+import math
+
+import drjit as dr
+from drjit.llvm import Array3b, Array3f, Array3i, Array4f, Bool, Float, Int32, UInt32
+
+from ..grid.layout import GridLayout, GridParams
+from ..grid.sphere_center import SphereCenterGrid
+from ..grid.standard import StandardGrid
+from .frustum import grid_upper, ray_box_interval
+from .hits import NO_HIT, Hits, finish_hits
+from .intersect import intersect_sphere
+
+STAT_NAMES = ("dda_cells", "rows", "cells", "ray_sphere_tests")
+
+
+def rounding_margin(layout: GridLayout, r_max: float) -> float:
+    """Slack added to r_max so float32 rounding (cell filing, walls) never loses a sphere.
+
+    About 8 float32 ulps of the largest coordinate, plus 1e-5 of a cell and of r_max.
+    """
+    scale = max(max(abs(v) for v in layout.lo), max(abs(v) for v in layout.hi))
+    return 1e-6 * scale + 1e-5 * (layout.h + r_max)
+
+
+def trace_single_ray(
+    grid: StandardGrid | SphereCenterGrid,
+    o: Array3f,
+    d: Array3f,
+    active: Bool,
+    stats: bool = False,
+) -> Hits:
+    """Nearest hit of each ray by a per-ray 3D-DDA over ``grid`` (directions unit length).
+
+    ``active`` marks real rays; any lane order works (one lane is one ray).
+    Statistics (``stats=True``, a separate kernel; off they cost nothing):
+    ``dda_cells`` cells the DDA walked, ``rows`` runs of cells whose particle
+    range was read (one per non-empty cell on the standard grid), ``cells``
+    cells in those runs, ``ray_sphere_tests``.
+    """
+    layout = grid.layout
+    g = layout.kernel_params()
+    standard = isinstance(grid, StandardGrid)
+    reach_host = grid.r_max + rounding_margin(layout, grid.r_max)
+    reach = dr.opaque(Float, reach_host)
+
+    # Clip every ray to the enlarged box and move its origin to the entry point. A -0.0
+    # component becomes +0.0, so that a ray lying in a slab plane counts as inside it.
+    d = dr.select(d == 0, 0.0, d)
+    t_in, t_out = ray_box_interval(o, d, g.lo - reach, grid_upper(g) + reach)
+    t_start = dr.maximum(t_in, 0.0)
+    alive = active & (t_start <= t_out) & (dr.squared_norm(d) > 0)
+    t_start = dr.select(alive, t_start, 0.0)
+    o_entry = dr.fma(d, t_start, o)
+    t_end = dr.select(alive, t_out - t_start, 0.0)
+
+    if standard:
+        t, record, counters = _traverse_standard(
+            o_entry, d, alive, t_end, g, grid.records, grid.cell_start, grid.refs, stats
+        )
+    else:
+        w = dr.opaque(Int32, max(1, math.ceil(reach_host / layout.h)))
+        t, record, counters = _traverse_sphere_center(
+            o_entry, d, alive, t_end, g, grid.records, grid.cell_start, reach, w, stats
+        )
+    t, ids, normal = finish_hits(
+        o, d, t + t_start, record, grid.records, None if standard else grid.ids
+    )
+    hits = Hits(t=t, ids=ids, normal=normal)
+    if stats:
+        dr.eval(t, ids, normal, counters)
+        hits.stats = {name: int(dr.sum(c)[0]) for name, c in zip(STAT_NAMES, counters, strict=True)}
+        hits.stats["rays"] = int(dr.count(active)[0])
+    return hits
+
+
+def _cell_wall(
+    v: Array3i, pos: Array3i, base: Array3f, inv_d: Array3f, zero: Array3b, g: GridParams
+) -> Array3f:
+    """Ray t of the next wall per axis out of virtual cell ``v`` (+inf: no wall that matters).
+
+    The wall is plane ``v + pos`` (pos = 1 when travelling up the axis); planes
+    outside [0, n] only lead further out, and a zero component never meets one.
+    """
+    plane = v + pos
+    t = dr.fma(Array3f(plane), g.h, base) * inv_d
+    far = zero | (plane < 0) | (plane > Array3i(g.dims))
+    return dr.select(far, dr.inf, t)
+
+
+def _dda_setup(
+    o: Array3f, d: Array3f, alive: Bool, g: GridParams
+) -> tuple[Array3i, Array3i, Array3i, Array3f, Array3f, Array3b, Array3f]:
+    """Entry cell (virtual, in [-1, n]), step, wall offset, base, 1/d, zero mask, first walls."""
+    base = g.lo - o  # wall at plane i lies at t = (base + i h) / d
+    inv_d = dr.rcp(d)
+    zero = d == 0
+    up = d > 0
+    step = dr.select(up, Array3i(1), Array3i(-1))
+    pos = dr.select(up, Array3i(1), Array3i(0))
+    dims_f = Array3f(g.dims)
+    v = Array3i(dr.clip(dr.floor(-base * g.inv_h), -1.0, dims_f))
+    v = dr.select(alive, v, Array3i(0))
+    t_next = _cell_wall(v, pos, base, inv_d, zero, g)
+    return v, step, pos, base, inv_d, zero, t_next
+
+
+def _step_axis(t_next: Array3f) -> Array3b:
+    """One-hot mask of the axis whose wall comes first (ties go to the lower axis)."""
+    sx = (t_next.x <= t_next.y) & (t_next.x <= t_next.z)
+    sy = ~sx & (t_next.y <= t_next.z)
+    return Array3b(sx, sy, ~(sx | sy))
+
+
+@dr.syntax
+def _traverse_standard(
+    o: Array3f,
+    d: Array3f,
+    alive: Bool,
+    t_end: Float,
+    g: GridParams,
+    records: Float,
+    cell_start: UInt32,
+    refs: UInt32,
+    stats: bool,
+) -> tuple[Float, UInt32, list[UInt32]]:
+    """3D-DDA over a standard grid: test each visited cell's references, stop at a final hit."""
+    v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, alive, g)
+    upper = Array3i(g.dims) - 1
+    t_best = Float(dr.inf)
+    best = UInt32(NO_HIT)
+    prev = UInt32(0xFFFFFFFF)
+    n_dda, n_rows, n_cells, n_tests = UInt32(0), UInt32(0), UInt32(0), UInt32(0)
+    # -- cell loop: one DDA step per iteration
+    while alive:
+        c = dr.clip(v, 0, upper)  # virtual outside cells read the border cell
+        cell = UInt32(c.x + g.dims.x * (c.y + g.dims.y * c.z))
+        fresh = cell != prev  # outside cells can repeat the previous lookup
+        prev = cell
+        p = dr.gather(UInt32, cell_start, cell, fresh)
+        p_end = dr.gather(UInt32, cell_start, cell + 1, fresh)
+        if stats:
+            n_dda += 1
+            n_rows += UInt32(p < p_end)
+            n_cells += UInt32(p < p_end)
+        # -- sphere loop over the cell's references
+        while p < p_end:
+            rec = dr.gather(UInt32, refs, p)
+            sphere = dr.gather(Array4f, records, rec * 2)
+            hit, t = intersect_sphere(o, d, Array3f(sphere.x, sphere.y, sphere.z), sphere.w)
+            closer = hit & (t < t_best)
+            t_best = dr.select(closer, t, t_best)
+            best = dr.select(closer, rec, best)
+            if stats:
+                n_tests += 1
+            p += 1
+        # Early exit: a hit before the ray leaves this cell is final; else step (A&W).
+        t_exit = dr.min(t_next)
+        alive = (t_best > t_exit) & (t_exit < t_end)
+        axis = _step_axis(t_next)
+        v = dr.select(axis, v + step, v)
+        t_next = dr.select(axis, _cell_wall(v, pos, base, inv_d, zero, g), t_next)
+    return t_best, best, [n_dda, n_rows, n_cells, n_tests]
+
+
+def _slab(lower: Float, width: Float, inv_d: Float) -> tuple[Float, Float]:
+    """t-interval of a ray inside the slab [lower, lower + width] (offsets from the origin).
+
+    A zero component (inv_d = +inf; -0.0 was normalised away) gives (-inf, inf)
+    inside the closed slab and an empty interval outside it.
+    """
+    t0 = lower * inv_d
+    t1 = (lower + width) * inv_d
+    t0 = dr.select(dr.isnan(t0), -dr.inf, t0)
+    t1 = dr.select(dr.isnan(t1), dr.inf, t1)
+    return dr.minimum(t0, t1), dr.maximum(t0, t1)
+
+
+@dr.syntax
+def _traverse_sphere_center(
+    o: Array3f,
+    d: Array3f,
+    alive: Bool,
+    t_end: Float,
+    g: GridParams,
+    records: Float,
+    cell_start: UInt32,
+    reach: Float,
+    w: Int32,
+    stats: bool,
+) -> tuple[Float, UInt32, list[UInt32]]:
+    """3D-DDA over a sphere-center grid, testing the cells within ``w`` of the walk once each."""
+    v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, alive, g)
+    upper = Array3i(g.dims) - 1
+    nx, ny = Int32(g.dims.x), Int32(g.dims.y)
+    span = g.h + 2.0 * reach  # a row's slab: its cells widened by reach on both sides
+    rel = -base  # the origin relative to the grid corner
+    # The first cell adds its whole (2w+1)^3 block; later steps add one face of it.
+    box_lo = v - w
+    box_hi = v + w
+    t_best = Float(dr.inf)
+    best = UInt32(NO_HIT)
+    n_dda, n_rows, n_cells, n_tests = UInt32(0), UInt32(0), UInt32(0), UInt32(0)
+    # -- cell loop: one DDA step per iteration
+    while alive:
+        b_lo = dr.maximum(box_lo, 0)
+        b_hi = dr.minimum(box_hi, upper)
+        y = b_lo.y
+        z = dr.select(dr.all(b_lo <= b_hi), b_lo.z, b_hi.z + 1)
+        if stats:
+            n_dda += 1
+        # -- row loop: runs of cells along x (one contiguous particle range each)
+        while z <= b_hi.z:
+            # Where the ray is within reach of the row's y and z extent (and before the
+            # nearest hit), and which x cells it comes within reach of meanwhile.
+            ty0, ty1 = _slab(dr.fma(Float(y), g.h, base.y) - reach, span, inv_d.y)
+            tz0, tz1 = _slab(dr.fma(Float(z), g.h, base.z) - reach, span, inv_d.z)
+            t0 = dr.maximum(dr.maximum(ty0, tz0), 0.0)
+            t1 = dr.minimum(dr.minimum(ty1, tz1), dr.minimum(t_best, t_end))
+            x0 = dr.fma(d.x, t0, rel.x)
+            x1 = dr.fma(d.x, t1, rel.x)
+            c0 = dr.floor((dr.minimum(x0, x1) - reach) * g.inv_h)
+            c1 = dr.floor((dr.maximum(x0, x1) + reach) * g.inv_h)
+            ca = dr.maximum(Int32(dr.clip(c0, -1.0, Float(g.dims.x))), b_lo.x)
+            cb = dr.minimum(Int32(dr.clip(c1, -1.0, Float(g.dims.x))), b_hi.x)
+            run = (t0 <= t1) & (ca <= cb)
+            row = UInt32(nx * (y + ny * z))
+            p = dr.gather(UInt32, cell_start, row + UInt32(ca), run)
+            p_end = dr.gather(UInt32, cell_start, row + UInt32(cb + 1), run)
+            if stats:
+                n_rows += UInt32(run)
+                n_cells += dr.select(run, UInt32(cb - ca + 1), 0)
+            wrap = y >= b_hi.y
+            y = dr.select(wrap, b_lo.y, y + 1)
+            z = dr.select(wrap, z + 1, z)
+            # -- sphere loop over the run's particles
+            while p < p_end:
+                sphere = dr.gather(Array4f, records, p * 2)
+                hit, t = intersect_sphere(o, d, Array3f(sphere.x, sphere.y, sphere.z), sphere.w)
+                closer = hit & (t < t_best)
+                t_best = dr.select(closer, t, t_best)
+                best = dr.select(closer, p, best)
+                if stats:
+                    n_tests += 1
+                p += 1
+        # Early exit: a hit before the ray leaves this cell is final; else step (A&W) and
+        # queue the face of the new cell's block that the old block did not cover.
+        t_exit = dr.min(t_next)
+        alive = (t_best > t_exit) & (t_exit < t_end)
+        axis = _step_axis(t_next)
+        v = dr.select(axis, v + step, v)
+        t_next = dr.select(axis, _cell_wall(v, pos, base, inv_d, zero, g), t_next)
+        face = v + step * w
+        box_lo = dr.select(axis, face, v - w)
+        box_hi = dr.select(axis, face, v + w)
+    return t_best, best, [n_dda, n_rows, n_cells, n_tests]
