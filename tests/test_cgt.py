@@ -176,10 +176,13 @@ def test_10_second_frame_and_other_scene_compile_nothing():
     ps = scene("uniform", 10)
     grid = SphereCenterGrid.build(ps)
     std = StandardGrid.build(ps)
-    for g in (grid, std):
-        trace(g, framing(ps), 4)
-        trace(g, framing(ps), 8)
-        trace(g, framing(ps), 8, stats=True)
+
+    def first_frames():
+        for g in (grid, std):
+            trace(g, framing(ps), 4)
+            trace(g, framing(ps), 8)
+            trace(g, framing(ps), 8, stats=True)
+
     other = scene("polydisperse", 11)
     other_grid = SphereCenterGrid.build(other, lambda_=2.0)
     other_std = StandardGrid.build(other)
@@ -192,7 +195,7 @@ def test_10_second_frame_and_other_scene_compile_nothing():
             trace(g, cam2, 8)
             trace(g, cam2, 8, stats=True)
 
-    history, compiled = compiled_kernels(second_frames)
+    history, compiled = compiled_kernels(first_frames, second_frames)
     assert history
     assert not compiled, f"{len(compiled)} kernels compiled for another camera/scene/packet"
 

@@ -131,22 +131,23 @@ def test_13_memory_accounting():
 
 
 def test_14_second_build_of_another_scene_compiles_nothing():
-    SphereCenterGrid.build(random_scene(3000, seed=5))
-    StandardGrid.build(random_scene(3000, seed=5))
     other = ParticleSet(
         np.random.default_rng(9).random((7777, 3)) * [3, 90, 7],
         0.2,
         {"a0": np.ones(7777), "a1": np.zeros(7777)},
     )
-    SphereCenterGrid.build(random_scene(3000, seed=5))
-    StandardGrid.build(random_scene(3000, seed=5))
+
+    def first_build():
+        SphereCenterGrid.build(random_scene(3000, seed=5))
+        StandardGrid.build(random_scene(3000, seed=5))
+
     built = {}
 
     def second_build():
         built["sc"] = SphereCenterGrid.build(other)
         built["std"] = StandardGrid.build(other)
 
-    history, compiled = compiled_kernels(second_build)
+    history, compiled = compiled_kernels(first_build, second_build)
     assert built["sc"].layout.dims != SphereCenterGrid.build(random_scene(3000, seed=5)).layout.dims
     assert built["std"].n_refs > 0
     assert history, "the builds launched no JIT kernel at all?"
