@@ -193,7 +193,7 @@ class Camera:
         p, tiles_x, tiles_y = self._layout(order, tile)
         return tiles_x * tiles_y * p * p
 
-    def generate_rays(self, order: str = "scanline", tile: int = 8) -> Rays:
+    def generate_rays(self, order: str = "scanline", tile: int = 8, subtile: int = 1) -> Rays:
         """Primary rays in Dr.Jit (float32), unevaluated (``dr.eval`` them or fuse them on).
 
         ``order="scanline"``: lane = y * W + x. ``order="tile"``: tiles of ``tile`` x ``tile``
@@ -202,8 +202,12 @@ class Camera:
         ``valid=False`` and carry the ray of the clamped (nearest border) pixel, so they stay
         finite. ``pixel`` is the image index y * W + x (clamped for invalid lanes). Camera
         values enter as opaque variables: other cameras reuse the same kernel.
+        ``subtile`` (dividing ``tile``) groups the lanes of a tile further into row-major
+        blocks of subtile x subtile rays, each block's rays consecutive (for kernels that
+        unroll a small block of rays in one lane).
         """
         p, tiles_x, tiles_y = self._layout(order, tile)
+        u = _subtile(p, subtile)
         n = tiles_x * tiles_y * p * p
         left, up, forward = self.basis()
         tan_x, tan_y = self.tan_half_fov()
@@ -224,9 +228,15 @@ class Camera:
         in_tile = lane - tile_index * lanes
         tile_y = tile_index // tiles_row
         tile_x = tile_index - tile_y * tiles_row
-        in_y = in_tile // size
-        x = tile_x * size + (in_tile - in_y * size)
-        y = tile_y * size + in_y
+        block_lanes = dr.opaque(UInt32, u * u)
+        blocks_row = dr.opaque(UInt32, p // u)
+        sub = dr.opaque(UInt32, u)
+        block = in_tile // block_lanes
+        in_block = in_tile - block * block_lanes
+        block_y = block // blocks_row
+        in_by = in_block // sub
+        x = tile_x * size + (block - block_y * blocks_row) * sub + (in_block - in_by * sub)
+        y = tile_y * size + block_y * sub + in_by
         valid = (x < w) & (y < h)
         x = dr.minimum(x, w - 1)
         y = dr.minimum(y, h - 1)
@@ -239,15 +249,18 @@ class Camera:
         return Rays(o, d, pixel, valid, width=self.width, height=self.height, tile=p)
 
     def generate_rays_numpy(
-        self, order: str = "scanline", tile: int = 8
+        self, order: str = "scanline", tile: int = 8, subtile: int = 1
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Float64 twin of generate_rays: (o (M, 3), d (M, 3) unit, pixel int64, valid bool)."""
         p, tiles_x, tiles_y = self._layout(order, tile)
+        u = _subtile(p, subtile)
         lane = np.arange(tiles_x * tiles_y * p * p, dtype=np.int64)
         tile_index, in_tile = np.divmod(lane, p * p)
         tile_y, tile_x = np.divmod(tile_index, tiles_x)
-        in_y, in_x = np.divmod(in_tile, p)
-        x, y = tile_x * p + in_x, tile_y * p + in_y
+        block, in_block = np.divmod(in_tile, u * u)
+        block_y, block_x = np.divmod(block, p // u)
+        in_by, in_bx = np.divmod(in_block, u)
+        x, y = tile_x * p + block_x * u + in_bx, tile_y * p + block_y * u + in_by
         valid = (x < self.width) & (y < self.height)
         x, y = np.minimum(x, self.width - 1), np.minimum(y, self.height - 1)
         left, up, forward = self.basis()
@@ -483,6 +496,13 @@ class Rays:
     def count(self) -> int:
         """Number of lanes."""
         return dr.width(self.d)
+
+
+def _subtile(tile: int, subtile: int) -> int:
+    u = _positive_int(subtile, "generate_rays", "subtile")
+    if tile % u:
+        raise ValueError(f"generate_rays: subtile {u} does not divide the tile size {tile}")
+    return u
 
 
 def _box(bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:

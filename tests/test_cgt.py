@@ -19,9 +19,13 @@ from cgt_drjit.traversal.frustum import setup_packets
 GRIDS = {"sphere-center": SphereCenterGrid, "standard": StandardGrid}
 
 
-def trace(grid, camera: Camera, packet: int, culling: bool = True, stats: bool = False):
-    rays = camera.generate_rays("tile", packet)
-    hits = trace_cgt(grid, rays.o, rays.d, rays.valid, packet * packet, culling, stats)
+def trace(
+    grid, camera: Camera, packet: int, culling: bool = True, stats: bool = False, unroll: int = 1
+):
+    """CGT with P x P packets; ``unroll`` U > 1 traces U x U rays in each lane."""
+    rays = camera.generate_rays("tile", packet, unroll)
+    lanes = (packet // unroll) ** 2
+    hits = trace_cgt(grid, rays.o, rays.d, rays.valid, lanes, culling, stats, unroll * unroll)
     valid = rays.valid.numpy()
     o = np.stack([rays.o[i].numpy() for i in range(3)], 1)[valid]
     d = np.stack([rays.d[i].numpy() for i in range(3)], 1)[valid]
@@ -29,8 +33,8 @@ def trace(grid, camera: Camera, packet: int, culling: bool = True, stats: bool =
     return h["ids"][valid], h["t"][valid], o, d, hits
 
 
-def check(ps: ParticleSet, grid, camera: Camera, packet: int, culling: bool = True):
-    ids, t, o, d, _ = trace(grid, camera, packet, culling)
+def check(ps: ParticleSet, grid, camera: Camera, packet: int, culling=True, unroll=1):
+    ids, t, o, d, _ = trace(grid, camera, packet, culling, unroll=unroll)
     agreement = compare_with_reference(ids, t, o, d, ps.positions.astype(np.float64), ps.radii)
     # Tolerance: no difference other than float32 ties/grazes (see hit_checks), and t
     # within 1e-5 relative (median 1e-6) of the float64 oracle on the same float32 rays.
@@ -77,6 +81,15 @@ def test_01_matches_oracle(grid_kind, kind, packet):
     assert a.hits > 0
 
 
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+@pytest.mark.parametrize("kind", ["uniform", "polydisperse", "one-cell", "flat", "lattice"])
+@pytest.mark.parametrize(("packet", "unroll"), [(2, 2), (4, 2), (8, 2), (16, 2), (8, 4)])
+def test_01b_unrolled_mapping_matches_oracle(grid_kind, kind, packet, unroll):
+    ps = scene(kind)
+    grid = GRIDS[grid_kind].build(ps)
+    check(ps, grid, framing(ps, azimuth=30, elevation=25), packet, unroll=unroll)
+
+
 @pytest.mark.parametrize("culling", [True, False])
 def test_02_culling_does_not_change_hits(culling):
     ps = scene("uniform", 3)
@@ -111,19 +124,19 @@ def test_04_axis_aligned_rays_with_zero_components(grid_kind):
         check(ps, grid, cam, packet)
 
 
-@pytest.mark.parametrize("packet", [8, 16])
-def test_05_packets_whose_rays_differ_in_sign_on_the_major_axis(packet):
+@pytest.mark.parametrize(("packet", "unroll"), [(8, 1), (16, 1), (8, 2), (16, 4)])
+def test_05_packets_whose_rays_differ_in_sign_on_the_major_axis(packet, unroll):
     ps = scene("uniform", 5)
     grid = SphereCenterGrid.build(ps)
     # A 170 degree view of odd size: the central packet spans the image centre line.
     cam = Camera(origin=(6.0, 6.0, 6.0), target=(6.0, 0.0, 6.0), up=(0, 0, 1), fov=170,
                  width=20, height=20)  # fmt: skip
-    rays = cam.generate_rays("tile", packet)
+    rays = cam.generate_rays("tile", packet, unroll)
     enlarge = dr.opaque(dr.llvm.Float, grid.r_max)
     g = grid.layout.kernel_params()
     frustum = setup_packets(rays.o, rays.d, rays.valid, packet * packet, g, enlarge)
     assert not frustum.coherent.numpy().all(), "the test needs incoherent packets"
-    check(ps, grid, cam, packet)
+    check(ps, grid, cam, packet, unroll=unroll)
 
 
 @pytest.mark.parametrize("grid_kind", list(GRIDS))
@@ -182,6 +195,7 @@ def test_10_second_frame_and_other_scene_compile_nothing():
             trace(g, framing(ps), 4)
             trace(g, framing(ps), 8)
             trace(g, framing(ps), 8, stats=True)
+            trace(g, framing(ps), 8, unroll=2)
 
     other = scene("polydisperse", 11)
     other_grid = SphereCenterGrid.build(other, lambda_=2.0)
@@ -210,11 +224,12 @@ def test_10_second_frame_and_other_scene_compile_nothing():
     azimuth=st.floats(0, 360),
     elevation=st.floats(-89, 89),
     packet=st.sampled_from([1, 2, 4, 8]),
+    unroll=st.sampled_from([1, 2]),
     inside=st.booleans(),
     grid_kind=st.sampled_from(list(GRIDS)),
 )
 def test_11_property_random_tiny_scenes(
-    n, seed, spread, r_hi, poly, azimuth, elevation, packet, inside, grid_kind
+    n, seed, spread, r_hi, poly, azimuth, elevation, packet, unroll, inside, grid_kind
 ):
     rng = np.random.default_rng(seed)
     pos = rng.random((n, 3)) * spread
@@ -227,4 +242,4 @@ def test_11_property_random_tiny_scenes(
                      0.3]), up=(0, 0, 1), fov=100, width=16, height=12)  # fmt: skip
     else:
         cam = framing(ps, 16, 12, azimuth=azimuth, elevation=elevation)
-    check(ps, grid, cam, packet)
+    check(ps, grid, cam, packet, unroll=min(unroll, packet))

@@ -59,46 +59,53 @@ def trace_cgt(
     packet_lanes: int,
     culling: bool = True,
     stats: bool = False,
+    unroll: int = 1,
 ) -> Hits:
-    """Nearest hit of each ray; rays tile-major with ``packet_lanes`` lanes a packet.
+    """Nearest hit of each ray; rays packet-major, ``packet_lanes * unroll`` rays a packet.
 
-    ``active`` marks real rays (padding lanes of border tiles are False).
-    Statistics (``stats=True``) compile a separate kernel; off, they cost nothing.
+    Mapping: each lane traces ``unroll`` consecutive rays (1 = one lane per ray; 4 = a
+    2 x 2 sub-packet unrolled in the lane, each sphere fetched once for its four rays), and
+    ``packet_lanes`` consecutive lanes share one packet frustum. ``active`` marks real rays
+    (padding of border tiles is False). Statistics (``stats=True``) compile a separate
+    kernel; off, they cost nothing.
     """
-    if dr.width(d) % packet_lanes:
-        raise ValueError(f"cgt: {dr.width(d)} rays are not whole packets of {packet_lanes}")
+    n_rays = dr.width(d)
+    packet_rays = packet_lanes * unroll
+    if n_rays % packet_rays:
+        raise ValueError(f"cgt: {n_rays} rays are not whole packets of {packet_rays}")
     g = grid.layout.kernel_params()
     standard = isinstance(grid, StandardGrid)
     enlarge = dr.opaque(Float, 0.0 if standard else grid.r_max)
-    frustum = setup_packets(o, d, active, packet_lanes, g, enlarge)
+    frustum = setup_packets(o, d, active, packet_rays, g, enlarge)
     dr.eval(frustum)
-    lane_packet = dr.arange(UInt32, dr.width(d)) // dr.opaque(UInt32, packet_lanes)
-    pf = dr.gather(type(frustum), frustum, lane_packet)
+    lane = dr.arange(UInt32, n_rays // unroll)
+    pf = dr.gather(type(frustum), frustum, lane // dr.opaque(UInt32, packet_lanes))
+    first_ray = lane * dr.opaque(UInt32, unroll)
+    rays = [first_ray + q for q in range(unroll)]
+    lane_d = tuple(dr.gather(Array3f, d, r) for r in rays)
+    lane_active = tuple(dr.gather(Bool, active, r) for r in rays)
 
-    t, record, counters = _traverse(
-        o,
-        d,
-        active,
-        pf.axis,
-        pf.sign,
-        pf.coherent,
-        pf.s_u_min,
-        pf.s_u_max,
-        pf.s_v_min,
-        pf.s_v_max,
-        pf.tk_start,
-        pf.tk_end,
-        g,
-        grid.records,
-        grid.cell_start,
-        grid.refs if standard else None,
-        grid.macrocells.count,
-        enlarge,
-        dr.opaque(Bool, culling),
-        stats,
-    )
+    t_q, record_q, counters, handled = _traverse(
+        dr.gather(Array3f, o, first_ray), lane_d, lane_active,
+        pf.axis, pf.sign, pf.coherent, pf.s_u_min, pf.s_u_max, pf.s_v_min, pf.s_v_max,
+        pf.tk_start, pf.tk_end,
+        g, grid.records, grid.cell_start, grid.refs if standard else None,
+        grid.macrocells.count, enlarge, dr.opaque(Bool, culling), stats,
+    )  # fmt: skip
+    t = dr.empty(Float, n_rays)
+    record = dr.empty(UInt32, n_rays)
+    retry = dr.zeros(Bool, n_rays)
+    for q in range(unroll):
+        dr.scatter(t, t_q[q], rays[q])
+        dr.scatter(record, record_q[q], rays[q])
+        dr.scatter(retry, ~handled & lane_active[q], rays[q])
+    if unroll > 1 and dr.any(retry)[0]:
+        # Lanes whose own rays disagree in sign on the major axis: one lane per ray instead.
+        again = trace_cgt(grid, o, d, retry, 1, culling, False, 1)
+        t = dr.select(retry, again.t, t)
+        record = dr.select(retry, again.record, record)
     t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
-    hits = Hits(t=t, ids=ids, normal=normal)
+    hits = Hits(t=t, ids=ids, normal=normal, record=record)
     if stats:
         dr.eval(t, ids, normal, counters)
         hits.stats = {name: int(dr.sum(c)[0]) for name, c in zip(STAT_NAMES, counters, strict=True)}
@@ -106,7 +113,7 @@ def trace_cgt(
         culled = dr.block_reduce(dr.ReduceOp.Max, counters[5], packet_lanes)
         hits.stats["packet_sphere_tests"] = int(dr.sum(visits)[0])
         hits.stats["packet_culled"] = int(dr.sum(culled)[0])
-        hits.stats["packets"] = dr.width(d) // packet_lanes
+        hits.stats["packets"] = n_rays // packet_rays
     return hits
 
 
@@ -161,11 +168,44 @@ def _cell_range(
     return dr.maximum(c0, 0), dr.minimum(c1, Int32(n_axis) - 1)
 
 
+def _lane_frustum(o: Array3f, ds: tuple, actives: tuple, g: GridParams, enlarge: Float):
+    """Frustum of one lane's own rays (the fallback of an incoherent packet)."""
+    mean = ds[0]
+    for dq in ds[1:]:
+        mean = mean + dq
+    k = major_axis(mean)
+    sgn = dr.select(axis_component(mean, k) >= 0, Float(1.0), Float(-1.0))
+    ka, kb = cross_axes(k)
+    coherent = Bool(True)
+    big = Float(dr.inf)
+    sa0, sa1, sb0, sb1 = Float(big), Float(-big), Float(big), Float(-big)
+    tk0, tk1 = Float(big), Float(-big)
+    for dq, aq in zip(ds, actives, strict=True):
+        d_k = axis_component(dq, k) * sgn
+        coherent &= (d_k > 0) | ~aq
+        inv = dr.rcp(dr.maximum(d_k, 1e-30))
+        s_a, s_b = axis_component(dq, ka) * inv, axis_component(dq, kb) * inv
+        sa0, sa1 = (
+            dr.select(aq, dr.minimum(sa0, s_a), sa0),
+            dr.select(aq, dr.maximum(sa1, s_a), sa1),
+        )
+        sb0, sb1 = (
+            dr.select(aq, dr.minimum(sb0, s_b), sb0),
+            dr.select(aq, dr.maximum(sb1, s_b), sb1),
+        )
+        t_in, t_out = ray_box_interval(o, dq, g.lo - enlarge, grid_upper(g) + enlarge)
+        t_in = dr.maximum(t_in, 0.0)
+        meets = aq & (t_in <= t_out)
+        tk0 = dr.select(meets, dr.minimum(tk0, t_in * d_k - enlarge), tk0)
+        tk1 = dr.select(meets, dr.maximum(tk1, t_out * d_k + enlarge), tk1)
+    return k, sgn, coherent, sa0, sa1, sb0, sb1, tk0, tk1
+
+
 @dr.syntax
 def _traverse(
     o: Array3f,
-    d: Array3f,
-    active: Bool,
+    ds: tuple,
+    actives: tuple,
     axis: UInt32,
     sign: Float,
     coherent: Bool,
@@ -183,25 +223,29 @@ def _traverse(
     enlarge: Float,
     culling: Bool,
     stats: bool,
-) -> tuple[Float, UInt32, list[UInt32]]:
-    """Per-lane slice / cell-run / sphere loops over a packet frustum (see module docstring)."""
-    # -- packet set-up, per lane: incoherent packets fall back to the lane's own ray
-    own_axis = major_axis(d)
+) -> tuple[tuple, tuple, list[UInt32], Bool]:
+    """Per-lane slice / cell-run / sphere loops for the lane's rays ``ds`` (module docstring).
+
+    Returns per ray the nearest t and record, the statistics counters, and whether the
+    lane could trace its rays (False only if its own rays disagree in sign on its axis).
+    """
+    # -- packet set-up, per lane: an incoherent packet falls back to the lane's own rays
+    own = _lane_frustum(o, ds, actives, g, enlarge)
+    active = _any(actives)
     coherent &= active
-    k = dr.select(coherent, axis, own_axis)
-    sgn = dr.select(coherent, sign, dr.select(axis_component(d, own_axis) >= 0, 1.0, -1.0))
+    handled = coherent | own[2]
+    active &= handled
+    k = dr.select(coherent, axis, own[0])
+    sgn = dr.select(coherent, sign, own[1])
+    sa0 = dr.select(coherent, s_a_min, own[3])
+    sa1 = dr.select(coherent, s_a_max, own[4])
+    sb0 = dr.select(coherent, s_b_min, own[5])
+    sb1 = dr.select(coherent, s_b_max, own[6])
+    tk_start = dr.select(coherent, tk_start, own[7])
+    tk_end = dr.select(coherent, tk_end, own[8])
     ka, kb = cross_axes(k)
-    d_k = axis_component(d, k) * sgn  # > 0: travel speed along K
-    inv_dk = dr.rcp(d_k)
-    sa0 = dr.select(coherent, s_a_min, axis_component(d, ka) * inv_dk)
-    sa1 = dr.select(coherent, s_a_max, axis_component(d, ka) * inv_dk)
-    sb0 = dr.select(coherent, s_b_min, axis_component(d, kb) * inv_dk)
-    sb1 = dr.select(coherent, s_b_max, axis_component(d, kb) * inv_dk)
-    if ~coherent:
-        t_in, t_out = ray_box_interval(o, d, g.lo - enlarge, grid_upper(g) + enlarge)
-        t_in = dr.maximum(t_in, 0.0)
-        tk_start = dr.select(t_in <= t_out, t_in * d_k - enlarge, dr.inf)
-        tk_end = dr.select(t_in <= t_out, t_out * d_k + enlarge, -dr.inf)
+    # Travel speed along K of every ray (> 0); inactive rays never hold the lane back.
+    d_k = _travel_speeds(ds, actives, k, sgn)
 
     o_k, o_a, o_b = axis_component(o, k), axis_component(o, ka), axis_component(o, kb)
     lo_k, lo_a, lo_b = axis_component(g.lo, k), axis_component(g.lo, ka), axis_component(g.lo, kb)
@@ -227,8 +271,8 @@ def _traverse(
     step = Int32(sgn)
     n_slices = dr.select(active & (tk_start <= tk_end), (j_last - j_first) * step + 1, 0)
 
-    t_best = Float(dr.inf)
-    best = UInt32(NO_HIT)
+    t_best = _fill(ds, Float(dr.inf))
+    best = _fill(ds, UInt32(NO_HIT))
     # Statistics counters (only incremented, and so only compiled, when stats=True).
     n_slices_seen, n_cells_seen, n_macro_skips = UInt32(0), UInt32(0), UInt32(0)
     n_slab_skips = UInt32(0)
@@ -241,7 +285,7 @@ def _traverse(
         k0 = dr.fma(Float(j), g.h, lo_k)
         ta = dr.minimum((k0 - o_k) * sgn, (k0 + g.h - o_k) * sgn)
         # Early termination: nothing filed in this or a later slice can come closer.
-        done = t_best * d_k < ta - enlarge
+        done = _all_done(t_best, d_k, ta - enlarge)
         # Empty-space skipping: on entering a slab of M slices (one macrocell layer), look
         # at the macrocells the frustum covers over the rest of the slab; skip it if empty.
         slab_start = ~done & (i >= slab_next)
@@ -305,10 +349,7 @@ def _traverse(
                 # the sphere for every lane of a vector (one packet), no lane tests it.
                 pending = Bool(keep)
                 while pending:
-                    hit, t = intersect_sphere(o, d, center, r)
-                    closer = hit & (t < t_best)
-                    t_best = dr.select(closer, t, t_best)
-                    best = dr.select(closer, rec, best)
+                    t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best)
                     pending = Bool(False)
                 if stats:
                     n_visits += 1
@@ -318,4 +359,44 @@ def _traverse(
         i = dr.select(done, n_slices, dr.select(skip, slab_next, i + 1))
     counters = [n_slices_seen, n_slab_skips, n_cells_seen, n_macro_skips, n_visits, n_culled]
     counters.append(n_tests)
-    return t_best, best, counters
+    return t_best, best, counters, handled
+
+
+def _fill(ds: tuple, value: object) -> tuple:
+    return tuple(type(value)(value) for _ in ds)
+
+
+def _any(masks: tuple) -> Bool:
+    out = Bool(False)
+    for m in masks:
+        out |= m
+    return out
+
+
+def _travel_speeds(ds: tuple, actives: tuple, k: UInt32, sgn: Float) -> tuple:
+    """|d_K| of each ray along the direction of travel; +inf for inactive rays."""
+    return tuple(
+        dr.select(aq, axis_component(dq, k) * sgn, dr.inf)
+        for dq, aq in zip(ds, actives, strict=True)
+    )
+
+
+def _all_done(t_best: tuple, d_k: tuple, t_next: Float) -> Bool:
+    """Whether every ray's hit lies before travel coordinate ``t_next`` (early termination)."""
+    done = Bool(True)
+    for tq, dkq in zip(t_best, d_k, strict=True):
+        done &= tq * dkq < t_next
+    return done
+
+
+def _intersect_rays(
+    o: Array3f, ds: tuple, center: Array3f, r: Float, rec: UInt32, t_best: tuple, best: tuple
+) -> tuple[tuple, tuple]:
+    """Test one sphere against each of the lane's rays; keep every ray's nearest hit."""
+    new_t, new_best = [], []
+    for dq, tq, bq in zip(ds, t_best, best, strict=True):
+        hit, t = intersect_sphere(o, dq, center, r)
+        closer = hit & (t < tq)
+        new_t.append(dr.select(closer, t, tq))
+        new_best.append(dr.select(closer, rec, bq))
+    return tuple(new_t), tuple(new_best)

@@ -26,6 +26,7 @@ class Hits:
     ids: UInt32
     normal: Array3f
     stats: dict[str, int] = field(default_factory=dict)
+    record: UInt32 | None = None  # index into the grid's records (before the id map)
 
     @property
     def hit(self) -> Bool:
