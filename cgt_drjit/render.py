@@ -10,7 +10,9 @@ Settings       type    default   meaning
 =============  ======  ========  ===================================================
 method         str     "cgt"     "cgt" (sphere-center grid), "standard" (CGT over the
                                  standard grid) or "single" (per-ray 3D-DDA)
-packet         int     4         packet edge P (P x P rays); 4 x 4 fills one AVX2 vector
+packet         int     4         packet edge P (P x P rays)
+unroll         int     1         kernel mapping: U x U rays unrolled in each lane (U
+                                 divides P); 1 = one lane per ray
 culling        bool    True      sphere/frustum cull mask
 stats          bool    False     collect traversal statistics (a separate kernel)
 base_color     RGB     0.8 grey  colour of every particle
@@ -48,6 +50,7 @@ class Settings:
 
     method: str = "cgt"
     packet: int = 4
+    unroll: int = 1
     culling: bool = True
     stats: bool = False
     base_color: tuple[float, float, float] = (0.8, 0.8, 0.8)
@@ -59,6 +62,11 @@ class Settings:
             raise ValueError(f"settings: method is {self.method!r}; expected one of {METHODS}")
         if not isinstance(self.packet, int) or not 1 <= self.packet <= 64:
             raise ValueError(f"settings: packet is {self.packet!r}; expected an int in 1..64")
+        if self.unroll not in (1, 2, 4) or self.packet % self.unroll:
+            raise ValueError(
+                f"settings: unroll is {self.unroll!r}; expected 1, 2 or 4 dividing packet "
+                f"{self.packet}"
+            )
         if not 0.0 <= self.ambient <= 1.0:
             raise ValueError(f"settings: ambient is {self.ambient}; expected 0..1")
 
@@ -93,7 +101,7 @@ def grid_for_method(method: str) -> type[SphereCenterGrid] | type[StandardGrid]:
 def trace(
     grid: SphereCenterGrid | StandardGrid, o: Array3f, d: Array3f, active, settings: Settings
 ) -> Hits:
-    """Nearest hits of tile-ordered rays with the method ``settings`` names."""
+    """Nearest hits of rays ordered as ``camera.generate_rays("tile", packet, unroll)``."""
     expected = grid_for_method(settings.method)
     if settings.method != "single" and not isinstance(grid, expected):
         raise TypeError(f"method {settings.method!r} needs a {expected.__name__}")
@@ -101,8 +109,9 @@ def trace(
         from .traversal.single_ray import trace_single_ray
 
         return trace_single_ray(grid, o, d, active, stats=settings.stats)
-    lanes = settings.packet * settings.packet
-    return trace_cgt(grid, o, d, active, lanes, settings.culling, settings.stats)
+    lanes = (settings.packet // settings.unroll) ** 2
+    rays_per_lane = settings.unroll * settings.unroll
+    return trace_cgt(grid, o, d, active, lanes, settings.culling, settings.stats, rays_per_lane)
 
 
 def shade_headlight(hits: Hits, d: Array3f, settings: Settings) -> Array3f:
@@ -117,7 +126,7 @@ def shade_headlight(hits: Hits, d: Array3f, settings: Settings) -> Array3f:
 def render(grid: SphereCenterGrid | StandardGrid, camera: Camera, settings: Settings) -> Frame:
     """Trace, shade and assemble one frame (timed after eval + sync)."""
     w, h = camera.width, camera.height
-    rays = camera.generate_rays("tile", settings.packet)
+    rays = camera.generate_rays("tile", settings.packet, settings.unroll)
     dr.eval(rays.o, rays.d, rays.valid, rays.pixel)
     dr.sync_thread()
     start = time.perf_counter()

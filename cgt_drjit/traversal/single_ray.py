@@ -145,6 +145,11 @@ def _dda_setup(
     return v, step, pos, base, inv_d, zero, t_next
 
 
+def _linear(c: Array3i, g: GridParams) -> UInt32:
+    """Row-major index (x fastest) of an in-grid cell."""
+    return UInt32(c.x + Int32(g.dims.x) * (c.y + Int32(g.dims.y) * c.z))
+
+
 def _step_axis(t_next: Array3f) -> Array3b:
     """One-hot mask of the axis whose wall comes first (ties go to the lower axis)."""
     sx = (t_next.x <= t_next.y) & (t_next.x <= t_next.z)
@@ -164,27 +169,24 @@ def _traverse_standard(
     refs: UInt32,
     stats: bool,
 ) -> tuple[Float, UInt32, list[UInt32]]:
-    """3D-DDA over a standard grid: test each visited cell's references, stop at a final hit."""
+    """3D-DDA over a standard grid: test each visited cell's references, stop at a final hit.
+
+    One flat loop: an iteration tests the next reference of the current cell or,
+    once the cell is done, takes one DDA step and fetches the next cell's range.
+    (Nesting a reference loop inside a cell loop was 1.4x slower: its SIMD lanes
+    wait for the fullest cell of the vector at every step.)
+    """
     v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, alive, g)
     upper = Array3i(g.dims) - 1
+    cell = _linear(dr.clip(v, 0, upper), g)
+    p = dr.gather(UInt32, cell_start, cell, alive)
+    p_end = dr.gather(UInt32, cell_start, cell + 1, alive)
     t_best = Float(dr.inf)
     best = UInt32(NO_HIT)
-    prev = UInt32(0xFFFFFFFF)
-    n_dda, n_rows, n_cells, n_tests = UInt32(0), UInt32(0), UInt32(0), UInt32(0)
-    # -- cell loop: one DDA step per iteration
+    n_dda, n_rows, n_cells, n_tests = UInt32(alive), UInt32(p < p_end), UInt32(0), UInt32(0)
     while alive:
-        c = dr.clip(v, 0, upper)  # virtual outside cells read the border cell
-        cell = UInt32(c.x + g.dims.x * (c.y + g.dims.y * c.z))
-        fresh = cell != prev  # outside cells can repeat the previous lookup
-        prev = cell
-        p = dr.gather(UInt32, cell_start, cell, fresh)
-        p_end = dr.gather(UInt32, cell_start, cell + 1, fresh)
-        if stats:
-            n_dda += 1
-            n_rows += UInt32(p < p_end)
-            n_cells += UInt32(p < p_end)
-        # -- sphere loop over the cell's references
-        while p < p_end:
+        if p < p_end:
+            # -- ray/sphere test of the next reference
             rec = dr.gather(UInt32, refs, p)
             sphere = dr.gather(Array4f, records, rec * 2)
             hit, t = intersect_sphere(o, d, Array3f(sphere.x, sphere.y, sphere.z), sphere.w)
@@ -194,12 +196,25 @@ def _traverse_standard(
             if stats:
                 n_tests += 1
             p += 1
-        # Early exit: a hit before the ray leaves this cell is final; else step (A&W).
-        t_exit = dr.min(t_next)
-        alive = (t_best > t_exit) & (t_exit < t_end)
-        axis = _step_axis(t_next)
-        v = dr.select(axis, v + step, v)
-        t_next = dr.select(axis, _cell_wall(v, pos, base, inv_d, zero, g), t_next)
+        else:
+            # -- early exit: a hit before the ray leaves this cell is final
+            t_exit = dr.min(t_next)
+            alive = (t_best > t_exit) & (t_exit < t_end)
+            # -- DDA step (Amanatides & Woo) across the nearest cell wall
+            axis = _step_axis(t_next)
+            v = dr.select(axis, v + step, v)
+            t_next = dr.select(axis, _cell_wall(v, pos, base, inv_d, zero, g), t_next)
+            # -- the new cell's references (an outside cell may repeat the last lookup)
+            new_cell = _linear(dr.clip(v, 0, upper), g)
+            fresh = alive & (new_cell != cell)
+            cell = new_cell
+            p = dr.gather(UInt32, cell_start, cell, fresh)
+            p_end = dr.gather(UInt32, cell_start, cell + 1, fresh)
+            if stats:
+                n_dda += UInt32(alive)
+                n_rows += UInt32(p < p_end)
+    if stats:
+        n_cells = n_rows
     return t_best, best, [n_dda, n_rows, n_cells, n_tests]
 
 
@@ -216,6 +231,71 @@ def _slab(lower: Float, width: Float, inv_d: Float) -> tuple[Float, Float]:
     return dr.minimum(t0, t1), dr.maximum(t0, t1)
 
 
+def _trim_box(
+    b_lo: Array3i,
+    b_hi: Array3i,
+    base: Array3f,
+    rel: Array3f,
+    d: Array3f,
+    inv_d: Array3f,
+    reach: Float,
+    t_max: Float,
+    g: GridParams,
+) -> tuple[Array3i, Array3i]:
+    """Shrink a box of cells to those within ``reach`` of the ray segment inside it.
+
+    The segment is the part of [0, t_max] within ``reach`` of the box; its
+    coordinates, widened by ``reach``, bound the cells whose centres can matter.
+    """
+    size = Array3f(b_hi - b_lo + 1) * g.h + 2.0 * reach
+    t0x, t1x = _slab(dr.fma(Float(b_lo.x), g.h, base.x) - reach, size.x, inv_d.x)
+    t0y, t1y = _slab(dr.fma(Float(b_lo.y), g.h, base.y) - reach, size.y, inv_d.y)
+    t0z, t1z = _slab(dr.fma(Float(b_lo.z), g.h, base.z) - reach, size.z, inv_d.z)
+    t0 = dr.maximum(dr.maximum(t0x, t0y), dr.maximum(t0z, 0.0))
+    t1 = dr.minimum(dr.minimum(t1x, t1y), dr.minimum(t1z, t_max))
+    p0 = dr.fma(d, t0, rel)
+    p1 = dr.fma(d, t1, rel)
+    dims = Array3f(g.dims)
+    c0 = Array3i(dr.clip(dr.floor((dr.minimum(p0, p1) - reach) * g.inv_h), -1.0, dims))
+    c1 = Array3i(dr.clip(dr.floor((dr.maximum(p0, p1) + reach) * g.inv_h), -1.0, dims))
+    c0 = dr.maximum(c0, b_lo)
+    c1 = dr.minimum(c1, b_hi)
+    return c0, dr.select(t0 <= t1, c1, c0 - 1)
+
+
+def _row_range(
+    y: Int32,
+    z: Int32,
+    x_lo: Int32,
+    x_hi: Int32,
+    base: Array3f,
+    rel: Array3f,
+    d: Array3f,
+    inv_d: Array3f,
+    reach: Float,
+    t_max: Float,
+    g: GridParams,
+) -> tuple[Bool, UInt32, UInt32]:
+    """Cells of row (y, z) in [x_lo, x_hi] within ``reach`` of the ray segment [0, t_max].
+
+    Returns (non-empty, first cell, one past the last cell) as linear cell indices.
+    """
+    span = g.h + 2.0 * reach
+    ty0, ty1 = _slab(dr.fma(Float(y), g.h, base.y) - reach, span, inv_d.y)
+    tz0, tz1 = _slab(dr.fma(Float(z), g.h, base.z) - reach, span, inv_d.z)
+    t0 = dr.maximum(dr.maximum(ty0, tz0), 0.0)
+    t1 = dr.minimum(dr.minimum(ty1, tz1), t_max)
+    x0 = dr.fma(d.x, t0, rel.x)
+    x1 = dr.fma(d.x, t1, rel.x)
+    nx = Float(g.dims.x)
+    c0 = Int32(dr.clip(dr.floor((dr.minimum(x0, x1) - reach) * g.inv_h), -1.0, nx))
+    c1 = Int32(dr.clip(dr.floor((dr.maximum(x0, x1) + reach) * g.inv_h), -1.0, nx))
+    c0 = dr.maximum(c0, x_lo)
+    c1 = dr.minimum(c1, x_hi)
+    row = Int32(g.dims.x) * (y + Int32(g.dims.y) * z)
+    return (t0 <= t1) & (c0 <= c1), UInt32(row + c0), UInt32(row + c1 + 1)
+
+
 @dr.syntax
 def _traverse_sphere_center(
     o: Array3f,
@@ -229,52 +309,43 @@ def _traverse_sphere_center(
     w: Int32,
     stats: bool,
 ) -> tuple[Float, UInt32, list[UInt32]]:
-    """3D-DDA over a sphere-center grid, testing the cells within ``w`` of the walk once each."""
+    """3D-DDA over a sphere-center grid, testing the cells within ``w`` of the walk once each.
+
+    Per DDA cell: the pending box of cells (the first cell's whole block, then
+    the face a step exposes), trimmed to the ray; then one flat loop that
+    either tests the next particle of the current row or fetches the next row
+    of the box (a nested row/particle loop was 1.1x slower).
+    """
     v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, alive, g)
     upper = Array3i(g.dims) - 1
-    nx, ny = Int32(g.dims.x), Int32(g.dims.y)
-    span = g.h + 2.0 * reach  # a row's slab: its cells widened by reach on both sides
     rel = -base  # the origin relative to the grid corner
-    # The first cell adds its whole (2w+1)^3 block; later steps add one face of it.
     box_lo = v - w
     box_hi = v + w
     t_best = Float(dr.inf)
     best = UInt32(NO_HIT)
+    p, p_end = UInt32(0), UInt32(0)
     n_dda, n_rows, n_cells, n_tests = UInt32(0), UInt32(0), UInt32(0), UInt32(0)
     # -- cell loop: one DDA step per iteration
     while alive:
-        b_lo = dr.maximum(box_lo, 0)
-        b_hi = dr.minimum(box_hi, upper)
+        # The pending box, cut to the grid and to the cells that reach the ray.
+        b_lo, b_hi = _trim_box(
+            dr.maximum(box_lo, 0),
+            dr.minimum(box_hi, upper),
+            base,
+            rel,
+            d,
+            inv_d,
+            reach,
+            dr.minimum(t_best, t_end),
+            g,
+        )
         y = b_lo.y
         z = dr.select(dr.all(b_lo <= b_hi), b_lo.z, b_hi.z + 1)
         if stats:
             n_dda += 1
-        # -- row loop: runs of cells along x (one contiguous particle range each)
-        while z <= b_hi.z:
-            # Where the ray is within reach of the row's y and z extent (and before the
-            # nearest hit), and which x cells it comes within reach of meanwhile.
-            ty0, ty1 = _slab(dr.fma(Float(y), g.h, base.y) - reach, span, inv_d.y)
-            tz0, tz1 = _slab(dr.fma(Float(z), g.h, base.z) - reach, span, inv_d.z)
-            t0 = dr.maximum(dr.maximum(ty0, tz0), 0.0)
-            t1 = dr.minimum(dr.minimum(ty1, tz1), dr.minimum(t_best, t_end))
-            x0 = dr.fma(d.x, t0, rel.x)
-            x1 = dr.fma(d.x, t1, rel.x)
-            c0 = dr.floor((dr.minimum(x0, x1) - reach) * g.inv_h)
-            c1 = dr.floor((dr.maximum(x0, x1) + reach) * g.inv_h)
-            ca = dr.maximum(Int32(dr.clip(c0, -1.0, Float(g.dims.x))), b_lo.x)
-            cb = dr.minimum(Int32(dr.clip(c1, -1.0, Float(g.dims.x))), b_hi.x)
-            run = (t0 <= t1) & (ca <= cb)
-            row = UInt32(nx * (y + ny * z))
-            p = dr.gather(UInt32, cell_start, row + UInt32(ca), run)
-            p_end = dr.gather(UInt32, cell_start, row + UInt32(cb + 1), run)
-            if stats:
-                n_rows += UInt32(run)
-                n_cells += dr.select(run, UInt32(cb - ca + 1), 0)
-            wrap = y >= b_hi.y
-            y = dr.select(wrap, b_lo.y, y + 1)
-            z = dr.select(wrap, z + 1, z)
-            # -- sphere loop over the run's particles
-            while p < p_end:
+        # -- row/particle loop over the box: rows of cells along x, one particle range each
+        while (p < p_end) | (z <= b_hi.z):
+            if p < p_end:
                 sphere = dr.gather(Array4f, records, p * 2)
                 hit, t = intersect_sphere(o, d, Array3f(sphere.x, sphere.y, sphere.z), sphere.w)
                 closer = hit & (t < t_best)
@@ -283,10 +354,22 @@ def _traverse_sphere_center(
                 if stats:
                     n_tests += 1
                 p += 1
-        # Early exit: a hit before the ray leaves this cell is final; else step (A&W) and
-        # queue the face of the new cell's block that the old block did not cover.
+            else:
+                run, first, last = _row_range(
+                    y, z, b_lo.x, b_hi.x, base, rel, d, inv_d, reach, dr.minimum(t_best, t_end), g
+                )
+                p = dr.gather(UInt32, cell_start, first, run)
+                p_end = dr.gather(UInt32, cell_start, last, run)
+                if stats:
+                    n_rows += UInt32(run)
+                    n_cells += dr.select(run, last - first, 0)
+                wrap = y >= b_hi.y
+                y = dr.select(wrap, b_lo.y, y + 1)
+                z = dr.select(wrap, z + 1, z)
+        # -- early exit: a hit before the ray leaves this cell is final
         t_exit = dr.min(t_next)
         alive = (t_best > t_exit) & (t_exit < t_end)
+        # -- DDA step (Amanatides & Woo), and the face of the new block to visit next
         axis = _step_axis(t_next)
         v = dr.select(axis, v + step, v)
         t_next = dr.select(axis, _cell_wall(v, pos, base, inv_d, zero, g), t_next)
