@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=("cgt", "single", "standard"), default="cgt")
     p.add_argument("--packet", type=int, default=4, help="packet edge P (P x P rays)")
     p.add_argument("--unroll", type=int, default=1,
-                   help="kernel mapping: U x U rays unrolled per lane (1 = one lane per ray)")  # fmt: skip
+                   help="mapping: U x U rays unrolled per lane (1 = a lane per ray)")  # fmt: skip
     p.add_argument("--no-culling", action="store_true", help="disable the frustum cull mask")
     p.add_argument("--lambda", dest="lambda_", type=float, default=1.0, help="cells per particle")
     p.add_argument("--macrocell", type=int, default=6, help="macrocell edge in cells")
