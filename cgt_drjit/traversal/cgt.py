@@ -30,6 +30,7 @@ from ..grid.layout import GridParams
 from ..grid.sphere_center import SphereCenterGrid
 from ..grid.standard import StandardGrid
 from .frustum import (
+    PacketFrustum,
     axis_component,
     cross_axes,
     grid_upper,
@@ -76,10 +77,13 @@ def trace_cgt(
     g = grid.layout.kernel_params()
     standard = isinstance(grid, StandardGrid)
     enlarge = dr.opaque(Float, 0.0 if standard else grid.r_max)
-    frustum = setup_packets(o, d, active, packet_rays, g, enlarge)
-    dr.eval(frustum)
     lane = dr.arange(UInt32, n_rays // unroll)
-    pf = dr.gather(type(frustum), frustum, lane // dr.opaque(UInt32, packet_lanes))
+    if packet_lanes > 1:
+        frustum = setup_packets(o, d, active, packet_rays, g, enlarge)
+        dr.eval(frustum)
+        pf = dr.gather(type(frustum), frustum, lane // dr.opaque(UInt32, packet_lanes))
+    else:  # a lane is a whole packet: its own-ray frustum (computed in the kernel) is exact
+        pf = _no_packet_frustum()
     first_ray = lane * dr.opaque(UInt32, unroll)
     rays = [first_ray + q for q in range(unroll)]
     lane_d = tuple(dr.gather(Array3f, d, r) for r in rays)
@@ -92,13 +96,20 @@ def trace_cgt(
         g, grid.records, grid.cell_start, grid.refs if standard else None,
         grid.macrocells.count, enlarge, dr.opaque(Bool, culling), stats,
     )  # fmt: skip
-    t = dr.empty(Float, n_rays)
-    record = dr.empty(UInt32, n_rays)
-    retry = dr.zeros(Bool, n_rays)
-    for q in range(unroll):
-        dr.scatter(t, t_q[q], rays[q])
-        dr.scatter(record, record_q[q], rays[q])
-        dr.scatter(retry, ~handled & lane_active[q], rays[q])
+    # One kernel for the traversal loop and all its outputs, then rays back in their order.
+    dr.eval(t_q, record_q, handled, counters)
+    t, record, retry = t_q[0], record_q[0], ~handled & lane_active[0]
+    if unroll > 1:
+        ray = dr.arange(UInt32, n_rays)
+        lane_of_ray = ray // dr.opaque(UInt32, unroll)
+        q_of_ray = ray - lane_of_ray * dr.opaque(UInt32, unroll)
+        t = dr.gather(Float, t_q[0], lane_of_ray)
+        record = dr.gather(UInt32, record_q[0], lane_of_ray)
+        for q in range(1, unroll):
+            t = dr.select(q_of_ray == q, dr.gather(Float, t_q[q], lane_of_ray), t)
+            record = dr.select(q_of_ray == q, dr.gather(UInt32, record_q[q], lane_of_ray), record)
+        retry = dr.gather(Bool, ~handled, lane_of_ray) & active
+        dr.eval(t, record, retry)
     if unroll > 1 and dr.any(retry)[0]:
         # Lanes whose own rays disagree in sign on the major axis: one lane per ray instead.
         again = trace_cgt(grid, o, d, retry, 1, culling, False, 1)
@@ -115,6 +126,12 @@ def trace_cgt(
         hits.stats["packet_culled"] = int(dr.sum(culled)[0])
         hits.stats["packets"] = n_rays // packet_rays
     return hits
+
+
+def _no_packet_frustum() -> PacketFrustum:
+    """Placeholder frustum marked incoherent, so that every lane uses its own rays'."""
+    zero = Float(0.0)
+    return PacketFrustum(UInt32(0), zero, Bool(False), zero, zero, zero, zero, zero, zero)
 
 
 def _macro_of(c: Int32, inv_m: Float) -> Int32:
