@@ -22,6 +22,10 @@ Conventions shared by both grids:
 * Early exit: a hit at t no later than where the ray leaves the current cell
   is final (every sphere that meets the ray before that point was tested).
 
+Loops are flattened where that measured faster: an iteration of the SIMD
+loop either tests one sphere or advances the traversal (next cell, next row),
+so lanes of a vector do not wait for the fullest cell at every step.
+
 Standard grid: each visited cell's reference list is tested (a cell reached
 twice in a row through the outside is skipped). Sphere-center grid: a sphere
 is filed under its centre only, so it can be hit from up to
@@ -31,10 +35,15 @@ whole block, each step adds only the face of the block that the step exposes
 (the blocks of a monotone cell walk shift by one cell per step, so every cell
 enters the union exactly once and no sphere is tested twice). Each row of
 cells along x in those blocks is trimmed to the cells whose centre region
-lies within ``reach`` of the ray segment [0, nearest hit], and skipped when
-that is empty. The early exit needs no shift by r_max: a sphere hit inside
-the visited cells has its centre within w cells of one of them, hence in the
-union already.
+lies within ``reach`` of the ray segment [0, nearest hit] (the box first,
+then each row), and skipped when that is empty. The early exit needs no
+shift by r_max: a sphere hit inside the visited cells has its centre within
+w cells of one of them, hence in the union already.
+
+Cost, sphere-center against standard grid (1M spheres r = 0.5, λ = 1,
+1024^2 rays): no sphere is tested twice (4.9M ray/sphere tests against
+7.5M), but the particles come in many short ranges (4.3M rows of about 1.3
+cells against 2.4M cell lists), so the kernel runs about 1.3x longer.
 """
 
 from __future__ import annotations
@@ -73,6 +82,11 @@ def trace_single_ray(
     """Nearest hit of each ray by a per-ray 3D-DDA over ``grid`` (directions unit length).
 
     ``active`` marks real rays; any lane order works (one lane is one ray).
+    ``Hits.record`` indexes ``grid.records`` (NO_HIT on a miss), ``Hits.ids``
+    the input order (records are in input order on the standard grid, sorted
+    by cell on the sphere-center grid).
+    The result is lazy: evaluate the fields you need together (``dr.eval``), or
+    each later one re-runs the traversal.
     Statistics (``stats=True``, a separate kernel; off they cost nothing):
     ``dda_cells`` cells the DDA walked, ``rows`` runs of cells whose particle
     range was read (one per non-empty cell on the standard grid), ``cells``
@@ -103,12 +117,13 @@ def trace_single_ray(
         t, record, counters = _traverse_sphere_center(
             o_entry, d, alive, t_end, g, grid.records, grid.cell_start, reach, w, stats
         )
+    # Normals from the entry-relative hit point (more precise for a far eye), then t from o.
     t, ids, normal = finish_hits(
-        o, d, t + t_start, record, grid.records, None if standard else grid.ids
+        o_entry, d, t, record, grid.records, None if standard else grid.ids
     )
-    hits = Hits(t=t, ids=ids, normal=normal)
+    hits = Hits(t=t + t_start, ids=ids, normal=normal, record=record)
     if stats:
-        dr.eval(t, ids, normal, counters)
+        dr.eval(hits.t, ids, normal, record, counters)
         hits.stats = {name: int(dr.sum(c)[0]) for name, c in zip(STAT_NAMES, counters, strict=True)}
         hits.stats["rays"] = int(dr.count(active)[0])
     return hits

@@ -1,0 +1,310 @@
+"""Single-ray 3D-DDA baseline against the float64 oracle and against CGT, over both grids.
+
+Tolerance (see hit_checks): the same particle id as the oracle except near-ties, where
+the float64 t of our sphere lies within 1e-4 (relative) of the oracle's nearest t; a
+hit/miss difference only for a graze (the sphere passes the ray line within 1e-5 |o - c|
+of its radius); t within 1e-4 relative of the oracle's, median 1e-5 (a camera inside
+a sphere sees short t against float32 coordinates).
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import numpy as np
+import pytest
+from drjit.llvm import Array3f, Bool, Float
+from hit_checks import compare_with_reference
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from jit_checks import compiled_kernels
+
+from cgt_drjit import ParticleSet
+from cgt_drjit.camera import Camera
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from cgt_drjit.grid.particle_data import upload_records
+from cgt_drjit.reference import trace_reference
+from cgt_drjit.traversal import NO_HIT, trace_cgt, trace_single_ray
+
+GRIDS = {"sphere-center": SphereCenterGrid, "standard": StandardGrid}
+
+
+def scene(kind: str, seed: int = 0) -> ParticleSet:
+    rng = np.random.default_rng(seed)
+    if kind == "uniform":
+        return ParticleSet(rng.random((1200, 3)) * 12, 0.35)
+    if kind == "polydisperse":  # radii vary 10x, so r_max spans several cells
+        return ParticleSet(rng.random((800, 3)) * 12, rng.uniform(0.08, 0.8, 800))
+    if kind == "single":
+        return ParticleSet(np.array([[0.5, -0.2, 0.3]]), 0.7)
+    if kind == "coincident":  # centres within 1e-3 of each other
+        return ParticleSet(rng.normal(0, 1e-3, (40, 3)) + 2.0, rng.uniform(0.1, 0.5, 40))
+    if kind == "flat":  # a one-cell-thick grid
+        return ParticleSet(np.c_[rng.random((600, 2)) * 15, np.zeros(600)], 0.3)
+    if kind == "lattice":  # touching spheres: exact ties at the contact points
+        g = np.arange(8) * 0.5
+        return ParticleSet(np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3), 0.25)
+    raise KeyError(kind)
+
+
+def framing(ps: ParticleSet, w: int = 48, h: int = 32, **kw) -> Camera:
+    lo, hi = ps.bounds
+    return Camera.auto_frame(lo, hi, w, h, **kw)
+
+
+def host(v: Array3f) -> np.ndarray:
+    return np.stack([v[i].numpy() for i in range(3)], axis=1)
+
+
+def check_rays(ps: ParticleSet, grid, o: Array3f, d: Array3f, active: Bool | None = None):
+    """Trace (o, d) and compare with the oracle on the same float32 rays; return the hits."""
+    if active is None:
+        active = dr.full(Bool, True, dr.width(d))
+    hits = trace_single_ray(grid, o, d, active)
+    h = hits.numpy()
+    a = compare_with_reference(
+        h["ids"], h["t"], host(o), host(d), ps.positions.astype(np.float64), ps.radii
+    )
+    assert a.errors == 0, a
+    assert a.median_rel_t <= 1e-5, a
+    assert a.max_rel_t <= 1e-4, a
+    # Unit outward normals within 1e-3 of the oracle's where both hit the same sphere.
+    ref = trace_reference(host(o), host(d), (ps.positions.astype(np.float64), ps.radii))
+    same = (h["ids"] != NO_HIT) & (h["ids"].astype(np.int64) == ref.ids)
+    assert np.abs(h["normal"][same] - ref.normals[same]).max(initial=0.0) <= 1e-3
+    return a, h
+
+
+def check(ps: ParticleSet, grid, camera: Camera):
+    rays = camera.generate_rays()
+    return check_rays(ps, grid, rays.o, rays.d, rays.valid)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+@pytest.mark.parametrize(
+    "kind", ["uniform", "polydisperse", "single", "coincident", "flat", "lattice"]
+)
+def test_01_matches_oracle(grid_kind, kind):
+    ps = scene(kind)
+    grid = GRIDS[grid_kind].build(ps)
+    a, _ = check(ps, grid, framing(ps, azimuth=30, elevation=25))
+    assert a.hits > 0
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+def test_02_all_particles_in_one_cell(grid_kind):
+    ps = scene("polydisperse", 2)
+    grid = GRIDS[grid_kind].build(ps, lambda_=1e-4 / ps.n)
+    assert grid.layout.dims == (1, 1, 1)
+    check(ps, grid, framing(ps, azimuth=-60, elevation=10))
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+@pytest.mark.parametrize("kind", ["uniform", "polydisperse"])
+def test_03_camera_inside_the_grid(grid_kind, kind):
+    ps = scene(kind, 3)
+    grid = GRIDS[grid_kind].build(ps)
+    cam = Camera(origin=(6.0, 6.1, 5.9), target=(0.0, 1.0, 2.0), up=(0, 0, 1), fov=90,
+                 width=40, height=30)  # fmt: skip
+    a, _ = check(ps, grid, cam)
+    assert a.hits > a.rays // 2
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+@pytest.mark.parametrize("kind", ["uniform", "polydisperse", "lattice"])
+def test_04_axis_aligned_rays_with_zero_components(grid_kind, kind):
+    ps = scene(kind, 4)
+    grid = GRIDS[grid_kind].build(ps)
+    lay = grid.layout
+    # Origins outside, inside and exactly on cell walls; directions along axes and face
+    # diagonals (exact zero components, some of them -0.0).
+    rng = np.random.default_rng(4)
+    lo, hi = np.asarray(lay.lo), np.asarray(lay.hi)
+    walls = lo + lay.h * rng.integers(0, np.asarray(lay.dims) + 1, (64, 3))
+    inner = lo + (hi - lo) * rng.random((64, 3))
+    dirs = np.array(
+        [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1],
+         [1, 1, 0], [0, -1, 1], [-1, 0, -1], [-0.0, 1, -0.0], [1, 1, 1]], float
+    )  # fmt: skip
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    o_list, d_list = [], []
+    for origins in (walls, inner):
+        for dv in dirs:
+            back = origins - 30.0 * dv  # the same line started from outside the grid
+            o_list += [origins, back]
+            d_list += [np.broadcast_to(dv, origins.shape)] * 2
+    o = np.concatenate(o_list).astype(np.float32)
+    d = np.concatenate(d_list).astype(np.float32)
+    assert (d == 0).any() and np.signbit(d[d == 0]).any()
+    a, _ = check_rays(ps, grid, Array3f(o.T), Array3f(d.T))
+    assert a.hits > 0
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+def test_05_rays_that_miss_the_grid_and_inactive_lanes(grid_kind):
+    ps = scene("uniform", 5)
+    grid = GRIDS[grid_kind].build(ps)
+    for target in ((60.0, 6, 6), (30.0, 60, 6)):  # looking away, looking past the grid
+        cam = Camera(origin=(30.0, 6, 6), target=target, up=(0, 0, 1), fov=20, width=16,
+                     height=16)  # fmt: skip
+        rays = cam.generate_rays()
+        h = trace_single_ray(grid, rays.o, rays.d, rays.valid).numpy()
+        assert np.all(h["ids"] == NO_HIT) and np.all(np.isinf(h["t"]))
+        assert np.all(h["normal"] == 0)
+    rays = framing(ps).generate_rays()
+    h = trace_single_ray(grid, rays.o, rays.d, dr.zeros(Bool, rays.count)).numpy()
+    assert np.all(h["ids"] == NO_HIT)
+
+
+def test_06_spheres_outside_the_grid_box_are_found():
+    # A standard grid over the *centre* bounds: spheres stick out of its box, and rays
+    # that graze them never enter the box.
+    ps = scene("uniform", 6)
+    sc = SphereCenterGrid.build(ps)
+    # Built over the sphere-center grid's sorted records: its refs index those records.
+    std = StandardGrid.build_from_records(sc.records, sc.layout, ps.n, ps.r_max)
+    sc_ids = sc.ids.numpy()
+    lo, hi = np.asarray(sc.layout.lo), np.asarray(sc.layout.hi)
+    rng = np.random.default_rng(6)
+    # Rays parallel to a face, just outside the box but within r_max of it.
+    u = rng.random((400, 3))
+    o = lo + (hi - lo) * u
+    o[:, 2] = hi[2] + 0.5 * ps.r_max * rng.random(400)
+    o[:, 0] = lo[0] - 5.0
+    d = np.tile([1.0, 0.0, 0.0], (400, 1))
+    for grid in (sc, std):
+        hits = trace_single_ray(grid, Array3f(o.T.astype(np.float32)), Array3f(d.T), Bool(True))
+        h = hits.numpy()
+        if grid is std:  # records are in cell order here: map them back to input ids
+            found = h["ids"] != NO_HIT
+            h["ids"][found] = sc_ids[h["ids"][found]]
+        a = compare_with_reference(
+            h["ids"], h["t"], o, d, ps.positions.astype(np.float64), ps.radii
+        )
+        assert a.errors == 0 and a.hits > 20, a
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+@pytest.mark.parametrize("kind", ["uniform", "polydisperse"])
+def test_07_agrees_with_cgt(grid_kind, kind):
+    ps = scene(kind, 7)
+    grid = GRIDS[grid_kind].build(ps)
+    rays = framing(ps, azimuth=120, elevation=-20).generate_rays("tile", 4)
+    single = trace_single_ray(grid, rays.o, rays.d, rays.valid).numpy()
+    cgt = trace_cgt(grid, rays.o, rays.d, rays.valid, 16).numpy()
+    valid = rays.valid.numpy()
+    same = single["ids"] == cgt["ids"]
+    assert same[valid].mean() >= 0.995
+    # Where they differ it is a near-tie: both t within 1e-4 relative of each other.
+    diff = ~same & valid
+    assert np.all(np.abs(single["t"][diff] - cgt["t"][diff]) <= 1e-4 * cgt["t"][diff])
+    hit = same & valid & (single["ids"] != NO_HIT)
+    assert np.allclose(single["t"][hit], cgt["t"][hit], rtol=1e-5)
+
+
+def test_08_far_camera():
+    # 8x further away with an 8x narrower view: the entry shift keeps float32 precision.
+    ps = scene("polydisperse", 8)
+    cam = framing(ps, azimuth=10, elevation=80)
+    far = Camera(origin=tuple(np.asarray(cam.origin) * 8 - 7 * np.asarray(cam.target)),
+                 target=cam.target, up=cam.up, fov=cam.fov / 8, width=48, height=32)  # fmt: skip
+    for kind in GRIDS.values():
+        check(ps, kind.build(ps), far)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+def test_09_statistics(grid_kind):
+    ps = scene("uniform", 9)
+    grid = GRIDS[grid_kind].build(ps)
+    rays = framing(ps).generate_rays()
+    plain = trace_single_ray(grid, rays.o, rays.d, rays.valid)
+    assert plain.stats == {}
+    on = trace_single_ray(grid, rays.o, rays.d, rays.valid, stats=True)
+    assert np.array_equal(on.ids.numpy(), plain.ids.numpy())
+    s = on.stats
+    assert s["rays"] == rays.count
+    assert 0 < s["rows"] <= s["cells"] and s["ray_sphere_tests"] > 0
+    hits = int((plain.ids.numpy() != NO_HIT).sum())
+    assert s["dda_cells"] >= hits  # every hit ray visited at least one cell
+    if grid_kind == "standard":
+        assert s["rows"] == s["cells"] <= s["dda_cells"]
+    # Hits.record indexes the grid's records; ids are input order.
+    record, ids = plain.record.numpy(), plain.ids.numpy()
+    found = record != NO_HIT
+    assert np.array_equal(found, ids != NO_HIT)
+    expect = record[found] if grid_kind == "standard" else grid.ids.numpy()[record[found]]
+    assert np.array_equal(ids[found], expect)
+
+
+def owned_records(ps: ParticleSet) -> Float:
+    """The records in Dr.Jit-owned (64-byte aligned) memory.
+
+    ``upload_records`` maps numpy's buffer, which is 64-byte aligned only by chance; Dr.Jit
+    then emits packet gathers or, when unaligned, four scalar gathers: two different
+    kernels. Owned memory keeps this test about the traversal's own literals.
+    """
+    records = upload_records(ps) * dr.opaque(Float, 1.0)
+    dr.eval(records)
+    return records
+
+
+def test_10_other_camera_and_scene_compile_nothing():
+    ps = scene("uniform", 10)
+    grids = [SphereCenterGrid.build(ps), StandardGrid.build(ps, records=owned_records(ps))]
+    rays = _rays(framing(ps))
+    other = scene("polydisperse", 11)
+    others = [
+        SphereCenterGrid.build(other, lambda_=2.0),
+        StandardGrid.build(other, records=owned_records(other)),
+    ]
+    assert others[0].layout.dims != grids[0].layout.dims
+    cam2 = Camera(origin=(-20.0, 3, 4), target=(5.0, 5, 5), up=(0, 1, 0), fov=55, width=24,
+                  height=20)  # fmt: skip
+    rays2 = _rays(cam2)
+    dr.eval(*rays, *rays2)
+
+    def frames(grid_list, r):
+        def work():
+            for g in grid_list:
+                for stats in (False, True):
+                    trace_single_ray(g, *r, stats=stats).numpy()
+
+        return work
+
+    history, compiled = compiled_kernels(frames(grids, rays), frames(grids + others, rays2))
+    assert len(history) >= 4
+    assert not compiled, f"{len(compiled)} kernels compiled for another camera/scene"
+
+
+def _rays(cam: Camera) -> tuple[Array3f, Array3f, Bool]:
+    rays = cam.generate_rays()
+    return rays.o, rays.d, rays.valid
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    n=st.integers(1, 60),
+    seed=st.integers(0, 2**16),
+    spread=st.floats(0.5, 20.0),
+    r_hi=st.floats(0.05, 2.0),
+    poly=st.booleans(),
+    azimuth=st.floats(0, 360),
+    elevation=st.floats(-89, 89),
+    inside=st.booleans(),
+    grid_kind=st.sampled_from(list(GRIDS)),
+)
+def test_11_property_random_tiny_scenes(
+    n, seed, spread, r_hi, poly, azimuth, elevation, inside, grid_kind
+):
+    rng = np.random.default_rng(seed)
+    pos = rng.random((n, 3)) * spread
+    radii = rng.uniform(r_hi / 10, r_hi, n) if poly else r_hi
+    ps = ParticleSet(pos, radii)
+    grid = GRIDS[grid_kind].build(ps)
+    if inside:
+        c = pos.mean(0)
+        a = np.radians(azimuth)
+        cam = Camera(origin=tuple(c + 1e-3), target=tuple(c + [np.cos(a), np.sin(a), 0.3]),
+                     up=(0, 0, 1), fov=100, width=16, height=12)  # fmt: skip
+    else:
+        cam = framing(ps, 16, 12, azimuth=azimuth, elevation=elevation)
+    check(ps, grid, cam)
