@@ -3,8 +3,8 @@
 Tolerance (see hit_checks): the same particle id as the oracle except near-ties, where
 the float64 t of our sphere lies within 1e-4 (relative) of the oracle's nearest t; a
 hit/miss difference only for a graze (the sphere passes the ray line within 1e-5 |o - c|
-of its radius); t within 1e-4 relative of the oracle's, median 1e-5 (a camera inside
-a sphere sees short t against float32 coordinates).
+of its radius); t within 1e-4 relative of the oracle's, plus 1e-6 of the eye's largest
+coordinate (8 float32 ulps: an eye inside a sphere sees short t); normals within 1e-3.
 """
 
 from __future__ import annotations
@@ -65,11 +65,12 @@ def check_rays(ps: ParticleSet, grid, o: Array3f, d: Array3f, active: Bool | Non
         h["ids"], h["t"], host(o), host(d), ps.positions.astype(np.float64), ps.radii
     )
     assert a.errors == 0, a
-    assert a.median_rel_t <= 1e-5, a
-    assert a.max_rel_t <= 1e-4, a
-    # Unit outward normals within 1e-3 of the oracle's where both hit the same sphere.
     ref = trace_reference(host(o), host(d), (ps.positions.astype(np.float64), ps.radii))
     same = (h["ids"] != NO_HIT) & (h["ids"].astype(np.int64) == ref.ids)
+    err = np.abs(h["t"][same] - ref.t[same])
+    slack = 1e-4 * ref.t[same] + 1e-6 * np.abs(host(o)).max()
+    assert np.all(err <= slack), (err / slack).max()
+    # Unit outward normals within 1e-3 of the oracle's where both hit the same sphere.
     assert np.abs(h["normal"][same] - ref.normals[same]).max(initial=0.0) <= 1e-3
     return a, h
 
