@@ -8,7 +8,8 @@ Differences that float32 arithmetic cannot avoid are classified, not ignored:
   line within ``graze_rel * |o - c|`` of its radius (the float32 discriminant
   ``r^2 - |perp|^2`` carries an error of that order).
 
-Every other difference is a real error.
+Every other difference is a real error. Depth is compared relative to t after
+forgiving 8 float32 ulps of the scene's coordinates (the rounding of the inputs).
 """
 
 from __future__ import annotations
@@ -77,7 +78,14 @@ def compare_with_reference(
         t_ours = sphere_roots(o[id_diff] - positions[k], d[id_diff], radii[k])
         ties = int((np.abs(t_ours - ref.t[id_diff]) <= tie_rel * ref.t[id_diff]).sum())
     same = both & ~id_diff
-    rel = np.abs(t[same] - ref.t[same]) / np.maximum(ref.t[same], 1e-30)
+    # float32 inputs carry an absolute error of a few ulps of the coordinates (|o - c| is
+    # formed in float32), which dominates for short t (an eye inside a sphere); that part
+    # is forgiven, the rest is measured relative to t.
+    floor = (
+        8 * np.finfo(np.float32).eps * max(float(np.abs(o).max()), float(np.abs(positions).max()))
+    )
+    err = np.maximum(np.abs(t[same] - ref.t[same]) - floor, 0.0)
+    rel = err / np.maximum(ref.t[same], 1e-30)
     return Agreement(
         rays=len(ids),
         hits=int(ref_hit.sum()),

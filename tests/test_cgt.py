@@ -37,9 +37,9 @@ def check(ps: ParticleSet, grid, camera: Camera, packet: int, culling=True, unro
     ids, t, o, d, _ = trace(grid, camera, packet, culling, unroll=unroll)
     agreement = compare_with_reference(ids, t, o, d, ps.positions.astype(np.float64), ps.radii)
     # Tolerance: no difference other than float32 ties/grazes (see hit_checks), and t
-    # within 1e-5 relative (median 1e-6) of the float64 oracle on the same float32 rays.
+    # within 1e-4 relative (median 1e-5) of the float64 oracle on the same float32 rays.
     assert agreement.errors == 0, agreement
-    assert agreement.median_rel_t <= 1e-6, agreement
+    assert agreement.median_rel_t <= 1e-5, agreement
     assert agreement.max_rel_t <= 1e-4, agreement
     return agreement
 

@@ -22,7 +22,15 @@ def upload_records(particles: ParticleSet) -> Float:
     records[:, 3] = particles.radii
     k = len(particles.attribute_names)
     records[:, 4 : 4 + k] = particles.attributes
-    return Float(records.reshape(-1))
+    # Float(ndarray) wraps numpy's memory, whose alignment is chance; Dr.Jit compiles packet
+    # gathers only for aligned buffers, so kernels would differ scene by scene. A scatter
+    # copies the records into Dr.Jit's own (aligned) memory (a gather by arange would be
+    # folded away, and dr.copy keeps the same buffer).
+    wrapped = Float(records.reshape(-1))
+    flat = dr.empty(Float, dr.width(wrapped))
+    dr.scatter(flat, wrapped, dr.arange(UInt32, dr.width(wrapped)))
+    dr.eval(flat)
+    return flat
 
 
 def gather_records(records: Float, index: UInt32, active: object = True) -> ArrayXf:

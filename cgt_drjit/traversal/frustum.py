@@ -54,16 +54,17 @@ def major_axis(v: Array3f) -> UInt32:
 def ray_box_interval(o: Array3f, d: Array3f, lo: Array3f, hi: Array3f) -> tuple[Float, Float]:
     """Slab-test interval [t_in, t_out] of a ray with a box (empty when t_in > t_out).
 
-    Zero direction components give +-inf slab bounds (IEEE division), which the
-    min/max handle; a ray lying exactly in a slab plane counts as inside.
+    A zero direction component (of either sign) never crosses its slab: the ray is
+    inside it for all t if its origin lies within [lo, hi] on that axis (boundary
+    included), and outside for all t otherwise.
     """
     inv = dr.rcp(d)
     t0 = (lo - o) * inv
     t1 = (hi - o) * inv
-    t0 = dr.select(dr.isnan(t0), -dr.inf, t0)
-    t1 = dr.select(dr.isnan(t1), dr.inf, t1)
-    near = dr.minimum(t0, t1)
-    far = dr.maximum(t0, t1)
+    parallel = d == 0
+    within = (o >= lo) & (o <= hi)
+    near = dr.select(parallel, dr.select(within, -dr.inf, dr.inf), dr.minimum(t0, t1))
+    far = dr.select(parallel, dr.select(within, dr.inf, -dr.inf), dr.maximum(t0, t1))
     return dr.max(near), dr.min(far)
 
 
