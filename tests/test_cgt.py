@@ -36,11 +36,13 @@ def trace(
 def check(ps: ParticleSet, grid, camera: Camera, packet: int, culling=True, unroll=1):
     ids, t, o, d, _ = trace(grid, camera, packet, culling, unroll=unroll)
     agreement = compare_with_reference(ids, t, o, d, ps.positions.astype(np.float64), ps.radii)
-    # Tolerance: no difference other than float32 ties/grazes (see hit_checks), and t
-    # within 1e-4 relative (median 1e-5) of the float64 oracle on the same float32 rays.
+    # Tolerance: no difference other than float32 ties/grazes (see hit_checks); t within
+    # median 1e-5 and at most 1e-3 relative of the float64 oracle on the same float32 rays
+    # (the maximum is set by eyes a hair from a sphere's surface, where |o-c|^2 - r^2
+    # cancels in float32 whatever the formulation).
     assert agreement.errors == 0, agreement
     assert agreement.median_rel_t <= 1e-5, agreement
-    assert agreement.max_rel_t <= 1e-4, agreement
+    assert agreement.max_rel_t <= 1e-3, agreement
     return agreement
 
 
