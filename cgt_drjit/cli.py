@@ -37,8 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="output image (.png 8-bit sRGB, .exr float + AOVs)")
     p.add_argument("--method", choices=("cgt", "single", "standard"), default="cgt")
     p.add_argument("--packet", type=int, default=4, help="packet edge P (P x P rays)")
-    p.add_argument("--unroll", type=int, default=1,
-                   help="mapping: U x U rays unrolled per lane (1 = a lane per ray)")  # fmt: skip
+    p.add_argument("--unroll", type=int, default=None,
+                   help="mapping: U x U rays unrolled per lane (1 = a lane per ray; "
+                        "default 2 for even packets, else 1)")  # fmt: skip
     p.add_argument("--no-culling", action="store_true", help="disable the frustum cull mask")
     p.add_argument("--lambda", dest="lambda_", type=float, default=1.0, help="cells per particle")
     p.add_argument("--macrocell", type=int, default=6, help="macrocell edge in cells")
@@ -97,7 +98,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     particles = load_particles(args)
     load_ms = (time.perf_counter() - t0) * 1e3
     camera = make_camera(args, particles)
-    settings = Settings(method=args.method, packet=args.packet, unroll=args.unroll,
+    unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
+    settings = Settings(method=args.method, packet=args.packet, unroll=unroll,
                         culling=not args.no_culling)  # fmt: skip
 
     grid = grid_for_method(args.method).build(particles, args.lambda_, args.macrocell)
@@ -131,7 +133,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "particles": particles.n,
         "method": args.method,
         "packet": args.packet,
-        "unroll": args.unroll,
+        "unroll": unroll,
         "culling": settings.culling,
         "width": camera.width,
         "height": camera.height,

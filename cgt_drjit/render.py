@@ -11,8 +11,10 @@ Settings       type    default   meaning
 method         str     "cgt"     "cgt" (sphere-center grid), "standard" (CGT over the
                                  standard grid) or "single" (per-ray 3D-DDA)
 packet         int     4         packet edge P (P x P rays)
-unroll         int     1         kernel mapping: U x U rays unrolled in each lane (U
-                                 divides P); 1 = one lane per ray
+unroll         int     2         kernel mapping: U x U rays unrolled in each lane (U
+                                 divides P); 1 = one lane per ray. 4 x 4 packets of
+                                 2 x 2 unrolled rays were fastest in the traversal
+                                 benchmark (paper_tables/bench_traversal.md)
 culling        bool    True      sphere/frustum cull mask
 stats          bool    False     collect traversal statistics (a separate kernel)
 base_color     RGB     0.8 grey  colour of every particle
@@ -50,7 +52,7 @@ class Settings:
 
     method: str = "cgt"
     packet: int = 4
-    unroll: int = 1
+    unroll: int = 2
     culling: bool = True
     stats: bool = False
     base_color: tuple[float, float, float] = (0.8, 0.8, 0.8)
