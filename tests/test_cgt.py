@@ -20,12 +20,18 @@ GRIDS = {"sphere-center": SphereCenterGrid, "standard": StandardGrid}
 
 
 def trace(
-    grid, camera: Camera, packet: int, culling: bool = True, stats: bool = False, unroll: int = 1
+    grid,
+    camera: Camera,
+    packet: int,
+    culling: bool = True,
+    stats: bool = False,
+    unroll: int = 1,
+    flat: bool = True,
 ):
     """CGT with P x P packets; ``unroll`` U > 1 traces U x U rays in each lane."""
     rays = camera.generate_rays("tile", packet, unroll)
     lanes = (packet // unroll) ** 2
-    hits = trace_cgt(grid, rays.o, rays.d, rays.valid, lanes, culling, stats, unroll * unroll)
+    hits = trace_cgt(grid, rays.o, rays.d, rays.valid, lanes, culling, stats, unroll * unroll, flat)
     valid = rays.valid.numpy()
     o = np.stack([rays.o[i].numpy() for i in range(3)], 1)[valid]
     d = np.stack([rays.d[i].numpy() for i in range(3)], 1)[valid]
@@ -33,8 +39,8 @@ def trace(
     return h["ids"][valid], h["t"][valid], o, d, hits
 
 
-def check(ps: ParticleSet, grid, camera: Camera, packet: int, culling=True, unroll=1):
-    ids, t, o, d, _ = trace(grid, camera, packet, culling, unroll=unroll)
+def check(ps: ParticleSet, grid, camera: Camera, packet: int, culling=True, unroll=1, flat=True):
+    ids, t, o, d, _ = trace(grid, camera, packet, culling, unroll=unroll, flat=flat)
     agreement = compare_with_reference(ids, t, o, d, ps.positions.astype(np.float64), ps.radii)
     # Tolerance: no difference other than float32 ties/grazes (see hit_checks); t within
     # median 1e-5 and at most 1e-3 relative of the float64 oracle on the same float32 rays
@@ -90,6 +96,19 @@ def test_01b_unrolled_mapping_matches_oracle(grid_kind, kind, packet, unroll):
     ps = scene(kind)
     grid = GRIDS[grid_kind].build(ps)
     check(ps, grid, framing(ps, azimuth=30, elevation=25), packet, unroll=unroll)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+@pytest.mark.parametrize("kind", ["uniform", "polydisperse", "single", "flat", "lattice"])
+@pytest.mark.parametrize(("packet", "unroll"), [(1, 1), (4, 1), (8, 1), (2, 2), (8, 2)])
+def test_01c_nested_loops_match_oracle(grid_kind, kind, packet, unroll):
+    ps = scene(kind)
+    grid = GRIDS[grid_kind].build(ps)
+    cam = framing(ps, azimuth=30, elevation=25)
+    check(ps, grid, cam, packet, unroll=unroll, flat=False)
+    ids_flat, t_flat, *_ = trace(grid, cam, packet, unroll=unroll, flat=True)
+    ids_nested, t_nested, *_ = trace(grid, cam, packet, unroll=unroll, flat=False)
+    assert np.array_equal(ids_flat, ids_nested) and np.array_equal(t_flat, t_nested)
 
 
 @pytest.mark.parametrize("culling", [True, False])
@@ -198,6 +217,7 @@ def test_10_second_frame_and_other_scene_compile_nothing():
             trace(g, framing(ps), 8)
             trace(g, framing(ps), 8, stats=True)
             trace(g, framing(ps), 8, unroll=2)
+            trace(g, framing(ps), 8, unroll=2, flat=False)
 
     other = scene("polydisperse", 11)
     other_grid = SphereCenterGrid.build(other, lambda_=2.0)

@@ -23,6 +23,8 @@ Per packet, in the paper's order:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import drjit as dr
 from drjit.llvm import Array3f, Array4f, Bool, Float, Int32, UInt32
 
@@ -61,6 +63,7 @@ def trace_cgt(
     culling: bool = True,
     stats: bool = False,
     unroll: int = 1,
+    flat: bool = True,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * unroll`` rays a packet.
 
@@ -89,12 +92,12 @@ def trace_cgt(
     lane_d = tuple(dr.gather(Array3f, d, r) for r in rays)
     lane_active = tuple(dr.gather(Bool, active, r) for r in rays)
 
+    packet_frustum = (pf.axis, pf.sign, pf.coherent, pf.s_u_min, pf.s_u_max, pf.s_v_min,
+                      pf.s_v_max, pf.tk_start, pf.tk_end)  # fmt: skip
     t_q, record_q, counters, handled = _traverse(
-        dr.gather(Array3f, o, first_ray), lane_d, lane_active,
-        pf.axis, pf.sign, pf.coherent, pf.s_u_min, pf.s_u_max, pf.s_v_min, pf.s_v_max,
-        pf.tk_start, pf.tk_end,
+        dr.gather(Array3f, o, first_ray), lane_d, lane_active, packet_frustum,
         g, grid.records, grid.cell_start, grid.refs if standard else None,
-        grid.macrocells.count, enlarge, dr.opaque(Bool, culling), stats,
+        grid.macrocells.count, enlarge, dr.opaque(Bool, culling), stats, flat,
     )  # fmt: skip
     # One kernel for the traversal loop and all its outputs, then rays back in their order.
     dr.eval(t_q, record_q, handled, counters)
@@ -112,7 +115,7 @@ def trace_cgt(
         dr.eval(t, record, retry)
     if unroll > 1 and dr.any(retry)[0]:
         # Lanes whose own rays disagree in sign on the major axis: one lane per ray instead.
-        again = trace_cgt(grid, o, d, retry, 1, culling, False, 1)
+        again = trace_cgt(grid, o, d, retry, 1, culling, False, 1, flat)
         t = dr.select(retry, again.t, t)
         record = dr.select(retry, again.record, record)
     t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
@@ -148,13 +151,15 @@ def _slab_is_empty(
     mstride_b: Int32,
     inv_m: Float,
     macro_count: UInt32,
+    check: Bool,
 ) -> Bool:
-    """Whether every macrocell of a slab that the cell ranges touch holds no particle."""
+    """Whether every macrocell of a slab that the cell ranges touch holds no particle
+    (always False where ``check`` is off)."""
     ma0, ma1 = _macro_of(range_a[0], inv_m), _macro_of(range_a[1], inv_m)
     mb0, mb1 = _macro_of(range_b[0], inv_m), _macro_of(range_b[1], inv_m)
-    empty = Bool(True)
+    empty = Bool(check)
     ma = Int32(ma0)
-    mb = dr.select(range_a[1] < range_a[0], mb1 + 1, mb0)
+    mb = dr.select(~check | (range_a[1] < range_a[0]), mb1 + 1, mb0)
     while empty & (mb <= mb1):
         macro = UInt32(slab_macro + ma * mstride_a + mb * mstride_b)
         empty = dr.gather(UInt32, macro_count, macro) == 0
@@ -218,38 +223,57 @@ def _lane_frustum(o: Array3f, ds: tuple, actives: tuple, g: GridParams, enlarge:
     return k, sgn, coherent, sa0, sa1, sb0, sb1, tk0, tk1
 
 
-@dr.syntax
-def _traverse(
-    o: Array3f,
-    ds: tuple,
-    actives: tuple,
-    axis: UInt32,
-    sign: Float,
-    coherent: Bool,
-    s_a_min: Float,
-    s_a_max: Float,
-    s_b_min: Float,
-    s_b_max: Float,
-    tk_start: Float,
-    tk_end: Float,
-    g: GridParams,
-    records: Float,
-    cell_start: UInt32,
-    refs: UInt32 | None,
-    macro_count: UInt32,
-    enlarge: Float,
-    culling: Bool,
-    stats: bool,
-) -> tuple[tuple, tuple, list[UInt32], Bool]:
-    """Per-lane slice / cell-run / sphere loops for the lane's rays ``ds`` (module docstring).
+@dataclass
+class _Lane:
+    """A lane's frustum frame: packet axes, origin, slopes, cull normals, grid strides."""
 
-    Returns per ray the nearest t and record, the statistics counters, and whether the
-    lane could trace its rays (False only if its own rays disagree in sign on its axis).
+    k: UInt32
+    ka: UInt32
+    kb: UInt32
+    sgn: Float
+    o_k: Float
+    o_a: Float
+    o_b: Float
+    lo_k: Float
+    lo_a: Float
+    lo_b: Float
+    n_a: Float
+    n_b: Float
+    sa0: Float
+    sa1: Float
+    sb0: Float
+    sb1: Float
+    na0: Float
+    na1: Float
+    nb0: Float
+    nb1: Float
+    stride_k: Int32
+    stride_a: Int32
+    stride_b: Int32
+    mstride_k: Int32
+    mstride_a: Int32
+    mstride_b: Int32
+    contiguous: Bool
+    j_first: Int32
+    j_last: Int32
+    step: Int32
+    m: Int32
+    inv_m: Float
+    enlarge: Float
+    h: Float
+    inv_h: Float
+
+
+def _lane_setup(o, ds, actives, pf: tuple, g: GridParams, enlarge: Float):
+    """Per-lane packet set-up: an incoherent packet falls back to the lane's own rays.
+
+    Returns the lane frame, the travel speed of each ray, the slice count and whether
+    the lane can trace its rays (not if its own rays disagree in sign on its axis).
     """
-    # -- packet set-up, per lane: an incoherent packet falls back to the lane's own rays
+    axis, sign, coherent, s_a_min, s_a_max, s_b_min, s_b_max, tk_start, tk_end = pf
     own = _lane_frustum(o, ds, actives, g, enlarge)
     active = _any(actives)
-    coherent &= active
+    coherent = coherent & active
     handled = coherent | own[2]
     active &= handled
     k = dr.select(coherent, axis, own[0])
@@ -263,117 +287,234 @@ def _traverse(
     ka, kb = cross_axes(k)
     # Travel speed along K of every ray (> 0); inactive rays never hold the lane back.
     d_k = _travel_speeds(ds, actives, k, sgn)
-
-    o_k, o_a, o_b = axis_component(o, k), axis_component(o, ka), axis_component(o, kb)
-    lo_k, lo_a, lo_b = axis_component(g.lo, k), axis_component(g.lo, ka), axis_component(g.lo, kb)
+    o_k, lo_k = axis_component(o, k), axis_component(g.lo, k)
     dims = Array3f(g.dims)
-    n_k, n_a, n_b = axis_component(dims, k), axis_component(dims, ka), axis_component(dims, kb)
+    n_k = axis_component(dims, k)
     strides = Array3f(1.0, dims.x, dims.x * dims.y)
-    stride_k, stride_a = Int32(axis_component(strides, k)), Int32(axis_component(strides, ka))
-    stride_b = Int32(axis_component(strides, kb))
-    contiguous = stride_a == 1  # cells along A are consecutive: a run is one particle range
     mdims = Array3f(g.macro_dims)
     mstrides = Array3f(1.0, mdims.x, mdims.x * mdims.y)
-    mstride_k, mstride_a = Int32(axis_component(mstrides, k)), Int32(axis_component(mstrides, ka))
-    mstride_b = Int32(axis_component(mstrides, kb))
-    m = Int32(g.macrocell)
-    inv_m = dr.rcp(Float(g.macrocell))
-    # Cull planes a - s * tk = 0 with unit normals: keep a sphere within r of the inside.
-    na0, na1 = dr.rsqrt(dr.fma(sa0, sa0, 1.0)), dr.rsqrt(dr.fma(sa1, sa1, 1.0))
-    nb0, nb1 = dr.rsqrt(dr.fma(sb0, sb0, 1.0)), dr.rsqrt(dr.fma(sb1, sb1, 1.0))
-
+    stride_a = Int32(axis_component(strides, ka))
     # Slices j_first .. j_last along K in the direction of travel.
     j_first = Int32(dr.clip(dr.floor((o_k + sgn * tk_start - lo_k) * g.inv_h), 0.0, n_k - 1))
     j_last = Int32(dr.clip(dr.floor((o_k + sgn * tk_end - lo_k) * g.inv_h), 0.0, n_k - 1))
     step = Int32(sgn)
     n_slices = dr.select(active & (tk_start <= tk_end), (j_last - j_first) * step + 1, 0)
+    lane = _Lane(
+        k=k, ka=ka, kb=kb, sgn=sgn,
+        o_k=o_k, o_a=axis_component(o, ka), o_b=axis_component(o, kb),
+        lo_k=lo_k, lo_a=axis_component(g.lo, ka), lo_b=axis_component(g.lo, kb),
+        n_a=axis_component(dims, ka), n_b=axis_component(dims, kb),
+        sa0=sa0, sa1=sa1, sb0=sb0, sb1=sb1,
+        # Cull planes a - s * tk = 0 with unit normals: keep a sphere within r of the inside.
+        na0=dr.rsqrt(dr.fma(sa0, sa0, 1.0)), na1=dr.rsqrt(dr.fma(sa1, sa1, 1.0)),
+        nb0=dr.rsqrt(dr.fma(sb0, sb0, 1.0)), nb1=dr.rsqrt(dr.fma(sb1, sb1, 1.0)),
+        stride_k=Int32(axis_component(strides, k)), stride_a=stride_a,
+        stride_b=Int32(axis_component(strides, kb)),
+        mstride_k=Int32(axis_component(mstrides, k)),
+        mstride_a=Int32(axis_component(mstrides, ka)),
+        mstride_b=Int32(axis_component(mstrides, kb)),
+        contiguous=stride_a == 1,  # cells along A are consecutive: a run is one range
+        j_first=j_first, j_last=j_last, step=step,
+        m=Int32(g.macrocell), inv_m=dr.rcp(Float(g.macrocell)),
+        enlarge=enlarge, h=g.h, inv_h=g.inv_h,
+    )  # fmt: skip
+    return lane, d_k, n_slices, handled
 
+
+def _slice(lane: _Lane, i: Int32, macro_count: UInt32, check_slab: Bool):
+    """Slice ``i`` of a lane: its index j, near plane ta, cell ranges, and the slab test.
+
+    On entering a slab of M slices (one macrocell layer) with ``check_slab``, the
+    macrocells the frustum covers over the rest of the slab are looked at: ``skip``
+    says they are all empty, ``slab_slices`` how many slices the slab has left.
+    """
+    j = lane.j_first + lane.step * i
+    k0 = dr.fma(Float(j), lane.h, lane.lo_k)
+    ta = dr.minimum((k0 - lane.o_k) * lane.sgn, (k0 + lane.h - lane.o_k) * lane.sgn)
+    mk = _macro_of(j, lane.inv_m)
+    j_slab = dr.select(
+        lane.step > 0,
+        dr.minimum((mk + 1) * lane.m - 1, lane.j_last),
+        dr.maximum(mk * lane.m, lane.j_last),
+    )
+    slab_slices = (j_slab - j) * lane.step + 1
+    tb_slab = ta + Float(slab_slices) * lane.h
+    skip = _slab_is_empty(
+        _cell_range(lane.sa0, lane.sa1, ta, tb_slab, lane.o_a, lane.enlarge, lane.lo_a,
+                    lane.inv_h, lane.n_a),
+        _cell_range(lane.sb0, lane.sb1, ta, tb_slab, lane.o_b, lane.enlarge, lane.lo_b,
+                    lane.inv_h, lane.n_b),
+        mk * lane.mstride_k, lane.mstride_a, lane.mstride_b, lane.inv_m, macro_count,
+        check_slab,
+    )  # fmt: skip
+    tb = ta + lane.h
+    ca0, ca1 = _cell_range(lane.sa0, lane.sa1, ta, tb, lane.o_a, lane.enlarge, lane.lo_a,
+                           lane.inv_h, lane.n_a)  # fmt: skip
+    cb0, cb1 = _cell_range(lane.sb0, lane.sb1, ta, tb, lane.o_b, lane.enlarge, lane.lo_b,
+                           lane.inv_h, lane.n_b)  # fmt: skip
+    return j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk
+
+
+def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca1: Int32,
+         macro_count: UInt32, cell_start: UInt32):  # fmt: skip
+    """The run of cells from (ca, cb) along A to the end of its macrocell (or of the range).
+
+    Returns its particle range [p, p_end) (empty if the macrocell is), its end and
+    whether its macrocell was empty.
+    """
+    ma = _macro_of(ca, lane.inv_m)
+    run_end = dr.select(lane.contiguous, dr.minimum((ma + 1) * lane.m, ca1 + 1), ca + 1)
+    macro = mk * lane.mstride_k + ma * lane.mstride_a + _macro_of(cb, lane.inv_m) * lane.mstride_b
+    macro_empty = dr.gather(UInt32, macro_count, UInt32(macro)) == 0
+    cell = UInt32(j * lane.stride_k + ca * lane.stride_a + cb * lane.stride_b)
+    p = dr.gather(UInt32, cell_start, cell)
+    p_end = dr.gather(UInt32, cell_start, cell + UInt32(run_end - ca), ~macro_empty)
+    return p, dr.select(macro_empty, p, p_end), run_end, macro_empty
+
+
+def _fetch_and_cull(lane: _Lane, p: UInt32, refs, records: Float, culling: Bool, active=True):
+    """Sphere ``p`` of the current range, and the cull mask: keep it unless its centre
+    lies farther than its radius outside one of the four frustum planes."""
+    rec = p if refs is None else dr.gather(UInt32, refs, p, active)
+    sphere = dr.gather(Array4f, records, rec * 2, active)
+    center = Array3f(sphere.x, sphere.y, sphere.z)
+    r = sphere.w
+    tc = (axis_component(center, lane.k) - lane.o_k) * lane.sgn
+    ac = axis_component(center, lane.ka) - lane.o_a
+    bc = axis_component(center, lane.kb) - lane.o_b
+    inside = (
+        ((ac - lane.sa0 * tc) * lane.na0 >= -r)
+        & ((lane.sa1 * tc - ac) * lane.na1 >= -r)
+        & ((bc - lane.sb0 * tc) * lane.nb0 >= -r)
+        & ((lane.sb1 * tc - bc) * lane.nb1 >= -r)
+    )
+    return rec, center, r, inside | ~culling
+
+
+@dr.syntax
+def _traverse(
+    o: Array3f,
+    ds: tuple,
+    actives: tuple,
+    pf: tuple,
+    g: GridParams,
+    records: Float,
+    cell_start: UInt32,
+    refs: UInt32 | None,
+    macro_count: UInt32,
+    enlarge: Float,
+    culling: Bool,
+    stats: bool,
+    flat: bool,
+) -> tuple[tuple, tuple, list[UInt32], Bool]:
+    """Per-lane traversal of the lane's rays ``ds`` through its packet frustum.
+
+    ``flat=False``: nested slice / cell-run / sphere loops, as the paper writes them.
+    ``flat=True``: one loop in which every iteration either tests a lane's next sphere
+    or moves the lane on to its next run (and slice); lanes of a vector then stay busy
+    when their packets need different amounts of work.
+
+    Returns per ray the nearest t and record, the statistics counters, and whether the
+    lane could trace its rays.
+    """
+    lane, d_k, n_slices, handled = _lane_setup(o, ds, actives, pf, g, enlarge)
     t_best = _fill(ds, Float(dr.inf))
     best = _fill(ds, UInt32(NO_HIT))
     # Statistics counters (only incremented, and so only compiled, when stats=True).
     n_slices_seen, n_cells_seen, n_macro_skips = UInt32(0), UInt32(0), UInt32(0)
     n_slab_skips = UInt32(0)
     n_visits, n_culled, n_tests = UInt32(0), UInt32(0), UInt32(0)
-    i = Int32(0)
     slab_next = Int32(0)  # slice index at which the next macrocell slab starts
-    # -- slice loop
-    while i < n_slices:
-        j = j_first + step * i
-        k0 = dr.fma(Float(j), g.h, lo_k)
-        ta = dr.minimum((k0 - o_k) * sgn, (k0 + g.h - o_k) * sgn)
-        # Early termination: nothing filed in this or a later slice can come closer.
-        done = _all_done(t_best, d_k, ta - enlarge)
-        # Empty-space skipping: on entering a slab of M slices (one macrocell layer), look
-        # at the macrocells the frustum covers over the rest of the slab; skip it if empty.
-        slab_start = ~done & (i >= slab_next)
-        mk = _macro_of(j, inv_m)
-        j_slab = dr.select(
-            step > 0, dr.minimum((mk + 1) * m - 1, j_last), dr.maximum(mk * m, j_last)
-        )
-        slab_slices = (j_slab - j) * step + 1
-        skip = Bool(False)
-        if slab_start:
-            slab_next = i + slab_slices
-            tb_slab = ta + Float(slab_slices) * g.h
-            skip = _slab_is_empty(
-                _cell_range(sa0, sa1, ta, tb_slab, o_a, enlarge, lo_a, g.inv_h, n_a),
-                _cell_range(sb0, sb1, ta, tb_slab, o_b, enlarge, lo_b, g.inv_h, n_b),
-                mk * mstride_k, mstride_a, mstride_b, inv_m, macro_count,
-            )  # fmt: skip
-        tb = ta + g.h
-        ca0, ca1 = _cell_range(sa0, sa1, ta, tb, o_a, enlarge, lo_a, g.inv_h, n_a)
-        cb0, cb1 = _cell_range(sb0, sb1, ta, tb, o_b, enlarge, lo_b, g.inv_h, n_b)
-        if stats:
-            n_slices_seen += UInt32(~done & ~skip)
-            n_slab_skips += UInt32(skip)
-        slice_cell = j * stride_k
-        slice_macro = _macro_of(j, inv_m) * mstride_k
-        ca = ca0
-        cb = dr.select(done | skip | (ca1 < ca0), cb1 + 1, cb0)
-        # -- cell loop: rows along B, each a run of cells along A cut at macrocell bounds
-        while cb <= cb1:
-            ma = _macro_of(ca, inv_m)
-            run_end = dr.select(contiguous, dr.minimum((ma + 1) * m, ca1 + 1), ca + 1)
-            macro = slice_macro + ma * mstride_a + _macro_of(cb, inv_m) * mstride_b
-            macro_empty = dr.gather(UInt32, macro_count, UInt32(macro)) == 0
-            cell = UInt32(slice_cell + ca * stride_a + cb * stride_b)
-            p = dr.gather(UInt32, cell_start, cell)
-            p_end = dr.gather(UInt32, cell_start, cell + UInt32(run_end - ca), ~macro_empty)
-            p_end = dr.select(macro_empty, p, p_end)
+
+    if dr.hint(flat, mode="scalar"):
+        i = Int32(-1)  # no slice yet: the first iteration moves to slice 0
+        j, mk = Int32(0), Int32(0)
+        ca, ca0, ca1, cb, cb1 = Int32(0), Int32(0), Int32(-1), Int32(1), Int32(0)
+        p, p_end = UInt32(0), UInt32(0)
+        alive = n_slices > 0
+        while alive:
+            # -- sphere step: a lane with a sphere pending culls and tests it
+            pending = p < p_end
+            rec, center, r, keep = _fetch_and_cull(lane, p, refs, records, culling, pending)
+            test = pending & keep
+            while test:  # runs at most once: a real branch, skipped if no lane tests
+                t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best)
+                test = Bool(False)
             if stats:
-                n_cells_seen += dr.select(macro_empty, 0, UInt32(run_end - ca))
-                n_macro_skips += UInt32(macro_empty)
-            wrap = run_end > ca1
-            ca = dr.select(wrap, ca0, run_end)
-            cb = dr.select(wrap, cb + 1, cb)
-            # -- sphere loop: cull mask, then intersection
-            while p < p_end:
-                rec = p if refs is None else dr.gather(UInt32, refs, p)
-                sphere = dr.gather(Array4f, records, rec * 2)
-                center = Array3f(sphere.x, sphere.y, sphere.z)
-                r = sphere.w
-                tc = (axis_component(center, k) - o_k) * sgn
-                ac = axis_component(center, ka) - o_a
-                bc = axis_component(center, kb) - o_b
-                inside = (
-                    ((ac - sa0 * tc) * na0 >= -r)
-                    & ((sa1 * tc - ac) * na1 >= -r)
-                    & ((bc - sb0 * tc) * nb0 >= -r)
-                    & ((sb1 * tc - bc) * nb1 >= -r)
+                n_visits += UInt32(pending)
+                n_culled += UInt32(pending & ~keep)
+                n_tests += UInt32(pending & keep)
+            p = dr.select(pending, p + 1, p)
+            # -- advance step: a lane with nothing pending moves to its next slice ...
+            next_slice = ~pending & (cb > cb1)
+            if next_slice:
+                i += 1
+                j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk = _slice(
+                    lane, i, macro_count, i >= slab_next
                 )
-                keep = inside | ~culling
-                # A loop that runs at most once is a real branch: when the cull mask rejects
-                # the sphere for every lane of a vector (one packet), no lane tests it.
-                pending = Bool(keep)
-                while pending:
-                    t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best)
-                    pending = Bool(False)
+                # Early termination: nothing filed in this or a later slice comes closer.
+                done = (i >= n_slices) | _all_done(t_best, d_k, ta - enlarge)
+                skip &= ~done
+                slab_next = dr.select(~done & (i >= slab_next), i + slab_slices, slab_next)
                 if stats:
-                    n_visits += 1
-                    n_culled += UInt32(~keep)
-                    n_tests += UInt32(keep)
-                p += 1
-        i = dr.select(done, n_slices, dr.select(skip, slab_next, i + 1))
+                    n_slices_seen += UInt32(~done & ~skip)
+                    n_slab_skips += UInt32(skip)
+                i = dr.select(skip, slab_next - 1, i)
+                ca = ca0
+                cb = dr.select(done | skip | (ca1 < ca0), cb1 + 1, cb0)
+                alive &= ~done
+            # ... and then to its next run of cells
+            next_run = ~pending & alive & (cb <= cb1)
+            if next_run:
+                p, p_end, run_end, macro_empty = _run(lane, j, mk, ca, cb, ca1, macro_count,
+                                                      cell_start)  # fmt: skip
+                if stats:
+                    n_cells_seen += dr.select(macro_empty, 0, UInt32(run_end - ca))
+                    n_macro_skips += UInt32(macro_empty)
+                wrap = run_end > ca1
+                ca = dr.select(wrap, ca0, run_end)
+                cb = dr.select(wrap, cb + 1, cb)
+    else:
+        i = Int32(0)
+        # -- slice loop
+        while i < n_slices:
+            j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk = _slice(
+                lane, i, macro_count, i >= slab_next
+            )
+            # Early termination: nothing filed in this or a later slice can come closer.
+            done = _all_done(t_best, d_k, ta - enlarge)
+            skip &= ~done
+            slab_next = dr.select(~done & (i >= slab_next), i + slab_slices, slab_next)
+            if stats:
+                n_slices_seen += UInt32(~done & ~skip)
+                n_slab_skips += UInt32(skip)
+            ca = ca0
+            cb = dr.select(done | skip | (ca1 < ca0), cb1 + 1, cb0)
+            # -- cell loop: rows along B, each a run of cells along A cut at macrocells
+            while cb <= cb1:
+                p, p_end, run_end, macro_empty = _run(lane, j, mk, ca, cb, ca1, macro_count,
+                                                      cell_start)  # fmt: skip
+                if stats:
+                    n_cells_seen += dr.select(macro_empty, 0, UInt32(run_end - ca))
+                    n_macro_skips += UInt32(macro_empty)
+                wrap = run_end > ca1
+                ca = dr.select(wrap, ca0, run_end)
+                cb = dr.select(wrap, cb + 1, cb)
+                # -- sphere loop: cull mask, then intersection
+                while p < p_end:
+                    rec, center, r, keep = _fetch_and_cull(lane, p, refs, records, culling)
+                    # A loop that runs at most once is a real branch: when the cull mask
+                    # rejects the sphere for every lane of a vector, no lane tests it.
+                    test = Bool(keep)
+                    while test:
+                        t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best)
+                        test = Bool(False)
+                    if stats:
+                        n_visits += 1
+                        n_culled += UInt32(~keep)
+                        n_tests += UInt32(keep)
+                    p += 1
+            i = dr.select(done, n_slices, dr.select(skip, slab_next, i + 1))
     counters = [n_slices_seen, n_slab_skips, n_cells_seen, n_macro_skips, n_visits, n_culled]
     counters.append(n_tests)
     return t_best, best, counters, handled
