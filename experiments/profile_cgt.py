@@ -1,0 +1,163 @@
+"""Where a CGT frame spends its time: kernels, loop iterations, SIMD divergence, cache.
+
+Scene (a) of the traversal benchmark (1M spheres r = 0.5, 1024^2). For each mapping
+(nested or flat loops, ray-lanes or unrolled 2x2) it reports
+
+* the frame's kernels with their execution time (Dr.Jit kernel history);
+* loop iterations per ray (slices, cell runs, sphere visits, intersection tests);
+* ns per lane-iteration, and the same with every SIMD vector's 16 lanes given the
+  same packet (perfectly uniform control flow, same number of lane-iterations):
+  the ratio is the cost of divergence between the lanes of a vector;
+* ns per lane-iteration for the same density at 1/8 and 1/64 of the particles, whose
+  grids fit in cache: the ratio to the full scene is the cost of memory.
+
+Writes paper_tables/profile_cgt.{json,md}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import drjit as dr
+import numpy as np
+from common import TABLES, machine_info, machine_markdown, markdown_table, write_json
+from drjit.llvm import Array3f, Bool, UInt32
+
+from cgt_drjit import ParticleSet
+from cgt_drjit.camera import Camera
+from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.traversal import trace_cgt
+
+MAPPINGS = [  # (label, packet P, unroll U, flat loop)
+    ("ray-lanes 4x4, nested", 4, 1, False),
+    ("ray-lanes 4x4, flat", 4, 1, True),
+    ("unrolled 2x2 (lane = packet), nested", 2, 2, False),
+    ("unrolled 2x2 (lane = packet), flat", 2, 2, True),
+    ("unrolled 2x2 in 4x4 packets, nested", 4, 2, False),
+    ("unrolled 2x2 in 4x4 packets, flat", 4, 2, True),
+]
+
+
+def scene(n: int, size: int) -> tuple[SphereCenterGrid, Camera]:
+    side = 100 * 5 ** (1 / 3) * (n / 1e6) ** (1 / 3)
+    rng = np.random.default_rng(0)
+    ps = ParticleSet((rng.random((n, 3)) * side).astype(np.float32), 0.5)
+    cam = Camera(origin=(2.5 * side,) * 3, target=(side / 2,) * 3, up=(0, 0, 1), fov=40,
+                 width=size, height=size)  # fmt: skip
+    return SphereCenterGrid.build(ps), cam
+
+
+def frame_ms(grid, o, d, v, lanes, rays_per_lane, flat, repeats) -> float:
+    samples = []
+    for _ in range(repeats + 1):
+        dr.sync_thread()
+        start = time.perf_counter()
+        h = trace_cgt(grid, o, d, v, lanes, unroll=rays_per_lane, flat=flat)
+        dr.eval(h.t, h.ids, h.normal)
+        dr.sync_thread()
+        samples.append((time.perf_counter() - start) * 1e3)
+    return float(np.median(samples[1:]))
+
+
+def lane_iterations(grid, o, d, v, lanes, rays_per_lane, flat) -> tuple[int, dict]:
+    s = trace_cgt(grid, o, d, v, lanes, stats=True, unroll=rays_per_lane, flat=flat).stats
+    return s["sphere_visits"] + s["cells"] + s["slices"] + s["slab_skips"], s
+
+
+def uniform_lanes(o, d, v, rays_per_lane):
+    """The rays of each vector's first lane copied to all 16 lanes of the vector."""
+    n = dr.width(d)
+    ray = dr.arange(UInt32, n)
+    lane = ray // rays_per_lane
+    src = (lane // 16) * 16 * rays_per_lane + (ray - lane * rays_per_lane)
+    out = dr.gather(Array3f, o, src), dr.gather(Array3f, d, src), dr.gather(Bool, v, src)
+    dr.eval(out)
+    return out
+
+
+def kernel_breakdown(grid, o, d, v, lanes, rays_per_lane, flat) -> list[list]:
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    try:
+        dr.kernel_history()
+        h = trace_cgt(grid, o, d, v, lanes, unroll=rays_per_lane, flat=flat)
+        dr.eval(h.t, h.ids, h.normal)
+        dr.sync_thread()
+        history = dr.kernel_history()
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    rows = []
+    for k in history:
+        ms = k.get("execution_time", 0.0)
+        if ms >= 0.05:
+            rows.append([str(k["type"]).split(".")[-1], k.get("size", 0),
+                         k.get("operation_count", 0), ms])  # fmt: skip
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    n, size = (50_000, 256) if args.quick else (1_000_000, 1024)
+    grid, cam = scene(n, size)
+    small = [scene(n // 8, size), scene(n // 64, size)]
+    results = []
+    for label, packet, unroll, flat in MAPPINGS:
+        rays = cam.generate_rays("tile", packet, unroll)
+        dr.eval(rays.o, rays.d, rays.valid)
+        lanes, rpl = (packet // unroll) ** 2, unroll * unroll
+        args_ = (rays.o, rays.d, rays.valid, lanes, rpl, flat)
+        ms = frame_ms(grid, *args_, args.repeats)
+        iters, stats = lane_iterations(grid, *args_)
+        uo, ud, uv = uniform_lanes(rays.o, rays.d, rays.valid, rpl)
+        ums = frame_ms(grid, uo, ud, uv, lanes, rpl, flat, args.repeats)
+        uiters, _ = lane_iterations(grid, uo, ud, uv, lanes, rpl, flat)
+        cache = []
+        for g_small, cam_small in small:
+            r2 = cam_small.generate_rays("tile", packet, unroll)
+            dr.eval(r2.o, r2.d, r2.valid)
+            a2 = (r2.o, r2.d, r2.valid, lanes, rpl, flat)
+            cache.append(
+                frame_ms(g_small, *a2, args.repeats) * 1e6 / lane_iterations(g_small, *a2)[0]
+            )
+        rays_n = cam.width * cam.height
+        results.append({
+            "mapping": label, "frame_ms": ms,
+            "ns_per_lane_iteration": ms * 1e6 / iters,
+            "ns_per_lane_iteration_uniform": ums * 1e6 / uiters,
+            "ns_per_lane_iteration_cached": cache,
+            "per_ray": {k: v / rays_n for k, v in stats.items() if k not in ("packets",)},
+            "kernels": kernel_breakdown(grid, *args_),
+        })  # fmt: skip
+        print(label, f"{ms:.1f} ms", flush=True)
+    info = machine_info()
+    write_json(TABLES / "profile_cgt.json", {"machine": info, "particles": n, "size": size,
+                                              "results": results})  # fmt: skip
+    md = ["# Where a CGT frame spends its time", "", machine_markdown(info), "",
+          f"Scene (a): {n:,} uniform random spheres, r = 0.5, {size}x{size}, all cores. "
+          "A lane-iteration is one pass of a lane through a loop body (a slice, a cell run or "
+          "a sphere). 'uniform lanes': every SIMD vector's 16 lanes trace the same packet, so "
+          "the same lane-iterations run without divergence. 'cached': same density with 1/8 "
+          "and 1/64 of the particles.", ""]  # fmt: skip
+    rows = [[r["mapping"], r["frame_ms"], r["ns_per_lane_iteration"],
+             r["ns_per_lane_iteration_uniform"],
+             r["ns_per_lane_iteration"] / r["ns_per_lane_iteration_uniform"],
+             r["ns_per_lane_iteration_cached"][0], r["ns_per_lane_iteration_cached"][1]]
+            for r in results]  # fmt: skip
+    md.append(markdown_table(["mapping", "frame ms", "ns/lane-iter", "ns/lane-iter, uniform "
+                              "lanes", "divergence cost", "ns/lane-iter, 1/8 N",
+                              "ns/lane-iter, 1/64 N"], rows))  # fmt: skip
+    md += ["", "Loop iterations per primary ray:", ""]
+    keys = ["slices", "slab_skips", "cells", "sphere_visits", "culled", "ray_sphere_tests"]
+    md.append(markdown_table(["mapping", *keys],
+                             [[r["mapping"], *[r["per_ray"].get(k, 0.0) for k in keys]]
+                              for r in results]))  # fmt: skip
+    md += ["", f"Kernels of one frame ({results[3]['mapping']}):", ""]
+    md.append(markdown_table(["type", "size", "ops", "ms"], results[3]["kernels"]))
+    (TABLES / "profile_cgt.md").write_text("\n".join(md) + "\n")
+
+
+if __name__ == "__main__":
+    main()
