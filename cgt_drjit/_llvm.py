@@ -46,11 +46,21 @@ class LLVMBackendError(ImportError):
 
 
 def _major_from_name(path: str) -> int | None:
-    match = _VERSION_RE.search(os.path.basename(path))
-    if match:
-        return int(match.group(1))
-    llvm_dir = re.search(r"llvm-(\d+)", path)
-    return int(llvm_dir.group(1)) if llvm_dir else None
+    """LLVM major version from the file name, else from a versioned folder (llvm-17, llvm@18).
+
+    The link target is tried too: Homebrew's .../opt/llvm/lib/libLLVM.dylib names its
+    version only in where it points (.../Cellar/llvm/19.1.7/lib/libLLVM.dylib).
+    """
+    paths = (path, os.path.realpath(path))
+    for candidate in paths:
+        match = _VERSION_RE.search(os.path.basename(candidate))
+        if match:
+            return int(match.group(1))
+    for candidate in paths:
+        llvm_dir = re.search(r"llvm[-@/](\d+)", os.path.dirname(candidate))
+        if llvm_dir:
+            return int(llvm_dir.group(1))
+    return None
 
 
 def find_libllvm_candidates() -> list[tuple[int, str]]:
@@ -98,8 +108,13 @@ def configure() -> tuple[int, int, int]:
             f"Dr.Jit's LLVM backend is unavailable ({exc}). "
             + INSTALL_HINT.format(min=MIN_LLVM_MAJOR)
         ) from exc
-    if not dr.has_backend(dr.JitBackend.LLVM) or version[0] < MIN_LLVM_MAJOR:
-        where = os.environ.get("DRJIT_LIBLLVM_PATH", "drjit's default search")
+    where = os.environ.get("DRJIT_LIBLLVM_PATH", "drjit's default search")
+    if not dr.has_backend(dr.JitBackend.LLVM):  # the library did not load (version -1.-1.-1)
+        raise LLVMBackendError(
+            f"Dr.Jit could not initialise its LLVM backend with {where}. "
+            + INSTALL_HINT.format(min=MIN_LLVM_MAJOR)
+        )
+    if version[0] < MIN_LLVM_MAJOR:
         raise LLVMBackendError(
             f"Dr.Jit loaded LLVM {'.'.join(map(str, version))} from {where}; "
             f"cgt_drjit needs LLVM >= {MIN_LLVM_MAJOR} (older versions abort the process on "

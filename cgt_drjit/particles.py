@@ -25,13 +25,34 @@ def _where(source: str, field_name: str) -> str:
 
 
 def _as_float32(value: object, source: str, field_name: str) -> np.ndarray:
-    array = np.asarray(value)
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nesting, objects numpy cannot convert
+        raise ParticleDataError(
+            f"{_where(source, field_name)} is not a numeric array ({exc})"
+        ) from None
     if array.dtype.kind not in "fiu":
         raise ParticleDataError(
             f"{_where(source, field_name)} has dtype {array.dtype}; expected real numbers (float32)"
         )
     with np.errstate(over="ignore"):
-        return np.ascontiguousarray(array, dtype=np.float32)
+        result = np.ascontiguousarray(array, dtype=np.float32)
+    if result.base is not None and np.may_share_memory(result, array):
+        # A view of someone else's buffer: freezing the view would not stop writes through
+        # its base after validation, so take a copy. (A float32 array that owns its data is
+        # adopted without a copy and frozen.)
+        result = result.copy()
+    if array.dtype.kind == "f" and array.dtype.itemsize > 4:
+        overflow = np.isinf(result.reshape(array.shape)) & np.isfinite(array)
+        if overflow.any():
+            index = tuple(np.argwhere(overflow)[0])
+            at = f" at particle {index[0]}" if index else ""
+            raise ParticleDataError(
+                f"{_where(source, field_name)} holds {float(array[index]):g}{at}, too large "
+                f"for float32 (max {float(np.finfo(np.float32).max):g}; "
+                f"{int(overflow.sum())} value(s) affected)"
+            )
+    return result
 
 
 def _check_finite(array: np.ndarray, source: str, field_name: str) -> None:
@@ -114,8 +135,10 @@ class ParticleSet:
         object.__setattr__(self, "attributes", attributes)
         object.__setattr__(self, "attribute_names", names)
         object.__setattr__(self, "_radius_scalar", radius_scalar)
-        for array in (positions, attributes):
+        for array in (positions, radii, attributes):
             array.setflags(write=False)
+            if isinstance(array.base, np.ndarray):  # e.g. a 1-D attribute column as (N, 1)
+                array.base.setflags(write=False)
 
     def _validated_attributes(self, n: int) -> tuple[tuple[str, ...], np.ndarray]:
         src = self.source
@@ -251,10 +274,16 @@ class TimeSeries:
             raise ParticleDataError(
                 f"{source}: {len(self.times)} times for {len(self._loaders)} steps"
             )
-        if any(b <= a for a, b in zip(self.times, self.times[1:], strict=False)):
-            raise ParticleDataError(f"{source}: time steps are not strictly increasing")
+        for k in range(1, len(self.times)):
+            a, b = self.times[k - 1], self.times[k]
+            if not b > a:  # also catches NaN, for which b <= a is False
+                raise ParticleDataError(
+                    f"{source}: time steps are not strictly increasing: "
+                    f"step {k} has time {b} after {a}"
+                )
         self.source = source
         self._attribute_names: tuple[str, ...] | None = None
+        self._names_step = 0  # the step the shared attribute names were read from
 
     def __len__(self) -> int:
         return len(self._loaders)
@@ -269,13 +298,16 @@ class TimeSeries:
     def __getitem__(self, k: int) -> ParticleSet:
         if not -len(self) <= k < len(self):
             raise IndexError(f"{self.source}: step {k} out of range 0..{len(self) - 1}")
+        k %= len(self)
         step = self._loaders[k]()
         if self._attribute_names is None:
             self._attribute_names = tuple(step.attribute_names)
+            self._names_step = k
         elif tuple(step.attribute_names) != self._attribute_names:
             raise ParticleDataError(
                 f"{self.source}: step {k} (time {self.times[k]}) has attributes "
-                f"{list(step.attribute_names)}, but the series has {list(self._attribute_names)}"
+                f"{list(step.attribute_names)}, but the series has {list(self._attribute_names)} "
+                f"(read from step {self._names_step})"
             )
         return step
 
