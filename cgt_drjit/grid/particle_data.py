@@ -15,20 +15,27 @@ from ..particles import MAX_ATTRIBUTES, ParticleSet
 RECORD_FLOATS = 4 + MAX_ATTRIBUTES  # x y z r v0..v3
 
 
+def _aligned_zeros(shape: tuple[int, int], dtype: type, align: int = 64) -> np.ndarray:
+    """A zeroed numpy array whose data starts on an ``align``-byte boundary."""
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    raw = np.zeros(nbytes + align, np.uint8)
+    offset = (-raw.ctypes.data) % align
+    return raw[offset : offset + nbytes].view(dtype).reshape(shape)
+
+
 def upload_records(particles: ParticleSet) -> Float:
-    """The particles as a flat Float of N records in input order (one host-to-JIT copy)."""
-    records = np.zeros((particles.n, RECORD_FLOATS), np.float32)
+    """The particles as a flat Float of N records in input order.
+
+    Dr.Jit wraps a numpy buffer without copying and compiles its loads for the buffer's
+    actual alignment; numpy's alignment is chance, which would make kernels differ from
+    scene to scene. The records are therefore laid out in a 64-byte aligned buffer.
+    """
+    records = _aligned_zeros((particles.n, RECORD_FLOATS), np.float32)
     records[:, 0:3] = particles.positions
     records[:, 3] = particles.radii
     k = len(particles.attribute_names)
     records[:, 4 : 4 + k] = particles.attributes
-    # Float(ndarray) wraps numpy's memory, whose alignment is chance; Dr.Jit compiles packet
-    # gathers only for aligned buffers, so kernels would differ scene by scene. A scatter
-    # copies the records into Dr.Jit's own (aligned) memory (a gather by arange would be
-    # folded away, and dr.copy keeps the same buffer).
-    wrapped = Float(records.reshape(-1))
-    flat = dr.empty(Float, dr.width(wrapped))
-    dr.scatter(flat, wrapped, dr.arange(UInt32, dr.width(wrapped)))
+    flat = Float(records.reshape(-1))
     dr.eval(flat)
     return flat
 
