@@ -36,10 +36,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fov", type=float, default=40.0, help="auto-framing field of view")
     p.add_argument("--out", type=Path, help="output image (.png 8-bit sRGB, .exr float + AOVs)")
     p.add_argument("--method", choices=("cgt", "single", "standard"), default="cgt")
-    p.add_argument("--packet", type=int, default=4, help="packet edge P (P x P rays)")
+    p.add_argument("--packet", type=int, default=2, help="packet edge P (P x P rays)")
     p.add_argument("--unroll", type=int, default=None,
                    help="mapping: U x U rays unrolled per lane (1 = a lane per ray; "
                         "default 2 for even packets, else 1)")  # fmt: skip
+    p.add_argument("--flat-loop", action="store_true",
+                   help="one flat traversal loop instead of nested loops")  # fmt: skip
     p.add_argument("--no-culling", action="store_true", help="disable the frustum cull mask")
     p.add_argument("--lambda", dest="lambda_", type=float, default=1.0, help="cells per particle")
     p.add_argument("--macrocell", type=int, default=6, help="macrocell edge in cells")
@@ -100,7 +102,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     camera = make_camera(args, particles)
     unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
     settings = Settings(method=args.method, packet=args.packet, unroll=unroll,
-                        culling=not args.no_culling)  # fmt: skip
+                        culling=not args.no_culling, flat=args.flat_loop)  # fmt: skip
 
     grid = grid_for_method(args.method).build(particles, args.lambda_, args.macrocell)
     # Warm-up frame: compiles the kernels (their compile time is read off the history).

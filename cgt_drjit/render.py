@@ -10,11 +10,12 @@ Settings       type    default   meaning
 =============  ======  ========  ===================================================
 method         str     "cgt"     "cgt" (sphere-center grid), "standard" (CGT over the
                                  standard grid) or "single" (per-ray 3D-DDA)
-packet         int     4         packet edge P (P x P rays)
+packet         int     2         packet edge P (P x P rays share a frustum)
 unroll         int     2         kernel mapping: U x U rays unrolled in each lane (U
-                                 divides P); 1 = one lane per ray. 4 x 4 packets of
-                                 2 x 2 unrolled rays were fastest in the traversal
+                                 divides P); 1 = one lane per ray. 2 x 2 packets, each
+                                 unrolled in one lane, were fastest in the traversal
                                  benchmark (paper_tables/bench_traversal.md)
+flat           bool    False     one flat traversal loop instead of nested loops
 culling        bool    True      sphere/frustum cull mask
 stats          bool    False     collect traversal statistics (a separate kernel)
 base_color     RGB     0.8 grey  colour of every particle
@@ -51,8 +52,9 @@ class Settings:
     """Every per-frame choice of a render (see the module docstring for the table)."""
 
     method: str = "cgt"
-    packet: int = 4
+    packet: int = 2
     unroll: int = 2
+    flat: bool = False
     culling: bool = True
     stats: bool = False
     base_color: tuple[float, float, float] = (0.8, 0.8, 0.8)
@@ -113,7 +115,8 @@ def trace(
         return trace_single_ray(grid, o, d, active, stats=settings.stats)
     lanes = (settings.packet // settings.unroll) ** 2
     rays_per_lane = settings.unroll * settings.unroll
-    return trace_cgt(grid, o, d, active, lanes, settings.culling, settings.stats, rays_per_lane)
+    return trace_cgt(grid, o, d, active, lanes, settings.culling, settings.stats, rays_per_lane,
+                     settings.flat)  # fmt: skip
 
 
 def shade_headlight(hits: Hits, d: Array3f, settings: Settings) -> Array3f:

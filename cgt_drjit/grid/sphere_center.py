@@ -21,23 +21,21 @@ import numpy as np
 from drjit.llvm import Float, UInt32
 
 from ..particles import ParticleSet
+from .base import GridBase
 from .layout import (
-    DEFAULT_LAMBDA,
-    DEFAULT_MACROCELL,
     GridLayout,
     cell_coords,
     linear_cell,
     linear_macrocell,
     macro_coords,
-    resolution,
 )
 from .macrocells import Macrocells, reduce_macrocells
-from .particle_data import RECORD_FLOATS, gather_records, upload_records
+from .particle_data import RECORD_FLOATS, gather_records
 from .phases import PhaseTimer
 
 
 @dataclass
-class SphereCenterGrid:
+class SphereCenterGrid(GridBase):
     """Particles sorted by the cell of their centre, with CSR cell starts and macrocells.
 
     ================  ==========================  ==================================
@@ -64,22 +62,10 @@ class SphereCenterGrid:
     attribute_names: tuple[str, ...]
     phase_ms: dict[str, float] = field(default_factory=dict)
 
-    @classmethod
-    def build(
-        cls,
-        particles: ParticleSet,
-        lambda_: float = DEFAULT_LAMBDA,
-        macrocell: int = DEFAULT_MACROCELL,
-        records: Float | None = None,
-    ) -> SphereCenterGrid:
-        """Build from a ParticleSet (``records`` may pass an already uploaded copy)."""
-        lo, hi = particles.center_bounds
-        layout = resolution(lo, hi, particles.n, lambda_, macrocell, particles.r_max)
-        if records is None:
-            records = upload_records(particles)
-        return cls.build_from_records(
-            records, layout, particles.n, particles.r_max, particles.attribute_names
-        )
+    @staticmethod
+    def domain(particles: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
+        """The grid spans the sphere centres: each particle is filed by its centre."""
+        return particles.center_bounds
 
     @classmethod
     def build_from_records(
@@ -135,10 +121,6 @@ class SphereCenterGrid:
         )
 
     @property
-    def build_ms(self) -> float:
-        return sum(self.phase_ms.values())
-
-    @property
     def memory_bytes(self) -> int:
         """Bytes of the structure a traversal reads: records, cell starts, id map, macrocells."""
         return (
@@ -149,21 +131,4 @@ class SphereCenterGrid:
         )
 
     def summary(self) -> dict[str, object]:
-        """Plain-number description for CLIs and JSON reports."""
-        return {
-            "kind": "sphere-center",
-            "particles": self.n,
-            "dims": list(self.layout.dims),
-            "cells": self.layout.ncells,
-            "cell_size": self.layout.h,
-            "macrocell": self.layout.macrocell,
-            "macro_dims": list(self.layout.macro_dims),
-            "r_max": self.r_max,
-            "memory_bytes": self.memory_bytes,
-            "bytes_per_particle": self.memory_bytes / self.n,
-            "phase_ms": dict(self.phase_ms),
-        }
-
-    def cell_counts_numpy(self) -> np.ndarray:
-        """Particles per cell (host copy), from the CSR starts."""
-        return np.diff(self.cell_start.numpy().astype(np.int64))
+        return {"kind": "sphere-center", **super().summary()}

@@ -23,9 +23,8 @@ import numpy as np
 from drjit.llvm import Array3f, Array3u, Float, UInt32
 
 from ..particles import ParticleSet
+from .base import GridBase
 from .layout import (
-    DEFAULT_LAMBDA,
-    DEFAULT_MACROCELL,
     GridLayout,
     GridParams,
     cell_coords,
@@ -33,10 +32,9 @@ from .layout import (
     linear_cell,
     linear_macrocell,
     macro_coords,
-    resolution,
 )
 from .macrocells import Macrocells, reduce_macrocells
-from .particle_data import RECORD_FLOATS, gather_records, upload_records
+from .particle_data import RECORD_FLOATS, gather_records
 from .phases import PhaseTimer
 
 
@@ -57,7 +55,7 @@ def box_cell(first: Array3u, extent: Array3u, j: UInt32) -> Array3u:
 
 
 @dataclass
-class StandardGrid:
+class StandardGrid(GridBase):
     """Per-cell lists of 4-byte particle indices (CSR), records in input order, macrocells.
 
     ================  ==========================  ==================================
@@ -81,23 +79,10 @@ class StandardGrid:
     attribute_names: tuple[str, ...]
     phase_ms: dict[str, float] = field(default_factory=dict)
 
-    @classmethod
-    def build(
-        cls,
-        particles: ParticleSet,
-        lambda_: float = DEFAULT_LAMBDA,
-        macrocell: int = DEFAULT_MACROCELL,
-        records: Float | None = None,
-    ) -> StandardGrid:
-        """Build from a ParticleSet (``records`` may pass an already uploaded copy)."""
-        # The grid spans the spheres, not just their centres: every reference lies inside it.
-        lo, hi = particles.bounds
-        layout = resolution(lo, hi, particles.n, lambda_, macrocell, particles.r_max)
-        if records is None:
-            records = upload_records(particles)
-        return cls.build_from_records(
-            records, layout, particles.n, particles.r_max, particles.attribute_names
-        )
+    @staticmethod
+    def domain(particles: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
+        """The grid spans the spheres, not just their centres: every reference lies inside."""
+        return particles.bounds
 
     @classmethod
     def build_from_records(
@@ -161,10 +146,6 @@ class StandardGrid:
         return dr.width(self.refs)
 
     @property
-    def build_ms(self) -> float:
-        return sum(self.phase_ms.values())
-
-    @property
     def memory_bytes(self) -> int:
         """Bytes a traversal reads: records, cell starts, references, macrocells."""
         return (
@@ -175,25 +156,12 @@ class StandardGrid:
         )
 
     def summary(self) -> dict[str, object]:
-        """Plain-number description for CLIs and JSON reports."""
         return {
             "kind": "standard",
-            "particles": self.n,
             "references": self.n_refs,
             "refs_per_particle": self.n_refs / self.n,
-            "dims": list(self.layout.dims),
-            "cells": self.layout.ncells,
-            "cell_size": self.layout.h,
-            "macrocell": self.layout.macrocell,
-            "r_max": self.r_max,
-            "memory_bytes": self.memory_bytes,
-            "bytes_per_particle": self.memory_bytes / self.n,
-            "phase_ms": dict(self.phase_ms),
+            **super().summary(),
         }
-
-    def cell_counts_numpy(self) -> np.ndarray:
-        """References per cell (host copy)."""
-        return np.diff(self.cell_start.numpy().astype(np.int64))
 
 
 @dr.syntax

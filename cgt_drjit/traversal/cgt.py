@@ -63,15 +63,16 @@ def trace_cgt(
     culling: bool = True,
     stats: bool = False,
     unroll: int = 1,
-    flat: bool = True,
+    flat: bool = False,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * unroll`` rays a packet.
 
     Mapping: each lane traces ``unroll`` consecutive rays (1 = one lane per ray; 4 = a
     2 x 2 sub-packet unrolled in the lane, each sphere fetched once for its four rays), and
-    ``packet_lanes`` consecutive lanes share one packet frustum. ``active`` marks real rays
-    (padding of border tiles is False). Statistics (``stats=True``) compile a separate
-    kernel; off, they cost nothing.
+    ``packet_lanes`` consecutive lanes share one packet frustum. ``flat`` selects the
+    single-loop form of the traversal instead of the nested loops (see ``_traverse``).
+    ``active`` marks real rays (padding of border tiles is False). Statistics
+    (``stats=True``) compile a separate kernel; off, they cost nothing.
     """
     n_rays = dr.width(d)
     packet_rays = packet_lanes * unroll
@@ -355,12 +356,13 @@ def _slice(lane: _Lane, i: Int32, macro_count: UInt32, check_slab: Bool):
     return j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk
 
 
-def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca1: Int32,
+def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1: Int32,
          macro_count: UInt32, cell_start: UInt32):  # fmt: skip
     """The run of cells from (ca, cb) along A to the end of its macrocell (or of the range).
 
-    Returns its particle range [p, p_end) (empty if the macrocell is), its end and
-    whether its macrocell was empty.
+    Returns its particle range [p, p_end) (empty if the macrocell is), the cell where the
+    next run starts (the next row at the end of this one), and the cells the run covered
+    and macrocells it skipped (for the statistics).
     """
     ma = _macro_of(ca, lane.inv_m)
     run_end = dr.select(lane.contiguous, dr.minimum((ma + 1) * lane.m, ca1 + 1), ca + 1)
@@ -369,7 +371,12 @@ def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca1: Int32,
     cell = UInt32(j * lane.stride_k + ca * lane.stride_a + cb * lane.stride_b)
     p = dr.gather(UInt32, cell_start, cell)
     p_end = dr.gather(UInt32, cell_start, cell + UInt32(run_end - ca), ~macro_empty)
-    return p, dr.select(macro_empty, p, p_end), run_end, macro_empty
+    p_end = dr.select(macro_empty, p, p_end)
+    cells = dr.select(macro_empty, 0, UInt32(run_end - ca))
+    wrap = run_end > ca1
+    next_ca = dr.select(wrap, ca0, run_end)
+    next_cb = dr.select(wrap, cb + 1, cb)
+    return p, p_end, next_ca, next_cb, cells, UInt32(macro_empty)
 
 
 def _fetch_and_cull(lane: _Lane, p: UInt32, refs, records: Float, culling: Bool, active=True):
@@ -466,14 +473,11 @@ def _traverse(
             # ... and then to its next run of cells
             next_run = ~pending & alive & (cb <= cb1)
             if next_run:
-                p, p_end, run_end, macro_empty = _run(lane, j, mk, ca, cb, ca1, macro_count,
-                                                      cell_start)  # fmt: skip
+                p, p_end, ca, cb, cells, skipped = _run(lane, j, mk, ca, cb, ca0, ca1,
+                                                        macro_count, cell_start)  # fmt: skip
                 if stats:
-                    n_cells_seen += dr.select(macro_empty, 0, UInt32(run_end - ca))
-                    n_macro_skips += UInt32(macro_empty)
-                wrap = run_end > ca1
-                ca = dr.select(wrap, ca0, run_end)
-                cb = dr.select(wrap, cb + 1, cb)
+                    n_cells_seen += cells
+                    n_macro_skips += skipped
     else:
         i = Int32(0)
         # -- slice loop
@@ -492,14 +496,11 @@ def _traverse(
             cb = dr.select(done | skip | (ca1 < ca0), cb1 + 1, cb0)
             # -- cell loop: rows along B, each a run of cells along A cut at macrocells
             while cb <= cb1:
-                p, p_end, run_end, macro_empty = _run(lane, j, mk, ca, cb, ca1, macro_count,
-                                                      cell_start)  # fmt: skip
+                p, p_end, ca, cb, cells, skipped = _run(lane, j, mk, ca, cb, ca0, ca1,
+                                                        macro_count, cell_start)  # fmt: skip
                 if stats:
-                    n_cells_seen += dr.select(macro_empty, 0, UInt32(run_end - ca))
-                    n_macro_skips += UInt32(macro_empty)
-                wrap = run_end > ca1
-                ca = dr.select(wrap, ca0, run_end)
-                cb = dr.select(wrap, cb + 1, cb)
+                    n_cells_seen += cells
+                    n_macro_skips += skipped
                 # -- sphere loop: cull mask, then intersection
                 while p < p_end:
                     rec, center, r, keep = _fetch_and_cull(lane, p, refs, records, culling)
