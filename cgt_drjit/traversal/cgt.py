@@ -1,10 +1,17 @@
 """Coherent grid traversal (Wald et al.'s CGT, as adapted to particles by Gribble et al.).
 
-Mapping onto Dr.Jit ("tile lanes"): one lane per ray, lanes ordered tile by
-tile, so the lanes of one SIMD vector belong to one packet. Every lane reads
-its packet's frustum and walks the packet's slices and cells itself; control
-flow and gathers are therefore uniform across a vector, and each lane keeps
-its own nearest hit and stops as soon as no later slice can beat it.
+Mappings onto Dr.Jit (one Dr.Jit lane is one SIMD lane; the choice is an ablation,
+measured in experiments/bench_traversal.py and experiments/profile_cgt.py):
+
+* ray lanes (``unroll=1``): one lane per ray, lanes ordered packet by packet, so the
+  lanes of a P x P packet read one frustum and walk its slices and cells together;
+* unrolled lanes (``unroll=4``): a 2 x 2 block of rays per lane, each sphere fetched
+  once for its four rays; ``packet_lanes`` such lanes share a frustum (1: a lane is a
+  2 x 2 packet, the fastest here).
+
+Every lane keeps its own rays' nearest hits and stops as soon as no later slice can
+beat them. The loops are nested as in the paper, or (``flat=True``) folded into one
+loop in which a lane either tests its next sphere or moves on to its next run.
 
 Per packet, in the paper's order:
 
