@@ -154,8 +154,10 @@ def main() -> None:
     md.append(markdown_table(["mapping", *keys],
                              [[r["mapping"], *[r["per_ray"].get(k, 0.0) for k in keys]]
                               for r in results]))  # fmt: skip
-    md += ["", f"Kernels of one frame ({results[3]['mapping']}):", ""]
-    md.append(markdown_table(["type", "size", "ops", "ms"], results[3]["kernels"]))
+    fastest = min(results, key=lambda r: r["frame_ms"])
+    md += ["", f"Kernels of one frame ({fastest['mapping']}; execution ms as Dr.Jit reports "
+           "them):", ""]  # fmt: skip
+    md.append(markdown_table(["type", "size", "ops", "ms"], fastest["kernels"]))
     (TABLES / "profile_cgt.md").write_text("\n".join(md) + "\n")
 
 
