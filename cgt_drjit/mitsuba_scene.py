@@ -156,3 +156,23 @@ def trace_mitsuba(
     if n is not None:
         n = np.where(hit[:, None], n, 0.0)
     return MitsubaHits(t=t, ids=ids, hit=hit, normals=n)
+
+
+def agreement(ids: np.ndarray, t: np.ndarray, ref_ids: np.ndarray, ref_t: np.ndarray) -> dict:
+    """Image-level agreement of hits (ids -1 on a miss) with a reference on the same rays.
+
+    ``hit_mask``: fraction of rays where both hit or both miss; ``same_id``: fraction of
+    rays both hit on which the particle is the same; ``median_rel_depth``: median of
+    |t - t_ref| / t_ref over rays with the same particle.
+    """
+    ours, theirs = ids >= 0, ref_ids >= 0
+    both = ours & theirs
+    same = both & (ids == ref_ids)
+    rel = np.abs(t[same] - ref_t[same]) / ref_t[same]
+    return {
+        "rays": int(ids.size),
+        "hits": int(theirs.sum()),
+        "hit_mask": float(np.mean(ours == theirs)),
+        "same_id": float(same.sum() / max(both.sum(), 1)),
+        "median_rel_depth": float(np.median(rel)) if rel.size else 0.0,
+    }

@@ -151,7 +151,8 @@ def main() -> None:
         rows = [bench_config(grids, camera, *c, args.repeats) for c in CONFIGS]
         rows.append(bench_mitsuba(ps, camera, args.repeats))
         peer = rows[-1]["render_ms"]
-        single = next(r for r in rows if r["method"] == "single")["render_ms"]
+        # The fairer single-ray peer: the faster of its two grids.
+        single = min(r["render_ms"] for r in rows if r["method"].startswith("single"))
         for r in rows:
             r["vs_mitsuba"] = peer / r["render_ms"]
             r["vs_single_ray"] = single / r["render_ms"]
@@ -167,9 +168,9 @@ def main() -> None:
     write_json(TABLES / "bench_traversal.json", payload)
     md = ["# Traversal benchmark", "", machine_markdown(info), "",
           f"Median of {args.repeats} frames after a warm-up (compile time apart), all cores, "
-          "same rays for every row; speed-ups are Mitsuba's (or single-ray's) time over the "
-          "row's. Tests per ray: ray/sphere intersections actually evaluated (culled ones "
-          "excluded), per primary ray.", ""]  # fmt: skip
+          "same rays for every row; speed-ups are Mitsuba's (or the faster single-ray "
+          "baseline's) time over the row's. Tests per ray: ray/sphere intersections "
+          "actually evaluated (culled ones excluded), per primary ray.", ""]  # fmt: skip
     for res in results:
         md += [f"## {res['scene']} ({res['particles']:,} particles, {res['width']}x"
                f"{res['height']})", ""]  # fmt: skip
