@@ -104,13 +104,18 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     settings = Settings(method=args.method, packet=args.packet, unroll=unroll,
                         culling=not args.no_culling, flat=args.flat_loop)  # fmt: skip
 
-    grid = grid_for_method(args.method).build(particles, args.lambda_, args.macrocell)
-    # Warm-up frame: compiles the kernels (their compile time is read off the history).
+    grid_type = grid_for_method(args.method)
+    # The first build compiles the build kernels (compile time read off the kernel history);
+    # the grid that is used is built a second time, so build_ms is run time only.
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     dr.kernel_history()
+    grid_type.build(particles, args.lambda_, args.macrocell)
+    build_compile_ms = _compile_ms(dr.kernel_history((dr.KernelType.JIT,)))
+    grid = grid_type.build(particles, args.lambda_, args.macrocell)
+    # Warm-up frame: compiles the render kernels.
+    dr.kernel_history()
     frame = render(grid, camera, settings)
-    warm = dr.kernel_history((dr.KernelType.JIT,))
-    compile_ms = sum(k.get("codegen_time", 0.0) + k.get("backend_time", 0.0) for k in warm)
+    compile_ms = _compile_ms(dr.kernel_history((dr.KernelType.JIT,)))
     warmup_ms = frame.render_ms
     times = []
     for _ in range(args.repeat):
@@ -143,6 +148,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "load_ms": load_ms,
         "build_ms": grid.build_ms,
         "build_phase_ms": grid.phase_ms,
+        "build_compile_ms": build_compile_ms,
         "compile_ms": compile_ms,
         "warmup_ms": warmup_ms,
         "render_ms": statistics.median(times),
@@ -155,6 +161,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "threads": dr.thread_count(),
         "out": str(args.out) if args.out else None,
     }
+
+
+def _compile_ms(history: list[dict]) -> float:
+    """JIT code generation + LLVM compile ms of the kernels in a history."""
+    return sum(k.get("codegen_time", 0.0) + k.get("backend_time", 0.0) for k in history)
 
 
 def main(argv: list[str] | None = None) -> int:
