@@ -74,6 +74,18 @@ class Settings:
         if not 0.0 <= self.ambient <= 1.0:
             raise ValueError(f"settings: ambient is {self.ambient}; expected 0..1")
 
+    @property
+    def ray_tile(self) -> int:
+        """Edge of the screen tiles rays are ordered by (``Camera.generate_rays``).
+
+        A packet's lanes must be consecutive, so the tile is the packet; but when a lane
+        is a whole packet (packet == unroll), 8 x 8 tiles keep the 16 lanes of a SIMD
+        vector on one compact patch of the image, which makes their traversals alike.
+        """
+        if self.packet == self.unroll and 8 % self.packet == 0:
+            return 8
+        return self.packet
+
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
@@ -105,7 +117,8 @@ def grid_for_method(method: str) -> type[SphereCenterGrid] | type[StandardGrid]:
 def trace(
     grid: SphereCenterGrid | StandardGrid, o: Array3f, d: Array3f, active, settings: Settings
 ) -> Hits:
-    """Nearest hits of rays ordered as ``camera.generate_rays("tile", packet, unroll)``."""
+    """Nearest hits of rays ordered as ``camera.generate_rays("tile", tile, unroll)``, where
+    ``tile`` is ``packet`` or (when a lane is a whole packet) any multiple of it."""
     expected = grid_for_method(settings.method)
     if settings.method != "single" and not isinstance(grid, expected):
         raise TypeError(f"method {settings.method!r} needs a {expected.__name__}")
@@ -131,7 +144,7 @@ def shade_headlight(hits: Hits, d: Array3f, settings: Settings) -> Array3f:
 def render(grid: SphereCenterGrid | StandardGrid, camera: Camera, settings: Settings) -> Frame:
     """Trace, shade and assemble one frame (timed after eval + sync)."""
     w, h = camera.width, camera.height
-    rays = camera.generate_rays("tile", settings.packet, settings.unroll)
+    rays = camera.generate_rays("tile", settings.ray_tile, settings.unroll)
     dr.eval(rays.o, rays.d, rays.valid, rays.pixel)
     dr.sync_thread()
     start = time.perf_counter()

@@ -72,7 +72,7 @@ def bench_config(grids, camera, label, method, packet, unroll, culling, repeats)
     grid = grids["standard" if method in ("standard", "single-standard") else "sc"]
     settings = Settings(method="single" if method.startswith("single") else method,
                         packet=packet, unroll=unroll, culling=culling)  # fmt: skip
-    rays = camera.generate_rays("tile", packet, unroll)
+    rays = camera.generate_rays("tile", settings.ray_tile, unroll)
     dr.eval(rays.o, rays.d, rays.valid)
 
     def frame():
