@@ -42,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "default 2 for even packets, else 1)")  # fmt: skip
     p.add_argument("--flat-loop", action="store_true",
                    help="one flat traversal loop instead of nested loops")  # fmt: skip
+    p.add_argument("--cull", action="append", default=[], metavar="NAME:LO:HI",
+                   help="keep particles whose attribute NAME lies in [LO, HI] (repeatable, "
+                        "up to 4 attributes; applied during traversal, no rebuild)")  # fmt: skip
     p.add_argument("--no-culling", action="store_true", help="disable the frustum cull mask")
     p.add_argument("--lambda", dest="lambda_", type=float, default=1.0, help="cells per particle")
     p.add_argument("--macrocell", type=int, default=6, help="macrocell edge in cells")
@@ -101,8 +104,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     load_ms = (time.perf_counter() - t0) * 1e3
     camera = make_camera(args, particles)
     unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
+    cull = tuple(parse_cull(text) for text in args.cull)
     settings = Settings(method=args.method, packet=args.packet, unroll=unroll,
-                        culling=not args.no_culling, flat=args.flat_loop)  # fmt: skip
+                        culling=not args.no_culling, flat=args.flat_loop, cull=cull)  # fmt: skip
 
     grid_type = grid_for_method(args.method)
     # The first build compiles the build kernels (compile time read off the kernel history);
@@ -161,6 +165,20 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "threads": dr.thread_count(),
         "out": str(args.out) if args.out else None,
     }
+
+
+def parse_cull(text: str) -> tuple[str, float, float]:
+    """``NAME:LO:HI`` of --cull as (name, lo, hi)."""
+    name, sep, rest = text.rpartition(":")
+    name, sep2, lo = name.rpartition(":")
+    try:
+        if not (sep and sep2 and name):
+            raise ValueError
+        return name, float(lo), float(rest)
+    except ValueError:
+        raise ValueError(
+            f"--cull {text!r}: expected NAME:LO:HI, e.g. temperature:300:900"
+        ) from None
 
 
 def _compile_ms(history: list[dict]) -> float:

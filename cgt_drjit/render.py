@@ -16,6 +16,8 @@ unroll         int     2         kernel mapping: U x U rays unrolled in each lan
                                  unrolled in one lane, were fastest in the traversal
                                  benchmark (paper_tables/bench_traversal.md)
 flat           bool    False     one flat traversal loop instead of nested loops
+cull           tuple   ()        run-time parameter range culling: (name, lo, hi) per
+                                 attribute (at most 4); particles outside are not shown
 culling        bool    True      sphere/frustum cull mask
 stats          bool    False     collect traversal statistics (a separate kernel)
 base_color     RGB     0.8 grey  colour of every particle
@@ -55,6 +57,7 @@ class Settings:
     packet: int = 2
     unroll: int = 2
     flat: bool = False
+    cull: tuple[tuple[str, float, float], ...] = ()
     culling: bool = True
     stats: bool = False
     base_color: tuple[float, float, float] = (0.8, 0.8, 0.8)
@@ -71,6 +74,11 @@ class Settings:
                 f"settings: unroll is {self.unroll!r}; expected 1, 2 or 4 dividing packet "
                 f"{self.packet}"
             )
+        if len(self.cull) > 4:
+            raise ValueError(f"settings: {len(self.cull)} attribute ranges; at most 4")
+        for entry in self.cull:
+            if len(entry) != 3 or not entry[1] <= entry[2]:
+                raise ValueError(f"settings: cull entry {entry!r}; expected (name, lo <= hi)")
         if not 0.0 <= self.ambient <= 1.0:
             raise ValueError(f"settings: ambient is {self.ambient}; expected 0..1")
 
@@ -122,14 +130,32 @@ def trace(
     expected = grid_for_method(settings.method)
     if settings.method != "single" and not isinstance(grid, expected):
         raise TypeError(f"method {settings.method!r} needs a {expected.__name__}")
+    ranges = attribute_ranges(grid, settings.cull)
     if settings.method == "single":
+        if ranges:
+            raise ValueError("range culling is not available with the single-ray method")
         from .traversal.single_ray import trace_single_ray
 
         return trace_single_ray(grid, o, d, active, stats=settings.stats)
     lanes = (settings.packet // settings.unroll) ** 2
     rays_per_lane = settings.unroll * settings.unroll
     return trace_cgt(grid, o, d, active, lanes, settings.culling, settings.stats, rays_per_lane,
-                     settings.flat)  # fmt: skip
+                     settings.flat, ranges)  # fmt: skip
+
+
+def attribute_ranges(grid, cull) -> dict[int, tuple[float, float]]:
+    """Settings.cull resolved to the grid's attribute slots."""
+    ranges: dict[int, tuple[float, float]] = {}
+    for name, lo, hi in cull:
+        if name not in grid.attribute_names:
+            raise ValueError(
+                f"range culling: no attribute {name!r}; the data has {list(grid.attribute_names)}"
+            )
+        slot = grid.attribute_names.index(name)
+        if slot in ranges:
+            raise ValueError(f"range culling: attribute {name!r} given twice")
+        ranges[slot] = (float(lo), float(hi))
+    return ranges
 
 
 def shade_headlight(hits: Hits, d: Array3f, settings: Settings) -> Array3f:

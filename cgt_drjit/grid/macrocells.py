@@ -33,10 +33,31 @@ class Macrocells:
     vmin: list[Float]
     vmax: list[Float]
     layout: GridLayout
+    bounds: Float | None = None  # vmin[0..3], vmax[0..3] per macrocell (see packed_bounds)
+
+    def __post_init__(self) -> None:
+        # Unused attribute rows are literals; materialise them so that the packing kernel
+        # is the same whatever the number of attributes (one kernel for every scene).
+        dr.eval(self.count, *self.vmin, *self.vmax)
+        if self.bounds is None:
+            self.bounds = self.packed_bounds()
+
+    def packed_bounds(self) -> Float:
+        """vmin[0..3], vmax[0..3] of each macrocell as 8 consecutive floats (two packet loads
+        for range culling)."""
+        n = dr.width(self.count)
+        packed = dr.empty(Float, 8 * n)
+        base = dr.arange(UInt32, n) * 8
+        for a in range(MAX_ATTRIBUTES):
+            dr.scatter(packed, self.vmin[a], base + a)
+            dr.scatter(packed, self.vmax[a], base + 4 + a)
+        dr.eval(packed)
+        return packed
 
     @property
     def memory_bytes(self) -> int:
-        return 4 * dr.width(self.count) * (1 + 2 * len(self.vmin))
+        """Count, min/max rows and their packed copy."""
+        return 4 * dr.width(self.count) * (1 + 4 * len(self.vmin))
 
     def numpy(self) -> dict[str, np.ndarray]:
         """Host copies (count, vmin (k, n), vmax (k, n)) for tests and inspection."""

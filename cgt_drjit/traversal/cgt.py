@@ -71,6 +71,7 @@ def trace_cgt(
     stats: bool = False,
     unroll: int = 1,
     flat: bool = False,
+    ranges: dict[int, tuple[float, float]] | None = None,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * unroll`` rays a packet.
 
@@ -78,8 +79,13 @@ def trace_cgt(
     2 x 2 sub-packet unrolled in the lane, each sphere fetched once for its four rays), and
     ``packet_lanes`` consecutive lanes share one packet frustum. ``flat`` selects the
     single-loop form of the traversal instead of the nested loops (see ``_traverse``).
-    ``active`` marks real rays (padding of border tiles is False). Statistics
-    (``stats=True``) compile a separate kernel; off, they cost nothing.
+    ``active`` marks real rays (padding of border tiles is False). ``ranges`` maps
+    attribute slots (0..3) to a valid [lo, hi]: run-time parameter range culling, applied
+    to whole macrocells through their min/max and then to each particle, with no rebuild.
+    Other ranges compile nothing; with no range at all the kernel carries no range code,
+    so culling off costs nothing (the kernel with range code is compiled once, on first
+    use). Statistics (``stats=True``) compile
+    a separate kernel; off, they cost nothing.
     """
     n_rays = dr.width(d)
     packet_rays = packet_lanes * unroll
@@ -105,7 +111,7 @@ def trace_cgt(
     t_q, record_q, counters, handled = _traverse(
         dr.gather(Array3f, o, first_ray), lane_d, lane_active, packet_frustum,
         g, grid.records, grid.cell_start, grid.refs if standard else None,
-        grid.macrocells.count, enlarge, dr.opaque(Bool, culling), stats, flat,
+        _skip_test(grid, ranges), enlarge, dr.opaque(Bool, culling), stats, flat,
     )  # fmt: skip
     # One kernel for the traversal loop and all its outputs, then rays back in their order.
     dr.eval(t_q, record_q, handled, counters)
@@ -123,7 +129,7 @@ def trace_cgt(
         dr.eval(t, record, retry)
     if unroll > 1 and dr.any(retry)[0]:
         # Lanes whose own rays disagree in sign on the major axis: one lane per ray instead.
-        again = trace_cgt(grid, o, d, retry, 1, culling, False, 1, flat)
+        again = trace_cgt(grid, o, d, retry, 1, culling, False, 1, flat, ranges)
         t = dr.select(retry, again.t, t)
         record = dr.select(retry, again.record, record)
     t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
@@ -137,6 +143,25 @@ def trace_cgt(
         hits.stats["packet_culled"] = int(dr.sum(culled)[0])
         hits.stats["packets"] = n_rays // packet_rays
     return hits
+
+
+def _skip_test(grid: SphereCenterGrid | StandardGrid, ranges) -> _Skip:
+    """Macrocell skip inputs, with the attribute ranges as opaque kernel inputs."""
+    lo, hi = [-dr.inf] * 4, [dr.inf] * 4
+    for slot, (a, b) in (ranges or {}).items():
+        if not 0 <= slot < 4:
+            raise ValueError(f"range culling: attribute slot {slot} is not in 0..3")
+        if not a <= b:
+            raise ValueError(f"range culling: empty range [{a}, {b}] for attribute {slot}")
+        lo[slot], hi[slot] = float(a), float(b)
+    return _Skip(
+        count=grid.macrocells.count,
+        bounds=grid.macrocells.bounds,
+        lo=dr.opaque(Array4f, lo),
+        hi=dr.opaque(Array4f, hi),
+        on=dr.opaque(Bool, bool(ranges)),
+        compiled_in=bool(ranges),
+    )
 
 
 def _no_packet_frustum() -> PacketFrustum:
@@ -158,10 +183,10 @@ def _slab_is_empty(
     mstride_a: Int32,
     mstride_b: Int32,
     inv_m: Float,
-    macro_count: UInt32,
+    skip: _Skip,
     check: Bool,
 ) -> Bool:
-    """Whether every macrocell of a slab that the cell ranges touch holds no particle
+    """Whether every macrocell of a slab that the cell ranges touch can be passed over
     (always False where ``check`` is off)."""
     ma0, ma1 = _macro_of(range_a[0], inv_m), _macro_of(range_a[1], inv_m)
     mb0, mb1 = _macro_of(range_b[0], inv_m), _macro_of(range_b[1], inv_m)
@@ -170,7 +195,7 @@ def _slab_is_empty(
     mb = dr.select(~check | (range_a[1] < range_a[0]), mb1 + 1, mb0)
     while empty & (mb <= mb1):
         macro = UInt32(slab_macro + ma * mstride_a + mb * mstride_b)
-        empty = dr.gather(UInt32, macro_count, macro) == 0
+        empty = _macro_skipped(skip, macro)
         wrap = ma >= ma1
         ma = dr.select(wrap, ma0, ma + 1)
         mb = dr.select(wrap, mb + 1, mb)
@@ -229,6 +254,47 @@ def _lane_frustum(o: Array3f, ds: tuple, actives: tuple, g: GridParams, enlarge:
         tk0 = dr.select(meets, dr.minimum(tk0, t_in * d_k - enlarge), tk0)
         tk1 = dr.select(meets, dr.maximum(tk1, t_out * d_k + enlarge), tk1)
     return k, sgn, coherent, sa0, sa1, sb0, sb1, tk0, tk1
+
+
+@dataclass
+class _Skip:
+    """What lets a traversal pass over a macrocell: no particles, or (run-time parameter
+    range culling, when ``on``) an attribute [min, max] that misses its valid [lo, hi].
+    Attributes without a range have lo = -inf, hi = +inf."""
+
+    count: UInt32
+    bounds: Float  # vmin[0..3], vmax[0..3] per macrocell
+    lo: Array4f
+    hi: Array4f
+    on: Bool
+    compiled_in: bool  # False: no range code in the kernel at all (culling off costs nothing)
+
+
+@dr.syntax
+def _macro_skipped(skip: _Skip, macro: UInt32) -> Bool:
+    """Whether macrocell ``macro`` holds nothing a ray could be shown."""
+    empty = dr.gather(UInt32, skip.count, macro) == 0
+    if dr.hint(skip.compiled_in, mode="scalar"):
+        check = Bool(skip.on)
+        while check:  # runs at most once, and not at all while no range is set
+            vmin = dr.gather(Array4f, skip.bounds, macro * 2)
+            vmax = dr.gather(Array4f, skip.bounds, macro * 2 + 1)
+            empty |= dr.any((vmax < skip.lo) | (vmin > skip.hi))
+            check = Bool(False)
+    return empty
+
+
+@dr.syntax
+def _in_range(records: Float, rec: UInt32, skip: _Skip, active: Bool) -> Bool:
+    """Whether a particle's attributes all lie in their valid ranges (range culling)."""
+    ok = Bool(True)
+    if dr.hint(skip.compiled_in, mode="scalar"):
+        check = skip.on & active
+        while check:  # runs at most once, and not at all while no range is set
+            values = dr.gather(Array4f, records, rec * 2 + 1)
+            ok = dr.all((values >= skip.lo) & (values <= skip.hi))
+            check = Bool(False)
+    return ok
 
 
 @dataclass
@@ -329,7 +395,7 @@ def _lane_setup(o, ds, actives, pf: tuple, g: GridParams, enlarge: Float):
     return lane, d_k, n_slices, handled
 
 
-def _slice(lane: _Lane, i: Int32, macro_count: UInt32, check_slab: Bool):
+def _slice(lane: _Lane, i: Int32, skip_test: _Skip, check_slab: Bool):
     """Slice ``i`` of a lane: its index j, near plane ta, cell ranges, and the slab test.
 
     On entering a slab of M slices (one macrocell layer) with ``check_slab``, the
@@ -352,7 +418,7 @@ def _slice(lane: _Lane, i: Int32, macro_count: UInt32, check_slab: Bool):
                     lane.inv_h, lane.n_a),
         _cell_range(lane.sb0, lane.sb1, ta, tb_slab, lane.o_b, lane.enlarge, lane.lo_b,
                     lane.inv_h, lane.n_b),
-        mk * lane.mstride_k, lane.mstride_a, lane.mstride_b, lane.inv_m, macro_count,
+        mk * lane.mstride_k, lane.mstride_a, lane.mstride_b, lane.inv_m, skip_test,
         check_slab,
     )  # fmt: skip
     tb = ta + lane.h
@@ -364,7 +430,7 @@ def _slice(lane: _Lane, i: Int32, macro_count: UInt32, check_slab: Bool):
 
 
 def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1: Int32,
-         macro_count: UInt32, cell_start: UInt32):  # fmt: skip
+         skip_test: _Skip, cell_start: UInt32):  # fmt: skip
     """The run of cells from (ca, cb) along A to the end of its macrocell (or of the range).
 
     Returns its particle range [p, p_end) (empty if the macrocell is), the cell where the
@@ -374,7 +440,7 @@ def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1
     ma = _macro_of(ca, lane.inv_m)
     run_end = dr.select(lane.contiguous, dr.minimum((ma + 1) * lane.m, ca1 + 1), ca + 1)
     macro = mk * lane.mstride_k + ma * lane.mstride_a + _macro_of(cb, lane.inv_m) * lane.mstride_b
-    macro_empty = dr.gather(UInt32, macro_count, UInt32(macro)) == 0
+    macro_empty = _macro_skipped(skip_test, UInt32(macro))
     cell = UInt32(j * lane.stride_k + ca * lane.stride_a + cb * lane.stride_b)
     p = dr.gather(UInt32, cell_start, cell)
     p_end = dr.gather(UInt32, cell_start, cell + UInt32(run_end - ca), ~macro_empty)
@@ -386,11 +452,15 @@ def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1
     return p, p_end, next_ca, next_cb, cells, UInt32(macro_empty)
 
 
-def _fetch_and_cull(lane: _Lane, p: UInt32, refs, records: Float, culling: Bool, active=True):
+def _fetch_and_cull(
+    lane: _Lane, p: UInt32, refs, records: Float, culling: Bool, skip: _Skip, active=True
+):
     """Sphere ``p`` of the current range, and the cull mask: keep it unless its centre
-    lies farther than its radius outside one of the four frustum planes."""
+    lies farther than its radius outside one of the four frustum planes, or (range
+    culling) one of its attributes lies outside its valid range."""
     rec = p if refs is None else dr.gather(UInt32, refs, p, active)
     sphere = dr.gather(Array4f, records, rec * 2, active)
+    in_range = _in_range(records, rec, skip, Bool(active))
     center = Array3f(sphere.x, sphere.y, sphere.z)
     r = sphere.w
     tc = (axis_component(center, lane.k) - lane.o_k) * lane.sgn
@@ -402,7 +472,7 @@ def _fetch_and_cull(lane: _Lane, p: UInt32, refs, records: Float, culling: Bool,
         & ((bc - lane.sb0 * tc) * lane.nb0 >= -r)
         & ((lane.sb1 * tc - bc) * lane.nb1 >= -r)
     )
-    return rec, center, r, inside | ~culling
+    return rec, center, r, (inside | ~culling) & in_range
 
 
 @dr.syntax
@@ -415,7 +485,7 @@ def _traverse(
     records: Float,
     cell_start: UInt32,
     refs: UInt32 | None,
-    macro_count: UInt32,
+    skip_test: _Skip,
     enlarge: Float,
     culling: Bool,
     stats: bool,
@@ -449,7 +519,9 @@ def _traverse(
         while alive:
             # -- sphere step: a lane with a sphere pending culls and tests it
             pending = p < p_end
-            rec, center, r, keep = _fetch_and_cull(lane, p, refs, records, culling, pending)
+            rec, center, r, keep = _fetch_and_cull(
+                lane, p, refs, records, culling, skip_test, pending
+            )
             test = pending & keep
             while test:  # runs at most once: a real branch, skipped if no lane tests
                 t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best)
@@ -464,7 +536,7 @@ def _traverse(
             if next_slice:
                 i += 1
                 j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk = _slice(
-                    lane, i, macro_count, i >= slab_next
+                    lane, i, skip_test, i >= slab_next
                 )
                 # Early termination: nothing filed in this or a later slice comes closer.
                 done = (i >= n_slices) | _all_done(t_best, d_k, ta - enlarge)
@@ -481,7 +553,7 @@ def _traverse(
             next_run = ~pending & alive & (cb <= cb1)
             if next_run:
                 p, p_end, ca, cb, cells, skipped = _run(lane, j, mk, ca, cb, ca0, ca1,
-                                                        macro_count, cell_start)  # fmt: skip
+                                                        skip_test, cell_start)  # fmt: skip
                 if stats:
                     n_cells_seen += cells
                     n_macro_skips += skipped
@@ -490,7 +562,7 @@ def _traverse(
         # -- slice loop
         while i < n_slices:
             j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk = _slice(
-                lane, i, macro_count, i >= slab_next
+                lane, i, skip_test, i >= slab_next
             )
             # Early termination: nothing filed in this or a later slice can come closer.
             done = _all_done(t_best, d_k, ta - enlarge)
@@ -504,13 +576,15 @@ def _traverse(
             # -- cell loop: rows along B, each a run of cells along A cut at macrocells
             while cb <= cb1:
                 p, p_end, ca, cb, cells, skipped = _run(lane, j, mk, ca, cb, ca0, ca1,
-                                                        macro_count, cell_start)  # fmt: skip
+                                                        skip_test, cell_start)  # fmt: skip
                 if stats:
                     n_cells_seen += cells
                     n_macro_skips += skipped
                 # -- sphere loop: cull mask, then intersection
                 while p < p_end:
-                    rec, center, r, keep = _fetch_and_cull(lane, p, refs, records, culling)
+                    rec, center, r, keep = _fetch_and_cull(
+                        lane, p, refs, records, culling, skip_test
+                    )
                     # A loop that runs at most once is a real branch: when the cull mask
                     # rejects the sphere for every lane of a vector, no lane tests it.
                     test = Bool(keep)

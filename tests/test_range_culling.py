@@ -1,0 +1,107 @@
+"""Run-time parameter range culling: the same hits as rendering only the kept particles.
+
+Culling happens during traversal (whole macrocells through their attribute min/max,
+then each particle), with no rebuild; the reference is a grid built from the subset of
+particles inside every range. Ids of the subset are mapped back to the full set; hits
+must be bit-identical (same particle, same float32 t).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from jit_checks import compiled_kernels
+
+from cgt_drjit import ParticleSet
+from cgt_drjit.camera import Camera
+from cgt_drjit.render import Settings, grid_for_method, render
+
+NO_HIT = 0xFFFFFFFF
+
+
+def scene() -> ParticleSet:
+    rng = np.random.default_rng(31)
+    pos = rng.random((4000, 3)) * [30, 20, 20]
+    # "temperature" varies smoothly in space (so whole macrocells fall outside a range),
+    # "speed" is noise (so culling happens particle by particle).
+    temperature = pos[:, 0] * 10 + rng.normal(0, 5, 4000)
+    return ParticleSet(pos, rng.uniform(0.2, 0.6, 4000),
+                       {"temperature": temperature, "speed": rng.random(4000)})  # fmt: skip
+
+
+def camera(ps: ParticleSet) -> Camera:
+    return Camera.auto_frame(*ps.bounds, 64, 48, azimuth=25, elevation=20)
+
+
+def frame_ids(ps, cam, settings):
+    frame = render(grid_for_method(settings.method).build(ps), cam, settings)
+    return frame.ids, frame.depth, frame.stats
+
+
+CASES = {
+    "one attribute": (("temperature", 80.0, 200.0),),
+    "two attributes": (("temperature", 0.0, 250.0), ("speed", 0.2, 0.7)),
+    "keeps all": (("speed", -1.0, 2.0),),
+}
+
+
+MAPPINGS = [("cgt", 2, 2), ("cgt", 4, 1), ("cgt", 8, 2), ("standard", 4, 1)]
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize(("method", "packet", "unroll"), MAPPINGS)
+def test_culled_hits_equal_the_preprocessed_subset(case, method, packet, unroll):
+    ps = scene()
+    cam = camera(ps)
+    cull = CASES[case]
+    ids, depth, _ = frame_ids(ps, cam, Settings(method=method, packet=packet, unroll=unroll,
+                                                cull=cull))  # fmt: skip
+    keep = np.ones(ps.n, bool)
+    for name, lo, hi in cull:
+        v = ps.attribute(name)
+        keep &= (v >= np.float32(lo)) & (v <= np.float32(hi))
+    kept = np.flatnonzero(keep)
+    plain = Settings(method=method, packet=packet, unroll=unroll)
+    sub_ids, sub_depth, _ = frame_ids(ps.subset(keep), cam, plain)
+    expect = np.where(sub_ids == NO_HIT, NO_HIT, kept[np.minimum(sub_ids, len(kept) - 1)])
+    assert (ids != NO_HIT).sum() > 100
+    assert np.array_equal(ids, expect)
+    assert np.array_equal(depth, sub_depth)
+
+
+def test_whole_macrocells_are_skipped():
+    ps = scene()
+    cam = camera(ps)
+    base = Settings(stats=True)
+    _, _, off = frame_ids(ps, cam, base)
+    _, _, on = frame_ids(ps, cam, Settings(stats=True, cull=(("temperature", 250.0, 400.0),)))
+    assert on["macrocell_skips"] + on["slab_skips"] > off["macrocell_skips"] + off["slab_skips"]
+    assert on["sphere_visits"] < off["sphere_visits"]
+
+
+def test_other_ranges_compile_nothing():
+    ps = scene()
+    grid = grid_for_method("cgt").build(ps)
+    cam = camera(ps)
+
+    def first():
+        render(grid, cam, Settings(cull=(("temperature", 0.0, 100.0),)))
+
+    def other():
+        render(grid, cam, Settings(cull=(("speed", 0.1, 0.3), ("temperature", 50.0, 60.0))))
+        render(grid, cam, Settings(cull=(("temperature", -5.0, 500.0),)))
+
+    history, fresh = compiled_kernels(first, other)
+    assert history and not fresh
+
+
+def test_bad_ranges_are_clear_errors():
+    ps = scene()
+    grid = grid_for_method("cgt").build(ps)
+    cam = camera(ps)
+    with pytest.raises(ValueError, match="no attribute 'pressure'"):
+        render(grid, cam, Settings(cull=(("pressure", 0.0, 1.0),)))
+    with pytest.raises(ValueError, match="lo <= hi"):
+        Settings(cull=(("speed", 1.0, 0.0),))
+    with pytest.raises(ValueError, match="single-ray"):
+        render(grid, cam, Settings(method="single", cull=(("speed", 0.0, 1.0),)))
