@@ -42,6 +42,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "default 2 for even packets, else 1)")  # fmt: skip
     p.add_argument("--flat-loop", action="store_true",
                    help="one flat traversal loop instead of nested loops")  # fmt: skip
+    p.add_argument("--attr", help="colour particles by this attribute")
+    p.add_argument("--colormap", default="viridis", help="colour map for --attr")
+    p.add_argument("--range", type=float, nargs=2, metavar=("LO", "HI"), dest="value_range",
+                   help="colour map range (default: the attribute min/max)")  # fmt: skip
+    p.add_argument("--light", type=Path, help="light JSON (point, directional, rectangle); "
+                   "default: a headlight")  # fmt: skip
     p.add_argument("--cull", action="append", default=[], metavar="NAME:LO:HI",
                    help="keep particles whose attribute NAME lies in [LO, HI] (repeatable, "
                         "up to 4 attributes; applied during traversal, no rebuild)")  # fmt: skip
@@ -105,8 +111,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     camera = make_camera(args, particles)
     unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
     cull = tuple(parse_cull(text) for text in args.cull)
+    from .shading import load_light
+
+    light = load_light(args.light) if args.light is not None else None
     settings = Settings(method=args.method, packet=args.packet, unroll=unroll,
-                        culling=not args.no_culling, flat=args.flat_loop, cull=cull)  # fmt: skip
+                        culling=not args.no_culling, flat=args.flat_loop, cull=cull,
+                        attribute=args.attr, colormap=args.colormap,
+                        value_range=tuple(args.value_range) if args.value_range else None,
+                        light=light)  # fmt: skip
 
     grid_type = grid_for_method(args.method)
     # The first build compiles the build kernels (compile time read off the kernel history);

@@ -20,8 +20,13 @@ cull           tuple   ()        run-time parameter range culling: (name, lo, hi
                                  attribute (at most 4); particles outside are not shown
 culling        bool    True      sphere/frustum cull mask
 stats          bool    False     collect traversal statistics (a separate kernel)
-base_color     RGB     0.8 grey  colour of every particle
-ambient        float   0.15      ambient term of the headlight shading
+base_color     RGB     0.8 grey  colour of every particle (without ``attribute``)
+attribute      str     None      colour particles by this attribute ...
+colormap       str     viridis   ... through this colour map (cgt_drjit.colormaps) ...
+value_range    (lo,hi) None      ... over this range (default: the attribute's min/max)
+light          Light   None      headlight (None), or a point / directional / rectangle
+                                 light (cgt_drjit.shading; JSON as in the contract)
+ambient        float   0.15      ambient term
 background     RGB     white     colour of pixels that hit nothing
 =============  ======  ========  ===================================================
 
@@ -42,7 +47,9 @@ import numpy as np
 from drjit.llvm import Array3f, Float, UInt32
 
 from .camera import Camera
+from .colormaps import apply_colormap, colormap, colormap_names, lut_to_drjit
 from .grid import SphereCenterGrid, StandardGrid
+from .shading import Light, shade
 from .traversal import NO_HIT, Hits, trace_cgt
 
 METHODS = ("cgt", "standard", "single")
@@ -61,6 +68,10 @@ class Settings:
     culling: bool = True
     stats: bool = False
     base_color: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    attribute: str | None = None
+    colormap: str = "viridis"
+    value_range: tuple[float, float] | None = None
+    light: Light | None = None
     ambient: float = 0.15
     background: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
@@ -79,6 +90,12 @@ class Settings:
         for entry in self.cull:
             if len(entry) != 3 or not entry[1] <= entry[2]:
                 raise ValueError(f"settings: cull entry {entry!r}; expected (name, lo <= hi)")
+        if self.colormap not in colormap_names():
+            raise ValueError(
+                f"settings: colormap {self.colormap!r}; expected one of {colormap_names()}"
+            )
+        if self.value_range is not None and len(self.value_range) != 2:
+            raise ValueError(f"settings: value_range {self.value_range!r}; expected (lo, hi)")
         if not 0.0 <= self.ambient <= 1.0:
             raise ValueError(f"settings: ambient is {self.ambient}; expected 0..1")
 
@@ -158,13 +175,42 @@ def attribute_ranges(grid, cull) -> dict[int, tuple[float, float]]:
     return ranges
 
 
-def shade_headlight(hits: Hits, d: Array3f, settings: Settings) -> Array3f:
-    """Lambertian with a light at the eye: ambient + (1 - ambient) |n . d|."""
-    base = dr.opaque(Array3f, settings.base_color)
-    ambient = dr.opaque(Float, settings.ambient)
-    background = dr.opaque(Array3f, settings.background)
-    lit = base * dr.fma(1.0 - ambient, dr.abs(dr.dot(hits.normal, d)), ambient)
-    return dr.select(hits.hit, lit, background)
+def attribute_range(grid: SphereCenterGrid | StandardGrid, slot: int) -> tuple[float, float]:
+    """Min and max of one attribute over all particles (from the macrocells' bounds)."""
+    mc = grid.macrocells
+    lo, hi = mc.vmin[slot].numpy(), mc.vmax[slot].numpy()
+    filled = mc.count.numpy() > 0
+    return float(lo[filled].min()), float(hi[filled].max())
+
+
+_luts: dict[str, Float] = {}
+
+
+def base_colors(grid: SphereCenterGrid | StandardGrid, hits: Hits, settings: Settings) -> Array3f:
+    """Albedo of every hit: one colour, or an attribute through a colour map."""
+    if settings.attribute is None:
+        return dr.opaque(Array3f, settings.base_color)
+    if settings.attribute not in grid.attribute_names:
+        raise ValueError(
+            f"colour by: no attribute {settings.attribute!r}; the data has "
+            f"{list(grid.attribute_names)}"
+        )
+    slot = grid.attribute_names.index(settings.attribute)
+    lo, hi = settings.value_range or attribute_range(grid, slot)
+    if settings.colormap not in _luts:
+        _luts[settings.colormap] = lut_to_drjit(colormap(settings.colormap))
+    offset = dr.opaque(UInt32, 4 + slot)
+    value = dr.gather(Float, grid.records, hits.record * 8 + offset, hits.hit)
+    return apply_colormap(value, lo, hi, _luts[settings.colormap])
+
+
+def shade_hits(
+    grid: SphereCenterGrid | StandardGrid, hits: Hits, o: Array3f, d: Array3f, settings: Settings
+) -> Array3f:
+    """Linear RGB of every ray (Lambertian under the settings' light; see shading.shade)."""
+    point = dr.fma(d, dr.select(hits.hit, hits.t, 0.0), o)
+    return shade(point, hits.normal, d, base_colors(grid, hits, settings), settings.light,
+                 settings.ambient, settings.background, hits.hit)  # fmt: skip
 
 
 def render(grid: SphereCenterGrid | StandardGrid, camera: Camera, settings: Settings) -> Frame:
@@ -175,7 +221,7 @@ def render(grid: SphereCenterGrid | StandardGrid, camera: Camera, settings: Sett
     dr.sync_thread()
     start = time.perf_counter()
     hits = trace(grid, rays.o, rays.d, rays.valid, settings)
-    rgb = shade_headlight(hits, rays.d, settings)
+    rgb = shade_hits(grid, hits, rays.o, rays.d, settings)
     image = _scatter_image(rays.pixel, rays.valid, w * h, rgb, hits)
     dr.eval(image)
     dr.sync_thread()

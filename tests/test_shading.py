@@ -24,7 +24,6 @@ from jit_checks import compiled_kernels
 from cgt_drjit.camera import Camera
 from cgt_drjit.mitsuba_scene import ensure_variant
 from cgt_drjit.reference import trace_reference
-from cgt_drjit.render import Settings, shade_headlight
 from cgt_drjit.shading import (
     Headlight,
     Light,
@@ -180,17 +179,19 @@ def test_rectangle_geometry_matches_mitsuba():
 # -- shading ------------------------------------------------------------------------------
 
 
-def test_headlight_default_matches_the_renderer_exactly():
+def test_headlight_default_is_ambient_plus_cosine():
     rng = np.random.default_rng(0)
     m = 999
     n, d = _unit(rng.normal(size=(m, 3))), _unit(rng.normal(size=(m, 3)))
     ids = np.where(rng.random(m) < 0.7, np.arange(m), NO_HIT).astype(np.uint32)
     hits = Hits(t=Float(rng.random(m)), ids=UInt32(ids), normal=_a3(n))
-    settings = Settings(base_color=(0.9, 0.5, 0.2), ambient=0.3, background=(0.1, 0.2, 0.3))
-    expected = _np3(shade_headlight(hits, _a3(d), settings))
-    ours = shade(_a3(np.zeros((m, 3))), hits.normal, _a3(d), settings.base_color, None,
-                 settings.ambient, settings.background, hits.hit)  # fmt: skip
-    assert np.array_equal(_np3(ours), expected)
+    base, ambient, background = (0.9, 0.5, 0.2), 0.3, (0.1, 0.2, 0.3)
+    ours = _np3(shade(_a3(np.zeros((m, 3))), hits.normal, _a3(d), base, None, ambient,
+                      background, hits.hit))  # fmt: skip
+    cos = np.abs(np.einsum("ij,ij->i", n, d))
+    expected = np.asarray(base)[None] * (ambient + (1 - ambient) * cos)[:, None]
+    expected = np.where((ids != NO_HIT)[:, None], expected, np.asarray(background)[None])
+    np.testing.assert_allclose(ours, expected, rtol=1e-6, atol=1e-7)
 
 
 @pytest.mark.parametrize("data", [POINT, DIRECTIONAL, RECTANGLE, {"type": "headlight"}])

@@ -1,0 +1,86 @@
+"""render() with colour maps and lights: the image equals shading the same hits by hand,
+and changing the colour map, its range or the light's position compiles nothing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from jit_checks import compiled_kernels
+
+from cgt_drjit import ParticleSet
+from cgt_drjit.camera import Camera
+from cgt_drjit.colormaps import apply_colormap_numpy, colormap
+from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.render import Settings, render
+from cgt_drjit.shading import PointLight
+
+NO_HIT = 0xFFFFFFFF
+
+
+def scene():
+    rng = np.random.default_rng(41)
+    pos = rng.random((1500, 3)) * 15
+    return ParticleSet(pos, 0.5, {"temperature": pos[:, 2] * 20 + 300, "speed": rng.random(1500)})
+
+
+def test_colour_by_attribute_through_a_colormap():
+    ps = scene()
+    grid = SphereCenterGrid.build(ps)
+    cam = Camera.auto_frame(*ps.bounds, 48, 40)
+    frame = render(grid, cam, Settings(attribute="temperature", colormap="magma",
+                                       value_range=(300.0, 600.0), ambient=0.2))  # fmt: skip
+    hit = frame.ids != NO_HIT
+    assert hit.sum() > 200
+    value = ps.attribute("temperature")[frame.ids[hit]]
+    albedo = apply_colormap_numpy(value, 300.0, 600.0, colormap("magma"))
+    d = _ray_dirs(cam)[hit]
+    cos = np.abs(np.einsum("ij,ij->i", frame.normal[hit], d))
+    expected = albedo * (0.2 + 0.8 * cos)[:, None]
+    np.testing.assert_allclose(frame.rgb[hit], expected, rtol=1e-4, atol=1e-5)
+    assert np.all(frame.rgb[~hit] == 1.0)
+
+
+def test_default_range_is_the_attribute_min_max():
+    ps = scene()
+    grid = SphereCenterGrid.build(ps)
+    cam = Camera.auto_frame(*ps.bounds, 32, 24)
+    v = ps.attribute("speed")
+    a = render(grid, cam, Settings(attribute="speed"))
+    b = render(grid, cam, Settings(attribute="speed", value_range=(float(v.min()), float(v.max()))))
+    assert np.array_equal(a.rgb, b.rgb)
+
+
+def test_unknown_attribute_and_colormap_are_clear_errors():
+    ps = scene()
+    grid = SphereCenterGrid.build(ps)
+    cam = Camera.auto_frame(*ps.bounds, 8, 8)
+    with pytest.raises(ValueError, match="no attribute 'pressure'"):
+        render(grid, cam, Settings(attribute="pressure"))
+    with pytest.raises(ValueError, match="colormap 'rainbowz'"):
+        Settings(colormap="rainbowz")
+
+
+def test_changing_colormap_range_and_light_compiles_nothing():
+    ps = scene()
+    grid = SphereCenterGrid.build(ps)
+    cam = Camera.auto_frame(*ps.bounds, 32, 24)
+
+    near = PointLight(position=(30, 30, 30), intensity=(900, 900, 900))
+    far = PointLight(position=(-5, 40, 8), intensity=(50, 90, 20))
+
+    def first():
+        render(grid, cam, Settings(attribute="temperature", colormap="viridis", light=near))
+
+    def later():
+        render(grid, cam, Settings(attribute="speed", colormap="coolwarm",
+                                   value_range=(0.2, 0.4), light=far))  # fmt: skip
+
+    history, fresh = compiled_kernels(first, later)
+    assert history and not fresh
+
+
+def _ray_dirs(cam: Camera) -> np.ndarray:
+    _, d, pixel, valid = cam.generate_rays_numpy("scanline")
+    out = np.zeros((cam.height * cam.width, 3))
+    out[pixel[valid]] = d[valid]
+    return out.reshape(cam.height, cam.width, 3)
