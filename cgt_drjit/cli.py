@@ -48,6 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="colour map range (default: the attribute min/max)")  # fmt: skip
     p.add_argument("--light", type=Path, help="light JSON (point, directional, rectangle); "
                    "default: a headlight")  # fmt: skip
+    p.add_argument("--shadows", type=int, default=0, metavar="N",
+                   help="shadow rays per hit: N x N samples of a rectangle light (1: hard), "
+                        "one for a point/directional light; 0: no shadows")  # fmt: skip
     p.add_argument("--cull", action="append", default=[], metavar="NAME:LO:HI",
                    help="keep particles whose attribute NAME lies in [LO, HI] (repeatable, "
                         "up to 4 attributes; applied during traversal, no rebuild)")  # fmt: skip
@@ -99,15 +102,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     import drjit as dr
 
     from .image_io import write_exr, write_png
+    from .progress import progress
     from .render import Settings, grid_for_method, render
 
     if args.repeat < 1:
         raise ValueError(f"--repeat must be >= 1, got {args.repeat}")
     if args.out is not None and args.out.suffix.lower() not in (".png", ".exr"):
         raise ValueError(f"{args.out}: unknown image extension; use .png or .exr")
-    t0 = time.perf_counter()
-    particles = load_particles(args)
-    load_ms = (time.perf_counter() - t0) * 1e3
+    with progress(f"cgt-render: loading {args.scene}"):
+        t0 = time.perf_counter()
+        particles = load_particles(args)
+        load_ms = (time.perf_counter() - t0) * 1e3
     camera = make_camera(args, particles)
     unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
     cull = tuple(parse_cull(text) for text in args.cull)
@@ -118,16 +123,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                         culling=not args.no_culling, flat=args.flat_loop, cull=cull,
                         attribute=args.attr, colormap=args.colormap,
                         value_range=tuple(args.value_range) if args.value_range else None,
-                        light=light)  # fmt: skip
+                        light=light, shadows=args.shadows)  # fmt: skip
 
     grid_type = grid_for_method(args.method)
     # The first build compiles the build kernels (compile time read off the kernel history);
     # the grid that is used is built a second time, so build_ms is run time only.
     dr.set_flag(dr.JitFlag.KernelHistory, True)
-    dr.kernel_history()
-    grid_type.build(particles, args.lambda_, args.macrocell)
-    build_compile_ms = _compile_ms(dr.kernel_history((dr.KernelType.JIT,)))
-    grid = grid_type.build(particles, args.lambda_, args.macrocell)
+    with progress("cgt-render: building the grid"):
+        dr.kernel_history()
+        grid_type.build(particles, args.lambda_, args.macrocell)
+        build_compile_ms = _compile_ms(dr.kernel_history((dr.KernelType.JIT,)))
+        grid = grid_type.build(particles, args.lambda_, args.macrocell)
     # Warm-up frame: compiles the render kernels.
     dr.kernel_history()
     frame = render(grid, camera, settings)

@@ -26,6 +26,10 @@ colormap       str     viridis   ... through this colour map (cgt_drjit.colormap
 value_range    (lo,hi) None      ... over this range (default: the attribute's min/max)
 light          Light   None      headlight (None), or a point / directional / rectangle
                                  light (cgt_drjit.shading; JSON as in the contract)
+shadows        int     0         0: none; n >= 1: shadow rays per hit, n x n stratified
+                                 samples of a rectangle light (1: its centre), one ray
+                                 for a point or directional light (cgt_drjit.shadows)
+shadow_seed    int     0         jitter of the rectangle light's samples
 ambient        float   0.15      ambient term
 background     RGB     white     colour of pixels that hit nothing
 =============  ======  ========  ===================================================
@@ -49,7 +53,8 @@ from drjit.llvm import Array3f, Float, UInt32
 from .camera import Camera
 from .colormaps import apply_colormap, colormap, colormap_names, lut_to_drjit
 from .grid import SphereCenterGrid, StandardGrid
-from .shading import Light, shade
+from .shading import Headlight, Light, shade
+from .shadows import shadow_visibility
 from .traversal import NO_HIT, Hits, trace_cgt
 
 METHODS = ("cgt", "standard", "single")
@@ -72,6 +77,8 @@ class Settings:
     colormap: str = "viridis"
     value_range: tuple[float, float] | None = None
     light: Light | None = None
+    shadows: int = 0
+    shadow_seed: int = 0
     ambient: float = 0.15
     background: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
@@ -96,6 +103,10 @@ class Settings:
             )
         if self.value_range is not None and len(self.value_range) != 2:
             raise ValueError(f"settings: value_range {self.value_range!r}; expected (lo, hi)")
+        if not isinstance(self.shadows, int) or self.shadows < 0:
+            raise ValueError(f"settings: shadows is {self.shadows!r}; expected an int >= 0")
+        if self.shadows and (self.light is None or isinstance(self.light, Headlight)):
+            raise ValueError("settings: shadows need a point, directional or rectangle light")
         if not 0.0 <= self.ambient <= 1.0:
             raise ValueError(f"settings: ambient is {self.ambient}; expected 0..1")
 
@@ -207,10 +218,15 @@ def base_colors(grid: SphereCenterGrid | StandardGrid, hits: Hits, settings: Set
 def shade_hits(
     grid: SphereCenterGrid | StandardGrid, hits: Hits, o: Array3f, d: Array3f, settings: Settings
 ) -> Array3f:
-    """Linear RGB of every ray (Lambertian under the settings' light; see shading.shade)."""
+    """Linear RGB of every ray: Lambertian under the settings' light, shadowed if asked."""
     point = dr.fma(d, dr.select(hits.hit, hits.t, 0.0), o)
+    visibility = None
+    if settings.shadows:
+        visibility = shadow_visibility(grid, hits, o, d, settings.light, settings.shadows,
+                                       settings.shadow_seed, settings.culling,
+                                       attribute_ranges(grid, settings.cull))  # fmt: skip
     return shade(point, hits.normal, d, base_colors(grid, hits, settings), settings.light,
-                 settings.ambient, settings.background, hits.hit)  # fmt: skip
+                 settings.ambient, settings.background, hits.hit, visibility)  # fmt: skip
 
 
 def render(grid: SphereCenterGrid | StandardGrid, camera: Camera, settings: Settings) -> Frame:

@@ -72,6 +72,9 @@ def trace_cgt(
     unroll: int = 1,
     flat: bool = False,
     ranges: dict[int, tuple[float, float]] | None = None,
+    t_max: Float | None = None,
+    ignore: UInt32 | None = None,
+    any_hit: bool = False,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * unroll`` rays a packet.
 
@@ -86,6 +89,10 @@ def trace_cgt(
     so culling off costs nothing (the kernel with range code is compiled once, on first
     use). Statistics (``stats=True``) compile
     a separate kernel; off, they cost nothing.
+
+    Shadow rays: ``t_max`` (per ray) keeps only hits closer than the light, ``ignore``
+    (per ray) names a record never to report (the sphere the ray leaves), and
+    ``any_hit`` stops a lane as soon as each of its rays has found a hit.
     """
     n_rays = dr.width(d)
     packet_rays = packet_lanes * unroll
@@ -105,6 +112,8 @@ def trace_cgt(
     rays = [first_ray + q for q in range(unroll)]
     lane_d = tuple(dr.gather(Array3f, d, r) for r in rays)
     lane_active = tuple(dr.gather(Bool, active, r) for r in rays)
+    lane_t_max = tuple(Float(dr.inf) if t_max is None else dr.gather(Float, t_max, r) for r in rays)
+    lane_ignore = tuple(None if ignore is None else dr.gather(UInt32, ignore, r) for r in rays)
 
     packet_frustum = (pf.axis, pf.sign, pf.coherent, pf.s_u_min, pf.s_u_max, pf.s_v_min,
                       pf.s_v_max, pf.tk_start, pf.tk_end)  # fmt: skip
@@ -112,6 +121,7 @@ def trace_cgt(
         dr.gather(Array3f, o, first_ray), lane_d, lane_active, packet_frustum,
         g, grid.records, grid.cell_start, grid.refs if standard else None,
         _skip_test(grid, ranges), enlarge, dr.opaque(Bool, culling), stats, flat,
+        lane_t_max, lane_ignore, any_hit,
     )  # fmt: skip
     # One kernel for the traversal loop and all its outputs, then rays back in their order.
     dr.eval(t_q, record_q, handled, counters)
@@ -129,7 +139,8 @@ def trace_cgt(
         dr.eval(t, record, retry)
     if unroll > 1 and dr.any(retry)[0]:
         # Lanes whose own rays disagree in sign on the major axis: one lane per ray instead.
-        again = trace_cgt(grid, o, d, retry, 1, culling, False, 1, flat, ranges)
+        again = trace_cgt(grid, o, d, retry, 1, culling, False, 1, flat, ranges, t_max, ignore,
+                          any_hit)  # fmt: skip
         t = dr.select(retry, again.t, t)
         record = dr.select(retry, again.record, record)
     t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
@@ -490,6 +501,9 @@ def _traverse(
     culling: Bool,
     stats: bool,
     flat: bool,
+    t_max: tuple,
+    ignore: tuple,
+    any_hit: bool,
 ) -> tuple[tuple, tuple, list[UInt32], Bool]:
     """Per-lane traversal of the lane's rays ``ds`` through its packet frustum.
 
@@ -502,7 +516,7 @@ def _traverse(
     lane could trace its rays.
     """
     lane, d_k, n_slices, handled = _lane_setup(o, ds, actives, pf, g, enlarge)
-    t_best = _fill(ds, Float(dr.inf))
+    t_best = tuple(Float(tq) for tq in t_max)
     best = _fill(ds, UInt32(NO_HIT))
     # Statistics counters (only incremented, and so only compiled, when stats=True).
     n_slices_seen, n_cells_seen, n_macro_skips = UInt32(0), UInt32(0), UInt32(0)
@@ -524,7 +538,7 @@ def _traverse(
             )
             test = pending & keep
             while test:  # runs at most once: a real branch, skipped if no lane tests
-                t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best)
+                t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best, ignore)
                 test = Bool(False)
             if stats:
                 n_visits += UInt32(pending)
@@ -539,7 +553,9 @@ def _traverse(
                     lane, i, skip_test, i >= slab_next
                 )
                 # Early termination: nothing filed in this or a later slice comes closer.
-                done = (i >= n_slices) | _all_done(t_best, d_k, ta - enlarge)
+                done = (i >= n_slices) | _all_done(
+                    t_best, d_k, ta - enlarge, best if any_hit else None
+                )
                 skip &= ~done
                 slab_next = dr.select(~done & (i >= slab_next), i + slab_slices, slab_next)
                 if stats:
@@ -565,7 +581,7 @@ def _traverse(
                 lane, i, skip_test, i >= slab_next
             )
             # Early termination: nothing filed in this or a later slice can come closer.
-            done = _all_done(t_best, d_k, ta - enlarge)
+            done = _all_done(t_best, d_k, ta - enlarge, best if any_hit else None)
             skip &= ~done
             slab_next = dr.select(~done & (i >= slab_next), i + slab_slices, slab_next)
             if stats:
@@ -589,7 +605,7 @@ def _traverse(
                     # rejects the sphere for every lane of a vector, no lane tests it.
                     test = Bool(keep)
                     while test:
-                        t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best)
+                        t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best, ignore)
                         test = Bool(False)
                     if stats:
                         n_visits += 1
@@ -621,22 +637,35 @@ def _travel_speeds(ds: tuple, actives: tuple, k: UInt32, sgn: Float) -> tuple:
     )
 
 
-def _all_done(t_best: tuple, d_k: tuple, t_next: Float) -> Bool:
-    """Whether every ray's hit lies before travel coordinate ``t_next`` (early termination)."""
+def _all_done(t_best: tuple, d_k: tuple, t_next: Float, found: tuple | None = None) -> Bool:
+    """Whether every ray's hit lies before travel coordinate ``t_next`` (early termination),
+    or, for any-hit rays (``found`` given), whether every ray has a hit at all."""
     done = Bool(True)
-    for tq, dkq in zip(t_best, d_k, strict=True):
-        done &= tq * dkq < t_next
+    for q, (tq, dkq) in enumerate(zip(t_best, d_k, strict=True)):
+        finished = tq * dkq < t_next
+        if found is not None:
+            finished |= found[q] != NO_HIT
+        done &= finished
     return done
 
 
 def _intersect_rays(
-    o: Array3f, ds: tuple, center: Array3f, r: Float, rec: UInt32, t_best: tuple, best: tuple
+    o: Array3f,
+    ds: tuple,
+    center: Array3f,
+    r: Float,
+    rec: UInt32,
+    t_best: tuple,
+    best: tuple,
+    ignore: tuple,
 ) -> tuple[tuple, tuple]:
     """Test one sphere against each of the lane's rays; keep every ray's nearest hit."""
     new_t, new_best = [], []
-    for dq, tq, bq in zip(ds, t_best, best, strict=True):
+    for dq, tq, bq, iq in zip(ds, t_best, best, ignore, strict=True):
         hit, t = intersect_sphere(o, dq, center, r)
         closer = hit & (t < tq)
+        if iq is not None:
+            closer &= rec != iq
         new_t.append(dr.select(closer, t, tq))
         new_best.append(dr.select(closer, rec, bq))
     return tuple(new_t), tuple(new_best)
