@@ -46,8 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--colormap", default="viridis", help="colour map for --attr")
     p.add_argument("--range", type=float, nargs=2, metavar=("LO", "HI"), dest="value_range",
                    help="colour map range (default: the attribute min/max)")  # fmt: skip
-    p.add_argument("--light", type=Path, help="light JSON (point, directional, rectangle); "
-                   "default: a headlight")  # fmt: skip
+    p.add_argument("--light", help="light JSON (point, directional, rectangle), or 'auto' "
+                   "(an area light above the data); default: a headlight")  # fmt: skip
     p.add_argument("--shadows", type=int, default=0, metavar="N",
                    help="shadow rays per hit: N x N samples of a rectangle light (1: hard), "
                         "one for a point/directional light; 0: no shadows")  # fmt: skip
@@ -116,9 +116,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     camera = make_camera(args, particles)
     unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
     cull = tuple(parse_cull(text) for text in args.cull)
-    from .shading import load_light
+    from .shading import auto_rectangle_light, load_light
 
-    light = load_light(args.light) if args.light is not None else None
+    if args.light == "auto":
+        light = auto_rectangle_light(*particles.bounds, camera.origin, camera.up)
+    else:
+        light = load_light(args.light) if args.light is not None else None
     settings = Settings(method=args.method, packet=args.packet, unroll=unroll,
                         culling=not args.no_culling, flat=args.flat_loop, cull=cull,
                         attribute=args.attr, colormap=args.colormap,

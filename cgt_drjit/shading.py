@@ -298,6 +298,47 @@ class RectangleLight(Light):
         }
 
 
+def auto_rectangle_light(
+    bounds_lo: Sequence[float],
+    bounds_hi: Sequence[float],
+    eye: Sequence[float],
+    up: Sequence[float] = (0.0, 0.0, 1.0),
+    fraction: float = 0.05,
+) -> RectangleLight:
+    """A square area light above the data, on the eye's side, facing the data's centre.
+
+    It sits two bounding-sphere diameters from the centre, 60 degrees above the plane
+    normal to ``up`` in the eye's direction, and its solid angle seen from the centre is
+    ``fraction`` of the solid angle the data's bounding sphere subtends from the light
+    (the paper's Table IX uses 5 %). Its radiance gives an irradiance of about pi at the
+    centre, so a lit surface shows about its albedo.
+    """
+    lo, hi = np.asarray(bounds_lo, float), np.asarray(bounds_hi, float)
+    centre = 0.5 * (lo + hi)
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-6)
+    up_v = np.asarray(up, float) / np.linalg.norm(up)
+    view = np.asarray(eye, float) - centre
+    flat = view - up_v * (view @ up_v)
+    if np.linalg.norm(flat) < 1e-9 * radius:
+        flat = np.cross(up_v, [1.0, 0.0, 0.0] if abs(up_v[0]) < 0.9 else [0.0, 1.0, 0.0])
+    flat /= np.linalg.norm(flat)
+    elevation = math.radians(60.0)
+    direction = math.cos(elevation) * flat + math.sin(elevation) * up_v
+    distance = 4.0 * radius
+    position = centre + distance * direction
+    side = math.sqrt(fraction * math.pi) * radius  # a^2 / D^2 = fraction * pi R^2 / D^2
+    edge_u = np.cross(direction, up_v if abs(direction @ up_v) < 0.99 else flat)
+    edge_u *= side / np.linalg.norm(edge_u)
+    edge_v = np.cross(edge_u, direction)
+    edge_v *= side / np.linalg.norm(edge_v)
+    if np.cross(edge_u, edge_v) @ direction > 0:  # emit towards the data (-direction)
+        edge_u, edge_v = edge_v, edge_u
+    solid_angle = side * side / (distance * distance)
+    radiance = math.pi / solid_angle
+    return RectangleLight(center=tuple(position), edge_u=tuple(edge_u), edge_v=tuple(edge_v),
+                          radiance=(radiance,) * 3, source="auto")  # fmt: skip
+
+
 def load_light(path: str | Path | None) -> Light:
     """The light of a JSON file; no file means the headlight."""
     return Headlight() if path is None else Light.load(path)

@@ -84,3 +84,26 @@ def _ray_dirs(cam: Camera) -> np.ndarray:
     out = np.zeros((cam.height * cam.width, 3))
     out[pixel[valid]] = d[valid]
     return out.reshape(cam.height, cam.width, 3)
+
+
+def test_auto_light_faces_the_data_with_the_stated_solid_angle():
+    import drjit as dr
+    from drjit.llvm import Array3f
+
+    from cgt_drjit.shading import auto_rectangle_light, light_irradiance
+
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([40.0, 20.0, 10.0])
+    light = auto_rectangle_light(lo, hi, eye=(100.0, -80.0, 30.0))
+    centre = 0.5 * (lo + hi)
+    to_light = np.asarray(light.center) - centre
+    assert to_light @ np.array([0, 0, 1.0]) > 0  # above the data
+    assert to_light @ (np.array([100.0, -80.0, 30.0]) - centre) > 0  # on the eye's side
+    normal = np.cross(light.edge_u, light.edge_v)
+    assert normal @ to_light < 0  # emits towards the data
+    radius = 0.5 * np.linalg.norm(hi - lo)
+    area = np.linalg.norm(normal)
+    dist2 = to_light @ to_light
+    assert area / dist2 == pytest.approx(0.05 * np.pi * radius**2 / dist2, rel=1e-6)
+    facing = Array3f(*(float(v) for v in to_light / np.sqrt(dist2)))
+    irradiance = light_irradiance(Array3f(*(float(v) for v in centre)), facing, light)
+    assert dr.all(dr.abs(irradiance.x - np.pi) < 0.02 * np.pi)
