@@ -45,6 +45,20 @@ def _hash01(k: UInt32, salt: UInt32) -> Float:
     return Float(x >> 8) * (1.0 / (1 << 24))
 
 
+def _sample_cell(q: UInt32, n: int) -> tuple[UInt32, UInt32]:
+    """Cell (u, v) of sample q on the light's n x n grid: for even n, in 2 x 2 blocks, so
+    that the four rays one lane traces aim at a compact patch of the light."""
+    if n % 2:
+        side = dr.opaque(UInt32, n)
+        qv = q // side
+        return q - qv * side, qv
+    blocks = dr.opaque(UInt32, n // 2)
+    b, w = q // 4, q % 4
+    bv = b // blocks
+    bu = b - bv * blocks
+    return 2 * bu + (w & 1), 2 * bv + (w >> 1)
+
+
 def shadow_visibility(
     grid: SphereCenterGrid | StandardGrid,
     hits: Hits,
@@ -84,8 +98,7 @@ def shadow_visibility(
             target = dr.opaque(Array3f, list(light.position)) + dr.zeros(Array3f, count * s)
         else:
             side = dr.opaque(UInt32, n)
-            qv = q // side
-            qu = q - qv * side
+            qu, qv = _sample_cell(q, n)
             salt = dr.opaque(UInt32, seed & 0xFFFFFFFF)
             jitter_u = dr.select(side > 1, _hash01(ray, salt), 0.5)
             jitter_v = dr.select(side > 1, _hash01(ray, salt ^ 0x5BD1E995), 0.5)
@@ -105,7 +118,9 @@ def shadow_visibility(
             weight = dr.maximum(dr.dot(normal, to_light), 0.0) * cos_light / (dist * dist)
     active = hit & (dr.dot(normal, to_light) > 0) & (weight > 0)
 
-    lanes, unroll = (s // 4, 4) if s >= 4 else (s, 1)
+    # Four shadow rays per lane, each lane its own frustum (faster here than lanes sharing
+    # the hit point's whole n x n frustum: 4x4 samples cost 7x an unshadowed frame, not 13x).
+    lanes, unroll = (1, 4) if s >= 4 else (s, 1)
     shadow = trace_cgt(grid, p, to_light, active, lanes, culling, False, unroll,
                        ranges=ranges, t_max=reach, ignore=record, any_hit=True)  # fmt: skip
     weight = dr.select(active, weight, 0.0)
