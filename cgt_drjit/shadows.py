@@ -125,6 +125,10 @@ def shadow_visibility(
                        ranges=ranges, t_max=reach, ignore=record, any_hit=True)  # fmt: skip
     weight = dr.select(active, weight, 0.0)
     lit = dr.select(shadow.ids == NO_HIT, weight, 0.0)
-    total = dr.block_reduce(dr.ReduceOp.Add, weight, s)
-    reached = dr.block_reduce(dr.ReduceOp.Add, lit, s)
+    # Sums over each hit's samples by scatter-add (a block reduction would bake n into a
+    # kernel; consecutive lanes share a target, which the local pre-reduction absorbs).
+    total = dr.zeros(Float, count)
+    reached = dr.zeros(Float, count)
+    dr.scatter_reduce(dr.ReduceOp.Add, total, weight, i, mode=dr.ReduceMode.Local)
+    dr.scatter_reduce(dr.ReduceOp.Add, reached, lit, i, mode=dr.ReduceMode.Local)
     return dr.select(total > 0, reached / total, 1.0)

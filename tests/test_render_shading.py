@@ -107,3 +107,46 @@ def test_auto_light_faces_the_data_with_the_stated_solid_angle():
     facing = Array3f(*(float(v) for v in to_light / np.sqrt(dist2)))
     irradiance = light_irradiance(Array3f(*(float(v) for v in centre)), facing, light)
     assert dr.all(dr.abs(irradiance.x - np.pi) < 0.02 * np.pi)
+
+
+def test_changing_visual_settings_between_frames_compiles_nothing():
+    """Every per-frame field (colours, maps, ranges, lights, shadow samples and seed, the
+    cull mask) is a kernel input. Fields that choose a kernel (method, packet size, unroll,
+    flat, stats, the light's type, range culling on/off) compile once per choice."""
+    from cgt_drjit.shading import RectangleLight
+
+    ps = scene()
+    grid = SphereCenterGrid.build(ps)
+    cam = Camera.auto_frame(*ps.bounds, 32, 24)
+    rect = RectangleLight(center=(7, 7, 40), edge_u=(0, 5, 0), edge_v=(5, 0, 0), radiance=(9,) * 3)
+    moved = RectangleLight(
+        center=(-3, 2, 30), edge_u=(0, 2, 1), edge_v=(3, 0, 0), radiance=(2,) * 3
+    )
+    first = Settings(packet=4, unroll=2, attribute="temperature", light=rect, shadows=2,
+                     cull=(("speed", 0.1, 0.9),))  # fmt: skip
+    variations = [
+        Settings(
+            packet=4,
+            unroll=2,
+            attribute="speed",
+            colormap="gray",
+            value_range=(0, 2),
+            light=moved,
+            shadows=4,
+            shadow_seed=3,
+            cull=(("temperature", 300, 420),),
+            ambient=0.5,
+            background=(0, 0, 0),
+            culling=False,
+        )  # fmt: skip
+    ]
+
+    def warm():
+        render(grid, cam, first)
+
+    def later():
+        for settings in variations:
+            render(grid, cam, settings)
+
+    history, fresh = compiled_kernels(warm, later)
+    assert history and not fresh, [k["hash"] for k in fresh]
