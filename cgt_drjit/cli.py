@@ -48,6 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="colour map range (default: the attribute min/max)")  # fmt: skip
     p.add_argument("--light", help="light JSON (point, directional, rectangle), or 'auto' "
                    "(an area light above the data); default: a headlight")  # fmt: skip
+    p.add_argument("--ambient", type=float, default=0.15, help="ambient term (0..1)")
+    p.add_argument("--background", type=float, nargs=3, default=(1.0, 1.0, 1.0),
+                   metavar=("R", "G", "B"), help="colour of pixels that hit nothing")  # fmt: skip
     p.add_argument("--shadows", type=int, default=0, metavar="N",
                    help="shadow rays per hit: N x N samples of a rectangle light (1: hard), "
                         "one for a point/directional light; 0: no shadows")  # fmt: skip
@@ -126,7 +129,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                         culling=not args.no_culling, flat=args.flat_loop, cull=cull,
                         attribute=args.attr, colormap=args.colormap,
                         value_range=tuple(args.value_range) if args.value_range else None,
-                        light=light, shadows=args.shadows)  # fmt: skip
+                        light=light, shadows=args.shadows, ambient=args.ambient,
+                        background=tuple(args.background))  # fmt: skip
 
     grid_type = grid_for_method(args.method)
     # The first build compiles the build kernels (compile time read off the kernel history);
