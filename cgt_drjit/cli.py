@@ -63,6 +63,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeat", type=int, default=1, help="timed frames after the warm-up")
     p.add_argument("--timing-json", action="store_true", help="print one JSON timing object")
     p.add_argument("--stats", action="store_true", help="collect traversal statistics")
+    p.add_argument("--frames", help="play a time series: steps a:b[:step] (b exclusive; "
+                   "':' = all); --out then takes a pattern such as frames/%%04d.png")  # fmt: skip
+    p.add_argument("--video", type=Path, help="also write the frames as out.mp4 or out.gif")
+    p.add_argument("--camera-per-frame", action="store_true",
+                   help="auto-frame every step (default: the first step's camera)")  # fmt: skip
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     return p
 
@@ -117,20 +122,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         particles = load_particles(args)
         load_ms = (time.perf_counter() - t0) * 1e3
     camera = make_camera(args, particles)
-    unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
-    cull = tuple(parse_cull(text) for text in args.cull)
-    from .shading import auto_rectangle_light, load_light
-
-    if args.light == "auto":
-        light = auto_rectangle_light(*particles.bounds, camera.origin, camera.up)
-    else:
-        light = load_light(args.light) if args.light is not None else None
-    settings = Settings(method=args.method, packet=args.packet, unroll=unroll,
-                        culling=not args.no_culling, flat=args.flat_loop, cull=cull,
-                        attribute=args.attr, colormap=args.colormap,
-                        value_range=tuple(args.value_range) if args.value_range else None,
-                        light=light, shadows=args.shadows, ambient=args.ambient,
-                        background=tuple(args.background))  # fmt: skip
+    settings = make_settings(args, particles, camera)
+    unroll = settings.unroll
 
     grid_type = grid_for_method(args.method)
     # The first build compiles the build kernels (compile time read off the kernel history);
@@ -192,6 +185,134 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def make_settings(args: argparse.Namespace, particles, camera):
+    """The render Settings the flags describe (the light may be placed from the data)."""
+    from .render import Settings
+    from .shading import auto_rectangle_light, load_light
+
+    unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
+    if args.light == "auto":
+        light = auto_rectangle_light(*particles.bounds, camera.origin, camera.up)
+    else:
+        light = load_light(args.light) if args.light is not None else None
+    return Settings(method=args.method, packet=args.packet, unroll=unroll,
+                    culling=not args.no_culling, flat=args.flat_loop,
+                    cull=tuple(parse_cull(text) for text in args.cull),
+                    attribute=args.attr, colormap=args.colormap,
+                    value_range=tuple(args.value_range) if args.value_range else None,
+                    light=light, shadows=args.shadows, ambient=args.ambient,
+                    background=tuple(args.background))  # fmt: skip
+
+
+def load_series(args: argparse.Namespace):
+    """A TimeSeries from a path (npz folder, LAMMPS dump, XYZ) or the built-in JP8 series."""
+    from .datasets import DATASETS, jp8_series
+    from .io import load_series as load_series_file
+
+    path = Path(args.scene)
+    if path.exists():
+        return load_series_file(path)
+    if args.scene.lower() == "jp8":
+        if not args.scale > 0:
+            raise ValueError(f"--scale must be > 0, got {args.scale}")
+        return jp8_series(scale=args.scale, seed=args.seed)
+    if args.scene.lower() in DATASETS:
+        raise ValueError(f"{args.scene}: a single step; of the built-in datasets only jp8 is a "
+                         "time series")  # fmt: skip
+    raise ValueError(f"{args.scene}: no such file or folder, and not the built-in series jp8")
+
+
+def run_series(args: argparse.Namespace) -> dict[str, Any]:
+    """Play --frames of a time series: rebuild, render and write every step."""
+    from .image_io import write_exr, write_png
+    from .playback import parse_frames, play
+    from .progress import progress
+
+    if args.method != "cgt":
+        raise ValueError("time series render with --method cgt (the grid is rebuilt per step)")
+    pattern = str(args.out) if args.out is not None else None
+    if pattern is not None:
+        if "%" not in pattern:
+            raise ValueError(f"--out {pattern!r}: a series needs a pattern such as frames/%04d.png")
+        if Path(pattern).suffix.lower() not in (".png", ".exr"):
+            raise ValueError(f"--out {pattern!r}: unknown image extension; use .png or .exr")
+        Path(pattern % 0).parent.mkdir(parents=True, exist_ok=True)
+    writer = _video_writer(args.video) if args.video is not None else None
+    series = load_series(args)
+    steps = parse_frames(args.frames or ":", len(series))
+    first = series[steps[0]]
+    camera = make_camera(args, first)
+    settings = make_settings(args, first, camera)
+
+    def per_frame_camera(particles):
+        return make_camera(args, particles)
+
+    frames, wall = [], []
+    try:
+        with progress(f"cgt-render: {len(steps)} frames of {args.scene}", len(steps)) as bar:
+            for item in play(series, settings, per_frame_camera if args.camera_per_frame
+                             else camera, steps, args.lambda_, args.macrocell):  # fmt: skip
+                if pattern is not None:
+                    target = Path(pattern % item.step)
+                    if target.suffix.lower() == ".png":
+                        write_png(target, item.frame.rgb)
+                    else:
+                        f = item.frame
+                        write_exr(target, f.rgb, f.hit.astype("float32"), f.depth, f.normal,
+                                  f.ids)  # fmt: skip
+                if writer is not None:
+                    from .image_io import linear_to_srgb8
+
+                    writer.append_data(linear_to_srgb8(item.frame.rgb))
+                frames.append({"step": item.step, "time": item.time, "particles": item.particles,
+                               "load_wait_ms": item.load_ms, "build_ms": item.build_ms,
+                               "render_ms": item.render_ms, "frame_ms": item.frame_ms})  # fmt: skip
+                wall.append(time.perf_counter())
+                bar.advance()
+    finally:
+        if writer is not None:
+            writer.close()
+    later = frames[2:] or frames
+    frame_ms = statistics.median(f["frame_ms"] for f in later)
+    build_ms = statistics.median(f["build_ms"] for f in later)
+    return {
+        "scene": str(args.scene),
+        "series": True,
+        "steps": [f["step"] for f in frames],
+        "frames": frames,
+        "width": camera.width,
+        "height": camera.height,
+        "frame_ms": frame_ms,
+        "build_ms": build_ms,
+        "render_ms": statistics.median(f["render_ms"] for f in later),
+        "frames_per_s": 1e3 / frame_ms,
+        # Wall clock from frame 3 on: loading, build, render and writing, as a viewer sees it.
+        "wall_frames_per_s": (len(wall) - 3) / (wall[-1] - wall[2]) if len(wall) > 3 else None,
+        "build_share": build_ms / frame_ms,
+        "out": pattern,
+        "video": str(args.video) if args.video else None,
+    }
+
+
+def _video_writer(path: Path):
+    """An imageio writer for .mp4 (imageio-ffmpeg) or .gif, or a clear error."""
+    suffix = path.suffix.lower()
+    if suffix not in (".mp4", ".gif"):
+        raise ValueError(f"--video {path}: unknown video extension; use .mp4 or .gif")
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        raise ValueError("--video needs imageio: pip install 'cgt_drjit[video]'") from None
+    if suffix == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise ValueError("--video .mp4 needs imageio-ffmpeg: pip install 'cgt_drjit[video]' "
+                             "(or write a .gif)") from None  # fmt: skip
+        return imageio.get_writer(str(path), fps=24, macro_block_size=1)
+    return imageio.get_writer(str(path), duration=1 / 12, loop=0)
+
+
 def parse_cull(text: str) -> tuple[str, float, float]:
     """``NAME:LO:HI`` of --cull as (name, lo, hi)."""
     name, sep, rest = text.rpartition(":")
@@ -214,7 +335,7 @@ def _compile_ms(history: list[dict]) -> float:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        report = run(args)
+        report = run_series(args) if args.frames or args.video else run(args)
     except (ValueError, KeyError, OSError, TypeError) as exc:
         if args.debug:
             raise
@@ -222,6 +343,14 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     if args.timing_json:
         print(json.dumps(report))
+    elif report.get("series"):
+        print(
+            f"{report['scene']}: {len(report['steps'])} frames, {report['frames_per_s']:.1f} "
+            f"frames/s (build {report['build_ms']:.1f} ms + render {report['render_ms']:.1f} ms "
+            f"a frame)"
+            + (f" -> {report['out']}" if report["out"] else "")
+            + (f", {report['video']}" if report["video"] else "")
+        )
     else:
         print(
             f"{report['scene']}: {report['particles']:,} particles, grid "
