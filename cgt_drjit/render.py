@@ -5,34 +5,36 @@ order, the chosen traversal, shading, and the scatter of every lane into the
 image. All per-frame values reach the kernels as opaque variables, so a new
 camera or new settings compile nothing.
 
-=============  ======  ========  ===================================================
-Settings       type    default   meaning
-=============  ======  ========  ===================================================
-method         str     "cgt"     "cgt" (sphere-center grid), "standard" (CGT over the
-                                 standard grid) or "single" (per-ray 3D-DDA)
-packet         int     2         packet edge P (P x P rays share a frustum)
-unroll         int     2         kernel mapping: U x U rays unrolled in each lane (U
-                                 divides P); 1 = one lane per ray. 2 x 2 packets, each
-                                 unrolled in one lane, were fastest in the traversal
-                                 benchmark (paper_tables/bench_traversal.md)
-flat           bool    False     one flat traversal loop instead of nested loops
-cull           tuple   ()        run-time parameter range culling: (name, lo, hi) per
-                                 attribute (at most 4); particles outside are not shown
-culling        bool    True      sphere/frustum cull mask
-stats          bool    False     collect traversal statistics (a separate kernel)
-base_color     RGB     0.8 grey  colour of every particle (without ``attribute``)
-attribute      str     None      colour particles by this attribute ...
-colormap       str     viridis   ... through this colour map (cgt_drjit.colormaps) ...
-value_range    (lo,hi) None      ... over this range (default: the attribute's min/max)
-light          Light   None      headlight (None), or a point / directional / rectangle
-                                 light (cgt_drjit.shading; JSON as in the contract)
-shadows        int     0         0: none; n >= 1: shadow rays per hit, n x n stratified
-                                 samples of a rectangle light (1: its centre), one ray
-                                 for a point or directional light (cgt_drjit.shadows)
-shadow_seed    int     0         jitter of the rectangle light's samples
-ambient        float   0.15      ambient term
-background     RGB     white     colour of pixels that hit nothing
-=============  ======  ========  ===================================================
+=================  ======  ========  ===================================================
+Settings           type    default   meaning
+=================  ======  ========  ===================================================
+method             str     "cgt"     "cgt" (sphere-center grid), "standard" (CGT over the
+                                     standard grid) or "single" (per-ray 3D-DDA)
+packet             int     2         packet edge P (P x P rays share a frustum)
+unroll             int     2         kernel mapping: U x U rays unrolled in each lane (U
+                                     divides P); 1 = one lane per ray. 2 x 2 packets, each
+                                     unrolled in one lane, were fastest in the traversal
+                                     benchmark (paper_tables/bench_traversal.md)
+flat               bool    False     one flat traversal loop instead of nested loops
+cull               tuple   ()        run-time parameter range culling: (name, lo, hi) per
+                                     attribute (at most 4); particles outside are not shown
+range_macrocells   bool    True      range culling also skips whole macrocells by their
+                                     attribute min/max (False: particle by particle only)
+culling            bool    True      sphere/frustum cull mask
+stats              bool    False     collect traversal statistics (a separate kernel)
+base_color         RGB     0.8 grey  colour of every particle (without ``attribute``)
+attribute          str     None      colour particles by this attribute ...
+colormap           str     viridis   ... through this colour map (cgt_drjit.colormaps) ...
+value_range        (lo,hi) None      ... over this range (default: the attribute's min/max)
+light              Light   None      headlight (None), or a point / directional / rectangle
+                                     light (cgt_drjit.shading; JSON as in the contract)
+shadows            int     0         0: none; n >= 1: shadow rays per hit, n x n stratified
+                                     samples of a rectangle light (1: its centre), one ray
+                                     for a point or directional light (cgt_drjit.shadows)
+shadow_seed        int     0         jitter of the rectangle light's samples
+ambient            float   0.15      ambient term
+background         RGB     white     colour of pixels that hit nothing
+=================  ======  ========  ===================================================
 
 Example::
 
@@ -70,6 +72,7 @@ class Settings:
     unroll: int = 2
     flat: bool = False
     cull: tuple[tuple[str, float, float], ...] = ()
+    range_macrocells: bool = True
     culling: bool = True
     stats: bool = False
     base_color: tuple[float, float, float] = (0.8, 0.8, 0.8)
@@ -168,7 +171,7 @@ def trace(
     lanes = (settings.packet // settings.unroll) ** 2
     rays_per_lane = settings.unroll * settings.unroll
     return trace_cgt(grid, o, d, active, lanes, settings.culling, settings.stats, rays_per_lane,
-                     settings.flat, ranges)  # fmt: skip
+                     settings.flat, ranges, range_macrocells=settings.range_macrocells)  # fmt: skip
 
 
 def attribute_ranges(grid, cull) -> dict[int, tuple[float, float]]:
@@ -224,7 +227,8 @@ def shade_hits(
     if settings.shadows:
         visibility = shadow_visibility(grid, hits, o, d, settings.light, settings.shadows,
                                        settings.shadow_seed, settings.culling,
-                                       attribute_ranges(grid, settings.cull))  # fmt: skip
+                                       attribute_ranges(grid, settings.cull),
+                                       settings.range_macrocells)  # fmt: skip
     return shade(point, hits.normal, d, base_colors(grid, hits, settings), settings.light,
                  settings.ambient, settings.background, hits.hit, visibility)  # fmt: skip
 

@@ -69,6 +69,7 @@ def shadow_visibility(
     seed: int = 0,
     culling: bool = True,
     ranges: dict[int, tuple[float, float]] | None = None,
+    range_macrocells: bool = True,
 ) -> Float:
     """Fraction of the light that reaches each primary hit (1 where nothing is hit)."""
     s = samples_per_hit(light, n)
@@ -122,7 +123,8 @@ def shadow_visibility(
     # the hit point's whole n x n frustum: 4x4 samples cost 7x an unshadowed frame, not 13x).
     lanes, unroll = (1, 4) if s >= 4 else (s, 1)
     shadow = trace_cgt(grid, p, to_light, active, lanes, culling, False, unroll,
-                       ranges=ranges, t_max=reach, ignore=record, any_hit=True)  # fmt: skip
+                       ranges=ranges, t_max=reach, ignore=record, any_hit=True,
+                       range_macrocells=range_macrocells)  # fmt: skip
     weight = dr.select(active, weight, 0.0)
     lit = dr.select(shadow.ids == NO_HIT, weight, 0.0)
     # Sums over each hit's samples by scatter-add (a block reduction would bake n into a

@@ -79,6 +79,42 @@ def test_whole_macrocells_are_skipped():
     assert on["sphere_visits"] < off["sphere_visits"]
 
 
+@pytest.mark.parametrize(("method", "packet", "unroll"), MAPPINGS)
+def test_without_macrocell_ranges_the_hits_stay_bit_identical(method, packet, unroll):
+    """The "without macrocells" ablation culls particle by particle only: same hits, but
+    no macrocell is skipped for its attribute range (empty ones still are)."""
+    ps = scene()
+    grid = grid_for_method(method).build(ps)
+    cam = camera(ps)
+    cull = (("temperature", 250.0, 400.0),)
+    runs = {}
+    for macro in (True, False):
+        s = Settings(method=method, packet=packet, unroll=unroll, cull=cull,
+                     range_macrocells=macro)  # fmt: skip
+        frame = render(grid, cam, s)
+        stats = render(grid, cam, Settings(**{**vars(s), "stats": True})).stats
+        runs[macro] = frame.ids, frame.depth, stats
+    assert (runs[True][0] != NO_HIT).sum() > 50
+    assert np.array_equal(runs[True][0], runs[False][0])
+    assert np.array_equal(runs[True][1], runs[False][1])
+    skips = {k: v[2]["macrocell_skips"] + v[2]["slab_skips"] for k, v in runs.items()}
+    assert skips[True] > skips[False]
+    assert runs[False][2]["sphere_visits"] > runs[True][2]["sphere_visits"]
+
+
+def test_macrocell_range_switch_compiles_nothing():
+    ps = scene()
+    grid = grid_for_method("cgt").build(ps)
+    cam = camera(ps)
+    cull = (("temperature", 80.0, 200.0),)
+
+    history, fresh = compiled_kernels(
+        lambda: render(grid, cam, Settings(cull=cull)),
+        lambda: render(grid, cam, Settings(cull=cull, range_macrocells=False)),
+    )
+    assert history and not fresh
+
+
 def test_other_ranges_compile_nothing():
     ps = scene()
     grid = grid_for_method("cgt").build(ps)

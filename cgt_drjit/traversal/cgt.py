@@ -75,6 +75,7 @@ def trace_cgt(
     t_max: Float | None = None,
     ignore: UInt32 | None = None,
     any_hit: bool = False,
+    range_macrocells: bool = True,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * unroll`` rays a packet.
 
@@ -85,6 +86,8 @@ def trace_cgt(
     ``active`` marks real rays (padding of border tiles is False). ``ranges`` maps
     attribute slots (0..3) to a valid [lo, hi]: run-time parameter range culling, applied
     to whole macrocells through their min/max and then to each particle, with no rebuild.
+    ``range_macrocells=False`` keeps the per-particle test but not the macrocell one
+    (empty macrocells are still skipped): the paper's "without macrocells" ablation.
     Other ranges compile nothing; with no range at all the kernel carries no range code,
     so culling off costs nothing (the kernel with range code is compiled once, on first
     use). Statistics (``stats=True``) compile
@@ -120,7 +123,7 @@ def trace_cgt(
     t_q, record_q, counters, handled = _traverse(
         dr.gather(Array3f, o, first_ray), lane_d, lane_active, packet_frustum,
         g, grid.records, grid.cell_start, grid.refs if standard else None,
-        _skip_test(grid, ranges), enlarge, dr.opaque(Bool, culling), stats, flat,
+        _skip_test(grid, ranges, range_macrocells), enlarge, dr.opaque(Bool, culling), stats, flat,
         lane_t_max, lane_ignore, any_hit,
     )  # fmt: skip
     # One kernel for the traversal loop and all its outputs, then rays back in their order.
@@ -140,7 +143,7 @@ def trace_cgt(
     if unroll > 1 and dr.any(retry)[0]:
         # Lanes whose own rays disagree in sign on the major axis: one lane per ray instead.
         again = trace_cgt(grid, o, d, retry, 1, culling, False, 1, flat, ranges, t_max, ignore,
-                          any_hit)  # fmt: skip
+                          any_hit, range_macrocells)  # fmt: skip
         t = dr.select(retry, again.t, t)
         record = dr.select(retry, again.record, record)
     t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
@@ -156,8 +159,11 @@ def trace_cgt(
     return hits
 
 
-def _skip_test(grid: SphereCenterGrid | StandardGrid, ranges) -> _Skip:
-    """Macrocell skip inputs, with the attribute ranges as opaque kernel inputs."""
+def _skip_test(
+    grid: SphereCenterGrid | StandardGrid, ranges, range_macrocells: bool = True
+) -> _Skip:
+    """Macrocell skip inputs, with the attribute ranges as opaque kernel inputs
+    (``range_macrocells=False``: the ranges reach the particles only, not the macrocells)."""
     lo, hi = [-dr.inf] * 4, [dr.inf] * 4
     for slot, (a, b) in (ranges or {}).items():
         if not 0 <= slot < 4:
@@ -171,6 +177,7 @@ def _skip_test(grid: SphereCenterGrid | StandardGrid, ranges) -> _Skip:
         lo=dr.opaque(Array4f, lo),
         hi=dr.opaque(Array4f, hi),
         on=dr.opaque(Bool, bool(ranges)),
+        macro_on=dr.opaque(Bool, bool(ranges) and range_macrocells),
         compiled_in=bool(ranges),
     )
 
@@ -278,6 +285,7 @@ class _Skip:
     lo: Array4f
     hi: Array4f
     on: Bool
+    macro_on: Bool  # the range test of whole macrocells (off: particle by particle only)
     compiled_in: bool  # False: no range code in the kernel at all (culling off costs nothing)
 
 
@@ -286,7 +294,7 @@ def _macro_skipped(skip: _Skip, macro: UInt32) -> Bool:
     """Whether macrocell ``macro`` holds nothing a ray could be shown."""
     empty = dr.gather(UInt32, skip.count, macro) == 0
     if dr.hint(skip.compiled_in, mode="scalar"):
-        check = Bool(skip.on)
+        check = Bool(skip.macro_on)
         while check:  # runs at most once, and not at all while no range is set
             vmin = dr.gather(Array4f, skip.bounds, macro * 2)
             vmax = dr.gather(Array4f, skip.bounds, macro * 2 + 1)
