@@ -1,0 +1,374 @@
+"""Run every paper table (and the ablations), then write paper_tables/README.md.
+
+Each ``experiments/tableNN_*.py`` runs in its own subprocess (so its memory goes back to
+the system before the next starts), in sorted order, with ``--quick`` when asked; then
+``experiments/ablations.py`` if present. The README lists the paper's claims, each with
+the verdict computed from the JSON of the table it comes from (``claim_*`` functions
+below); a missing table reads "not measured yet". ``--readme-only`` skips the runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+TABLES = HERE.parent / "paper_tables"
+INTERACTIVE_FPS = 10.0  # the paper calls its slowest rates (14-18 fps) interactive
+
+
+class Missing(Exception):
+    """A table, or a column a verdict needs, is not there."""
+
+
+@dataclass
+class Table:
+    """One paper_tables JSON: header, rows and whether it was a quick run."""
+
+    name: str
+    data: dict[str, Any]
+
+    @property
+    def quick(self) -> bool:
+        return bool(self.data.get("quick"))
+
+    @property
+    def header(self) -> list[str]:
+        return [str(h) for h in self.data.get("header", [])]
+
+    def rows(self) -> list[list[Any]]:
+        """Our rows (tables with a 'source' column also hold the paper's)."""
+        rows = self.data.get("rows", [])
+        if "source" in self.header:
+            i = self.header.index("source")
+            rows = [r for r in rows if r[i] == "ours"]
+        return rows
+
+    def col(self, *needles: str, exclude: Sequence[str] = ()) -> int:
+        """Index of our first column whose name holds every needle (never a paper column)."""
+        for i, h in enumerate(self.header):
+            low = h.lower()
+            if "paper" in low or any(x in low for x in exclude):
+                continue
+            if all(n.lower() in low for n in needles):
+                return i
+        raise Missing(f"{self.name} has no column {' '.join(needles)!r}")
+
+    def values(self, *needles: str, exclude: Sequence[str] = ()) -> dict[str, float]:
+        """dataset -> our numeric value in that column."""
+        i = self.col(*needles, exclude=exclude)
+        return {str(r[0]): float(r[i]) for r in self.rows() if _is_number(r[i])}
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and v == v
+
+
+def load(name: str) -> Table:
+    path = TABLES / f"{name}.json"
+    if not path.exists():
+        raise Missing(f"{name}.json is absent")
+    return Table(name, json.loads(path.read_text()))
+
+
+def span(values: dict[str, float], fmt: str = "{:.2f}") -> str:
+    lo, hi = min(values.values()), max(values.values())
+    return f"{fmt.format(lo)}-{fmt.format(hi)}"
+
+
+def range_verdict(values: dict[str, float], lo: float, hi: float,
+                  qualitative: Callable[[float], bool]) -> str:  # fmt: skip
+    """'holds' in the paper's range, 'holds qualitatively' on the right side, else partly/not."""
+    if not values:
+        raise Missing("no rows")
+    vs = list(values.values())
+    if all(lo <= v <= hi for v in vs):
+        return "holds"
+    good = sum(qualitative(v) for v in vs)
+    if good == len(vs):
+        return "holds qualitatively (range differs)"
+    return "partly holds" if good else "does not hold"
+
+
+# --- one function per claim: (verdict, our evidence) -------------------------------------
+
+
+def claim_interactive() -> tuple[str, str]:
+    t = load("table01")
+    best = {k: max(v, t.values("fps (8x8)").get(k, 0.0))
+            for k, v in t.values("fps (2x2").items()}  # fmt: skip
+    n = t.values("particles")
+    slowest = min(best, key=best.get)
+    verdict = "holds" if best[slowest] >= INTERACTIVE_FPS else "does not hold"
+    big = max(n, key=n.get)
+    return verdict, (f"slowest {slowest} {best[slowest]:.1f} fps; largest {big} "
+                     f"({int(n[big]):,} particles) {best[big]:.1f} fps; "
+                     f"threshold {INTERACTIVE_FPS:g} fps")  # fmt: skip
+
+
+def claim_depth_complexity() -> tuple[str, str]:
+    t = load("table01")
+    fps8 = t.values("fps (8x8)")
+    if not {"Foam", "BulletTorso"} <= fps8.keys():
+        raise Missing("table01 lacks Foam or BulletTorso")
+    verdict = "holds" if fps8["BulletTorso"] > fps8["Foam"] else "does not hold"
+    return verdict, f"8x8: BulletTorso {fps8['BulletTorso']:.1f} fps, Foam {fps8['Foam']:.1f} fps"
+
+
+def claim_packet_size() -> tuple[str, str]:
+    t = load("table02")
+    best = {str(r[0]): str(r[t.col("best lanes")]) for r in t.rows()}
+    unrolled = {str(r[0]): str(r[t.col("best unrolled")]) for r in t.rows()}
+    good = sum(b in ("4x4", "8x8") for b in best.values())
+    verdict = "holds" if good == len(best) else "partly holds" if good else "does not hold"
+    return verdict, ("best (ray lanes): " + ", ".join(f"{k} {v}" for k, v in best.items())
+                     + "; best (unrolled 2x2 per lane): "
+                     + ", ".join(f"{k} {v}" for k, v in unrolled.items()))  # fmt: skip
+
+
+def claim_resolution() -> tuple[str, str]:
+    ratio = load("table03").values("ratio")
+    verdict = range_verdict(ratio, 0.35, 0.50, lambda v: v > 0.25)
+    return verdict, f"best-fps ratio at 4x the pixels {span(ratio)} (linear: 0.25)"
+
+
+def claim_build() -> tuple[str, str]:
+    speed = load("table04").values("speed-up")
+    verdict = range_verdict(speed, 1.58, 4.28, lambda v: v > 1.0)
+    return verdict, f"sphere-center over standard build {span(speed)}x"
+
+
+def claim_render_grid() -> tuple[str, str]:
+    t = load("table05")
+    s8 = t.values("speed-up 8x8")
+    verdict = range_verdict(s8, 1.02, 1.27, lambda v: v >= 1.0)
+    try:
+        s2 = f"; 2x2 unrolled {span(t.values('speed-up 2x2'))}x"
+    except Missing:
+        s2 = ""
+    return verdict, f"sphere-center over standard, 8x8: {span(s8)}x{s2}"
+
+
+def claim_memory() -> tuple[str, str]:
+    refs = load("table05").values("refs/particle")
+    name = "BulletTorso" if "BulletTorso" in refs else max(refs, key=refs.get)
+    ratio = (32 + 4 * refs[name]) / 32  # standard grid: records + 4-byte references
+    verdict = "holds" if ratio >= 2 else "does not hold"
+    return verdict, (
+        f"{name}: {refs[name]:.2f} cells per particle, standard grid "
+        f"{ratio:.2f}x the sphere-center grid's bytes (paper: 16.19, 3.0x)"
+    )
+
+
+def claim_cull_stats() -> tuple[str, str]:
+    culled = load("table06").values("% culled", exclude=("2x2",))
+    verdict = range_verdict(culled, 38.4, 81.34, lambda v: v >= 20.0)
+    return verdict, f"{span(culled, '{:.1f}')} % of packet/sphere tests skipped (8x8 packets)"
+
+
+def claim_cull_speed() -> tuple[str, str]:
+    t = load("table07")
+    i = t.col("speed-up")
+    speed = t.values(t.header[i])
+    verdict = range_verdict(speed, 1.17, 1.68, lambda v: v > 1.0)
+    others = [h for h in t.header if "speed-up" in h and "paper" not in h and h != t.header[i]]
+    extra = "".join(f"; {h}: {span(t.values(h))}x" for h in others)
+    return verdict, f"{t.header[i]}: {span(speed)}x{extra}"
+
+
+def _range_columns(t: Table) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
+    """(without macrocells, with macrocells, preprocessed) fps of Table VIII."""
+
+    def either(exclude: tuple[str, ...]) -> dict[str, float]:
+        try:
+            return t.values("mcell", exclude=exclude)
+        except Missing:
+            return t.values("macrocell", exclude=exclude)
+
+    without = either(("w/ ", "with "))
+    with_m = either(("w/o", "without", "no "))
+    return without, with_m, t.values("preprocessed")
+
+
+def claim_range_culling() -> tuple[str, str]:
+    _, with_m, pre = _range_columns(load("table08"))
+    ratio = {k: pre[k] / with_m[k] for k in with_m if k in pre}
+    verdict = range_verdict(ratio, 1.38, 2.28, lambda v: v <= 2.28)
+    return verdict, f"preprocessed / range culling with macrocells {span(ratio)}x"
+
+
+def claim_macrocell_culling() -> tuple[str, str]:
+    without, with_m, _ = _range_columns(load("table08"))
+    gain = {k: with_m[k] / without[k] for k in with_m if k in without}
+    verdict = range_verdict(gain, 3.03, 3.53, lambda v: v > 1.0)
+    return verdict, f"with / without macrocell range culling {span(gain)}x"
+
+
+def claim_shadows() -> tuple[str, str]:
+    t = load("table09")
+    none = t.values("no shadow")
+    cost = {n: {k: none[k] / v for k, v in t.values(n).items() if k in none and v > 0}
+            for n in ("2x2", "4x4", "8x8")}  # fmt: skip
+    if not cost["8x8"]:
+        raise Missing("table09 has no 8x8 shadow rates")
+    verdict = range_verdict(cost["8x8"], 1.0, 19.35, lambda v: v < 64.0)
+    return verdict, ("slow-down 2x2 (4 rays) " + span(cost["2x2"]) + "x, 4x4 (16) "
+                     + span(cost["4x4"]) + "x, 8x8 (64) " + span(cost["8x8"]) + "x")  # fmt: skip
+
+
+def claim_single_ray() -> tuple[str, str]:
+    speed = load("table10").values("CGT / best single-ray")
+    verdict = range_verdict(speed, 1.35, 14.48, lambda v: v > 1.0)
+    return verdict, f"CGT over the faster of our two single-ray grids {span(speed)}x"
+
+
+def claim_gpu() -> tuple[str, str]:
+    t = load("table10")
+    cgt = t.values("CGT fps")
+    parts = []
+    for label, needle in (("Mitsuba traversal", "ray_intersect_preliminary"),
+                          ("Mitsuba render", "Mitsuba render"),
+                          ("OVITO Tachyon", "Tachyon"), ("OVITO OSPRay", "OSPRay")):  # fmt: skip
+        peer = t.values(needle)
+        ratio = {k: cgt[k] / v for k, v in peer.items() if k in cgt and v > 0}
+        if ratio:
+            parts.append(f"CGT / {label} {span(ratio)}x")
+    ovito = t.data.get("ovito", {})
+    if not ovito.get("available", True):
+        parts.append(f"OVITO absent: {ovito.get('note', '')}")
+    return "not reproducible (2006 GPU); modern peers instead", "; ".join(parts)
+
+
+def claim_lambda() -> tuple[str, str]:
+    t = load("ablations")
+    lam = {float(r["lambda"]): float(r["render_ms"]) for r in t.data.get("lambda", [])}
+    mc = {int(r["macrocell"]): float(r["render_ms"]) for r in t.data.get("macrocell", [])}
+    if 1.0 not in lam or 6 not in mc:
+        raise Missing("ablations.json lacks lambda = 1 or macrocell = 6")
+    best_l, best_m = min(lam, key=lam.get), min(mc, key=mc.get)
+    l_off, m_off = lam[1.0] / lam[best_l] - 1, mc[6] / mc[best_m] - 1
+    verdict = "holds" if best_l == 1.0 else "holds nearly" if l_off < 0.1 else "does not hold"
+    return verdict, (f"best lambda {best_l:g} (lambda 1 {100 * l_off:.0f} % slower), best "
+                     f"macrocell {best_m} (6: {100 * m_off:.0f} % slower), JP8")  # fmt: skip
+
+
+def claim_timeseries() -> tuple[str, str]:
+    t = load("bench_timeseries")
+    results = t.data.get("results", [])
+    if not results:
+        raise Missing("bench_timeseries.json has no results")
+    r = max(results, key=lambda r: r["size"])
+    verdict = "holds" if r["frames_per_s"] >= INTERACTIVE_FPS else "partly holds"
+    return verdict, (
+        f"{r['size']}^2, {r['particles']:,} particles a step: build "
+        f"{r['build_ms']:.1f} ms + render {r['render_ms']:.1f} ms = "
+        f"{r['frames_per_s']:.1f} fps (paper build: {r['paper_build_ms']} ms)"
+    )
+
+
+# (claim as the paper states it, where, JSON name, verdict function)
+CLAIMS: list[tuple[str, str, str, Callable[[], tuple[str, str]]]] = [
+    ("Interactive rates for every dataset, up to 34.9 M particles (BulletTorso 18.31 fps, "
+     "16 cores)", "Table I", "table01", claim_interactive),
+    ("Frame rate follows visible depth complexity more than particle count: BulletTorso "
+     "(34.9 M) renders faster than Foam (7.2 M)", "Table I", "table01", claim_depth_complexity),
+    ("lambda = 1 is best in [0.2, 5]; 6^3 macrocells perform reasonably", "Section IV-A",
+     "ablations", claim_lambda),
+    ("4x4 and 8x8 packets give the best single-thread rates", "Table II", "table02",
+     claim_packet_size),
+    ("Frame rate scales sublinearly with image resolution (4x pixels: 0.35-0.50 of the fps)",
+     "Table III", "table03", claim_resolution),
+    ("The sphere-center grid builds 1.58-4.28x faster than the standard grid", "Table IV",
+     "table04", claim_build),
+    ("Grids build on the fly per time step during rendering (JP8, 173 steps)", "Fig. 8",
+     "bench_timeseries", claim_timeseries),
+    ("The sphere-center grid renders 1.02-1.27x faster than the standard grid", "Table V",
+     "table05", claim_render_grid),
+    ("The sphere-center grid needs less than half a standard grid's memory", "Section IV-C",
+     "table05", claim_memory),
+    ("SIMD sphere/frustum culling skips 38-81 % of packet/sphere tests", "Table VI",
+     "table06", claim_cull_stats),
+    ("Frustum culling speeds frames up 1.17-1.68x", "Table VII", "table07", claim_cull_speed),
+    ("Range culling with macrocells is within 1.38-2.28x of preprocessed data", "Table VIII",
+     "table08", claim_range_culling),
+    ("Macrocell range culling is ~3.0-3.5x faster than per-particle range culling alone",
+     "Table VIII", "table08", claim_macrocell_culling),
+    ("Soft shadows cost sublinearly in the shadow rays: 2.42x (4 rays) to at most 19.35x "
+     "(64 rays)", "Table IX", "table09", claim_shadows),
+    ("CGT is 1.35-14.48x faster than optimized single-ray grid traversal", "Table X",
+     "table10", claim_single_ray),
+    ("CGT outperforms GPU impostor rendering by about 5 to almost 50x", "Table X", "table10",
+     claim_gpu),
+]  # fmt: skip
+
+
+def verdict_rows() -> list[tuple[str, str, str, str, str]]:
+    """(claim, where, verdict, evidence, source) for every claim."""
+    out = []
+    for text, where, name, fn in CLAIMS:
+        path = TABLES / f"{name}.json"
+        source = f"[{name}]({name}.md)" if path.exists() else f"{name} (absent)"
+        try:
+            verdict, evidence = fn()
+            if load(name).quick:
+                verdict += " [quick run]"
+        except Missing as exc:
+            verdict, evidence = "not measured yet", str(exc)
+        except (KeyError, ValueError, TypeError, ZeroDivisionError) as exc:
+            verdict, evidence = "unreadable", f"{type(exc).__name__}: {exc}"
+        out.append((text, where, verdict, evidence, source))
+    return out
+
+
+def write_readme() -> None:
+    """paper_tables/README.md: one line per claim, verdicts computed from the JSON."""
+    lines = ["# The paper's claims and our verdicts", "",
+             "Generated by `experiments/run_all.py` from the JSON beside this file; do not "
+             "edit. Each verdict is computed by a `claim_*` function there. 'holds': our "
+             "numbers fall in the paper's range; 'holds qualitatively': the effect has the "
+             "paper's sign but another size; '[quick run]': measured on the scaled quick "
+             "datasets, not the paper's.", "",
+             "| claim | paper | verdict | ours | table |", "|---|---|---|---|---|"]  # fmt: skip
+    for text, where, verdict, evidence, source in verdict_rows():
+        cells = (text, where, f"**{verdict}**", evidence, source)
+        lines.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
+    (TABLES / "README.md").write_text("\n".join(lines) + "\n")
+    print("wrote paper_tables/README.md")
+
+
+def scripts() -> list[Path]:
+    found = sorted(HERE.glob("table[0-9][0-9]_*.py"))
+    ablations = HERE / "ablations.py"
+    return found + ([ablations] if ablations.exists() else [])
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small scales (a smoke test)")
+    parser.add_argument("--readme-only", action="store_true", help="only rewrite README.md")
+    args = parser.parse_args()
+    failed = []
+    if not args.readme_only:
+        for script in scripts():
+            command = [sys.executable, str(script)] + (["--quick"] if args.quick else [])
+            print(f"== {script.name}", flush=True)
+            start = time.perf_counter()
+            rc = subprocess.run(command, cwd=HERE.parent).returncode
+            print(f"== {script.name}: rc {rc}, {time.perf_counter() - start:.0f} s", flush=True)
+            if rc:
+                failed.append(script.name)
+    write_readme()
+    if failed:
+        print("failed: " + ", ".join(failed), file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
