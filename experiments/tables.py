@@ -49,7 +49,7 @@ def parse_mode(description: str) -> Mode:
     parser.add_argument("--quick", action="store_true", help="small scales, a few seconds")
     parser.add_argument("--repeats", type=int, default=None, help="timed frames per figure")
     args = parser.parse_args()
-    return Mode(quick=args.quick, repeats=args.repeats or (3 if args.quick else 5))
+    return Mode(quick=args.quick, repeats=args.repeats or 3)
 
 
 def datasets(mode: Mode, names: tuple[str, ...] = DATASETS) -> Iterator[tuple[str, ParticleSet]]:
