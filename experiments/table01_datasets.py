@@ -31,14 +31,23 @@ def main() -> None:
         del grid
     header = ["dataset", "particles", "paper particles", "data size", "paper data size",
               "grid", "bytes/particle", "fps (2x2 unrolled)", "fps (8x8)", "paper fps"]  # fmt: skip
+    by_rate = sorted(rows, key=lambda r: r[7])
+    slowest, fastest = by_rate[0], by_rate[-1]
+    torso, foam = (next(r for r in rows if r[0] == n) for n in ("BulletTorso", "Foam"))
     reading = (
         "Particle counts match the paper's by construction (procedural analogs of its MPM "
-        "data; the geometry is ours). The paper's rates come from 16 Opteron cores; ours "
-        "from 2 cores with 16-wide AVX-512, so absolute fps are not comparable; the "
-        "ordering between datasets is what to compare: frame time grows with the visible "
-        "depth complexity (Thunder, Foam) far more than with the particle count, as in the "
-        "paper, where BulletTorso (34.9 M) renders faster than Foam (7.2 M)."
-    )
+        "data; the geometry is ours). The paper's rates come from 16 Opteron cores, ours "
+        "from 2 cores with 16-wide AVX-512, so absolute fps do not compare directly. "
+        f"Our rates span {slowest[7]:.1f} fps ({slowest[0]}) to {fastest[7]:.1f} fps "
+        f"({fastest[0]}) with our fastest traversal; the paper's 8x8 packets run at "
+        f"{min(r[8] for r in rows):.1f}-{max(r[8] for r in rows):.1f} fps here. "
+        f"BulletTorso (34.9 M) renders at {torso[7]:.1f} fps against Foam's (7.2 M) "
+        f"{foam[7]:.1f}: "
+        + ("faster, as in the paper (depth complexity, not particle count, sets the cost)."
+           if torso[7] > foam[7] else
+           "not faster, unlike the paper: our torso analog is a dense solid seen face-on, "
+           f"with {torso[1] / foam[1]:.1f}x Foam's particles.")
+    )  # fmt: skip
     write_table(1, "datasets and frame rates", header, rows, mode,
                 {"image": f"{mode.size}^2", "packets": "2x2 unrolled (ours) and 8x8",
                  "shading": "Lambertian headlight", "lambda": 1, "macrocell": 6}, reading,

@@ -72,7 +72,9 @@ def paper_settings(**changes: object) -> Settings:
 
 def frame_ms(grid: SphereCenterGrid | StandardGrid, camera: Camera, settings: Settings,
              repeats: int) -> tuple[float, Frame]:  # fmt: skip
-    """Median render ms of ``repeats`` frames after a warm-up (compile) frame."""
+    """Median render ms of ``repeats`` frames after two warm-up frames (the first compiles,
+    the second still pays first-touch costs of freshly allocated buffers)."""
+    render(grid, camera, settings)
     render(grid, camera, settings)
     frames = [render(grid, camera, settings) for _ in range(repeats)]
     return statistics.median(f.render_ms for f in frames), frames[-1]
