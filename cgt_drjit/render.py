@@ -46,7 +46,7 @@ Example::
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import drjit as dr
 import numpy as np
@@ -60,7 +60,6 @@ from .shadows import shadow_visibility
 from .traversal import NO_HIT, Hits, trace_cgt
 
 METHODS = ("cgt", "standard", "single")
-PACKET_SIZES = (1, 2, 4, 8, 16)
 
 
 @dataclass
@@ -124,10 +123,6 @@ class Settings:
         if self.packet == self.unroll and 8 % self.packet == 0:
             return 8
         return self.packet
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(cls))
 
 
 @dataclass

@@ -20,8 +20,6 @@ from .grid import SphereCenterGrid, StandardGrid
 from .shading import DirectionalLight, Headlight, Light, PointLight, RectangleLight
 from .traversal import NO_HIT, Hits, trace_cgt
 
-SHADOW_SAMPLES = (0, 1, 2, 4, 8)  # n: n x n rays per hit for a rectangle light
-
 
 def samples_per_hit(light: Light, n: int) -> int:
     """Shadow rays per hit point: n^2 for a rectangle light, 1 for a point/directional one."""
