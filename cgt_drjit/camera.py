@@ -20,7 +20,6 @@ tile size) reuses the compiled kernel.
 
 from __future__ import annotations
 
-import json
 import math
 import operator
 from collections.abc import Sequence
@@ -31,6 +30,8 @@ from typing import Any
 import drjit as dr
 import numpy as np
 from drjit.llvm import Array3f, Float, UInt32
+
+from .jsonfile import read_json, write_json
 
 FOV_AXES = ("x", "y", "diagonal", "smaller", "larger")
 ORDERS = ("scanline", "tile")
@@ -422,24 +423,12 @@ class Camera:
     @classmethod
     def load(cls, path: str | Path) -> Camera:
         """Read a camera JSON file; errors name the file and the field."""
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as error:
-            raise CameraError(f"{path}: cannot read camera file: {error.strerror}") from error
-        except UnicodeDecodeError as error:
-            raise CameraError(f"{path}: camera file is not UTF-8 text") from error
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise CameraError(
-                f"{path}: not valid JSON ({error.msg} at line {error.lineno}, column {error.colno})"
-            ) from error
+        data = read_json(path, CameraError, "camera")
         return cls.from_dict(data, source=str(path))
 
     def save(self, path: str | Path) -> None:
         """Write the camera as JSON (the schema of to_dict)."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+        write_json(path, self.to_dict())
 
     def to_mitsuba(
         self, near_clip: float = 0.01, far_clip: float = 10000.0, sample_count: int = 1

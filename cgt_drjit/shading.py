@@ -35,7 +35,6 @@ kernel as opaque variables: a moved or re-coloured light compiles nothing.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
@@ -45,6 +44,8 @@ from typing import Any, ClassVar
 import drjit as dr
 import numpy as np
 from drjit.llvm import Array3f, Bool, Float
+
+from .jsonfile import read_json, write_json
 
 Vec3 = tuple[float, float, float]
 LIGHT_TYPES = ("headlight", "point", "directional", "rectangle")
@@ -146,24 +147,12 @@ class Light:
     @classmethod
     def load(cls, path: str | Path) -> Light:
         """Read a light JSON file; errors name the file and the field."""
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as error:
-            raise LightError(f"{path}: cannot read light file: {error.strerror}") from error
-        except UnicodeDecodeError as error:
-            raise LightError(f"{path}: light file is not UTF-8 text") from error
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise LightError(
-                f"{path}: not valid JSON ({error.msg} at line {error.lineno}, column {error.colno})"
-            ) from error
+        data = read_json(path, LightError, "light")
         return cls.from_dict(data, source=str(path))
 
     def save(self, path: str | Path) -> None:
         """Write the light as JSON (the schema of to_dict)."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+        write_json(path, self.to_dict())
 
     def to_mitsuba(self) -> dict[str, Any]:
         """The matching Mitsuba 3 scene entry (an emitter, or an emitting shape)."""
