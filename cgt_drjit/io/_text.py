@@ -102,6 +102,25 @@ class LineCursor:
         return True
 
 
+def pick_indexed(path: str, items: Iterator, k: int, noun: str, holder: str):
+    """Item ``k`` (negative: from the end) of a file's lazily scanned steps or frames.
+
+    For k >= 0 the scan stops at the item; ``holder`` words the error, e.g. "the dump holds".
+    """
+    if k >= 0:
+        count = 0
+        for item in items:
+            if item.index == k:
+                return item
+            count += 1
+    else:
+        every = list(items)
+        count = len(every)
+        if -k <= count:
+            return every[k]
+    raise IndexError(f"{path}: {noun} {k} out of range; {holder} {count} {noun}(s)")
+
+
 def shorten(text: bytes | str, limit: int = 60) -> str:
     """A line or token for an error message: decoded, stripped and cut to ``limit`` characters."""
     if isinstance(text, bytes):

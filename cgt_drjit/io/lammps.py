@@ -49,6 +49,7 @@ from ._text import (
     file_stamp,
     mapped,
     parse_columns,
+    pick_indexed,
     read_span,
     shorten,
 )
@@ -411,19 +412,7 @@ def _id_order(path: str, step: DumpStep, ids: np.ndarray) -> np.ndarray | None:
 
 def _find_step(path: str, step: int) -> DumpStep:
     with mapped(path) as buf:
-        steps = _Scanner(path, buf).steps()
-        if step >= 0:
-            count = 0
-            for s in steps:
-                if s.index == step:
-                    return s
-                count += 1
-        else:
-            every = list(steps)
-            count = len(every)
-            if -step <= count:
-                return every[step]
-    raise IndexError(f"{path}: step {step} out of range; the dump holds {count} step(s)")
+        return pick_indexed(path, _Scanner(path, buf).steps(), step, "step", "the dump holds")
 
 
 def read_lammps_dump(

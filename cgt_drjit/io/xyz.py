@@ -45,6 +45,7 @@ from ._text import (
     locate_bad_row,
     mapped,
     parse_columns,
+    pick_indexed,
     read_span,
     shorten,
 )
@@ -318,19 +319,7 @@ def _logical(path: str, frame: XyzFrame, tokens: np.ndarray, name: str) -> np.nd
 
 def _find_frame(path: str, frame: int) -> XyzFrame:
     with mapped(path) as buf:
-        frames = _frames(path, buf)
-        if frame >= 0:
-            count = 0
-            for f in frames:
-                if f.index == frame:
-                    return f
-                count += 1
-        else:
-            every = list(frames)
-            count = len(every)
-            if -frame <= count:
-                return every[frame]
-    raise IndexError(f"{path}: frame {frame} out of range; the file holds {count} frame(s)")
+        return pick_indexed(path, _frames(path, buf), frame, "frame", "the file holds")
 
 
 def read_xyz(
