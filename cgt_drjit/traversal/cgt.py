@@ -48,7 +48,7 @@ from .frustum import (
     setup_packets,
 )
 from .hits import NO_HIT, Hits, finish_hits
-from .intersect import intersect_sphere
+from .intersect import keep_nearest
 
 STAT_NAMES = (
     "slices",
@@ -668,12 +668,8 @@ def _intersect_rays(
     ignore: tuple,
 ) -> tuple[tuple, tuple]:
     """Test one sphere against each of the lane's rays; keep every ray's nearest hit."""
-    new_t, new_best = [], []
-    for dq, tq, bq, iq in zip(ds, t_best, best, ignore, strict=True):
-        hit, t = intersect_sphere(o, dq, center, r)
-        closer = hit & (t < tq)
-        if iq is not None:
-            closer &= rec != iq
-        new_t.append(dr.select(closer, t, tq))
-        new_best.append(dr.select(closer, rec, bq))
-    return tuple(new_t), tuple(new_best)
+    nearest = [
+        keep_nearest(o, dq, center, r, rec, tq, bq, iq)
+        for dq, tq, bq, iq in zip(ds, t_best, best, ignore, strict=True)
+    ]
+    return tuple(t for t, _ in nearest), tuple(b for _, b in nearest)

@@ -14,7 +14,7 @@ the exit point (the first root after ``t_min``).
 from __future__ import annotations
 
 import drjit as dr
-from drjit.llvm import Array3f, Bool, Float
+from drjit.llvm import Array3f, Bool, Float, UInt32
 
 
 def intersect_sphere(
@@ -34,6 +34,27 @@ def intersect_sphere(
     t1 = dr.maximum(t_near, t_far)
     t = dr.select(t0 > t_min, t0, t1)
     return hit & (t > t_min) & (q != 0), t
+
+
+def keep_nearest(
+    o: Array3f,
+    d: Array3f,
+    center: Array3f,
+    r: Float,
+    rec: UInt32,
+    t_best: Float,
+    best: UInt32,
+    ignore: UInt32 | None = None,
+) -> tuple[Float, UInt32]:
+    """Test sphere ``rec`` against a ray; keep it if it is hit before ``t_best``.
+
+    ``ignore`` names a record never to report (the sphere a shadow ray leaves).
+    """
+    hit, t = intersect_sphere(o, d, center, r)
+    closer = hit & (t < t_best)
+    if ignore is not None:
+        closer &= rec != ignore
+    return dr.select(closer, t, t_best), dr.select(closer, rec, best)
 
 
 def sphere_normal(p: Array3f, center: Array3f) -> Array3f:

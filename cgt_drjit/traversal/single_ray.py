@@ -58,7 +58,7 @@ from ..grid.sphere_center import SphereCenterGrid
 from ..grid.standard import StandardGrid
 from .frustum import grid_upper, ray_box_interval
 from .hits import NO_HIT, Hits, finish_hits
-from .intersect import intersect_sphere
+from .intersect import keep_nearest
 
 STAT_NAMES = ("dda_cells", "rows", "cells", "ray_sphere_tests")
 
@@ -204,10 +204,8 @@ def _traverse_standard(
             # -- ray/sphere test of the next reference
             rec = dr.gather(UInt32, refs, p)
             sphere = dr.gather(Array4f, records, rec * 2)
-            hit, t = intersect_sphere(o, d, Array3f(sphere.x, sphere.y, sphere.z), sphere.w)
-            closer = hit & (t < t_best)
-            t_best = dr.select(closer, t, t_best)
-            best = dr.select(closer, rec, best)
+            center = Array3f(sphere.x, sphere.y, sphere.z)
+            t_best, best = keep_nearest(o, d, center, sphere.w, rec, t_best, best)
             if stats:
                 n_tests += 1
             p += 1
@@ -362,10 +360,8 @@ def _traverse_sphere_center(
         while (p < p_end) | (z <= b_hi.z):
             if p < p_end:
                 sphere = dr.gather(Array4f, records, p * 2)
-                hit, t = intersect_sphere(o, d, Array3f(sphere.x, sphere.y, sphere.z), sphere.w)
-                closer = hit & (t < t_best)
-                t_best = dr.select(closer, t, t_best)
-                best = dr.select(closer, p, best)
+                center = Array3f(sphere.x, sphere.y, sphere.z)
+                t_best, best = keep_nearest(o, d, center, sphere.w, p, t_best, best)
                 if stats:
                     n_tests += 1
                 p += 1
