@@ -68,16 +68,33 @@ def shadow_visibility(
     culling: bool = True,
     ranges: dict[int, tuple[float, float]] | None = None,
     range_macrocells: bool = True,
+    rays_per_lane: int = 4,
 ) -> Float:
-    """Fraction of the light that reaches each primary hit (1 where nothing is hit)."""
+    """Fraction of the light that reaches each primary hit (1 where nothing is hit).
+
+    Layout: the shadow rays of hit i are rays ``i * stride .. i * stride + s - 1`` (s =
+    :func:`samples_per_hit`). Once s >= 4, a Dr.Jit lane traces 4 consecutive rays (the
+    mapping ``rays_per_lane=4``; 1 = a lane per ray, the reference the tests compare
+    against) from one origin, the hit point of its first ray; so that no lane mixes two
+    hit points, ``stride`` is s rounded up to a multiple of 4 and the padding rays are
+    inactive copies of the hit's last sample (9 samples: 12 rays, 3 of them idle).
+    The sums over a hit's samples run in sample order, so the result is deterministic
+    and the same for either mapping.
+    """
+    if rays_per_lane not in (1, 4):
+        raise ValueError(f"shadows: {rays_per_lane} rays per lane; expected 1 or 4")
     s = samples_per_hit(light, n)
     if s == 0:
         return Float(1.0)
+    unroll = 4 if s >= 4 and rays_per_lane == 4 else 1
+    stride_n = -(-s // unroll) * unroll
     count = dr.width(hits.t)
-    ray = dr.arange(UInt32, count * s)
-    per_hit = dr.opaque(UInt32, s)
-    i = ray // per_hit
-    q = ray - i * per_hit
+    ray = dr.arange(UInt32, count * stride_n)
+    per_hit, stride = dr.opaque(UInt32, s), dr.opaque(UInt32, stride_n)
+    i = ray // stride
+    slot = ray - i * stride
+    real = slot < per_hit  # False: padding that fills the hit's last lane
+    q = dr.select(real, slot, per_hit - 1)
     hit = dr.gather(Bool, hits.hit, i)
     t = dr.gather(Float, dr.select(hits.hit, hits.t, 0.0), i)
     view = dr.gather(Array3f, d, i)
@@ -90,17 +107,18 @@ def shadow_visibility(
     weight = Float(1.0)
     if isinstance(light, DirectionalLight):
         to_light = dr.normalize(-dr.opaque(Array3f, list(light.direction)))
-        to_light = to_light + dr.zeros(Array3f, count * s)
+        to_light = to_light + dr.zeros(Array3f, count * stride_n)
         reach = Float(dr.inf)
     else:
         if isinstance(light, PointLight):
-            target = dr.opaque(Array3f, list(light.position)) + dr.zeros(Array3f, count * s)
+            target = dr.opaque(Array3f, list(light.position)) + dr.zeros(Array3f, count * stride_n)
         else:
             side = dr.opaque(UInt32, n)
             qu, qv = _sample_cell(q, n)
             salt = dr.opaque(UInt32, seed & 0xFFFFFFFF)
-            jitter_u = dr.select(side > 1, _hash01(ray, salt), 0.5)
-            jitter_v = dr.select(side > 1, _hash01(ray, salt ^ 0x5BD1E995), 0.5)
+            sample = i * per_hit + q  # the key of the jitter: the sample, not its slot
+            jitter_u = dr.select(side > 1, _hash01(sample, salt), 0.5)
+            jitter_v = dr.select(side > 1, _hash01(sample, salt ^ 0x5BD1E995), 0.5)
             u = (Float(qu) + jitter_u) / Float(side) - 0.5
             v = (Float(qv) + jitter_v) / Float(side) - 0.5
             centre = dr.opaque(Array3f, list(light.center))
@@ -115,20 +133,40 @@ def shadow_visibility(
             emit_normal = dr.normalize(dr.cross(edge_u, edge_v))
             cos_light = dr.maximum(-dr.dot(emit_normal, to_light), 0.0)
             weight = dr.maximum(dr.dot(normal, to_light), 0.0) * cos_light / (dist * dist)
-    active = hit & (dr.dot(normal, to_light) > 0) & (weight > 0)
+    active = real & hit & (dr.dot(normal, to_light) > 0) & (weight > 0)
 
     # Four shadow rays per lane, each lane its own frustum (faster here than lanes sharing
     # the hit point's whole n x n frustum: 4x4 samples cost 7x an unshadowed frame, not 13x).
-    lanes, unroll = (1, 4) if s >= 4 else (s, 1)
-    shadow = trace_cgt(grid, p, to_light, active, lanes, culling, False, unroll,
+    shadow = trace_cgt(grid, p, to_light, active, 1, culling, False, unroll,
                        ranges=ranges, t_max=reach, ignore=record, any_hit=True,
                        range_macrocells=range_macrocells)  # fmt: skip
     weight = dr.select(active, weight, 0.0)
     lit = dr.select(shadow.ids == NO_HIT, weight, 0.0)
-    # Sums over each hit's samples by scatter-add (a block reduction would bake n into a
-    # kernel; consecutive lanes share a target, which the local pre-reduction absorbs).
-    total = dr.zeros(Float, count)
-    reached = dr.zeros(Float, count)
-    dr.scatter_reduce(dr.ReduceOp.Add, total, weight, i, mode=dr.ReduceMode.Local)
-    dr.scatter_reduce(dr.ReduceOp.Add, reached, lit, i, mode=dr.ReduceMode.Local)
+    total, reached = _sum_per_hit(weight, lit, count, per_hit, stride)
     return dr.select(total > 0, reached / total, 1.0)
+
+
+def _sum_per_hit(
+    weight: Float, lit: Float, count: int, per_hit: UInt32, stride: UInt32
+) -> tuple[Float, Float]:
+    """Sums of ``weight`` and ``lit`` over each hit's samples, in sample order.
+
+    A loop over the samples (their count opaque) rather than a scatter-add, whose atomics
+    add in whatever order the threads reach them (the last bit of a sum would vary from
+    run to run), or a block reduction, which would bake the sample count into a kernel.
+    """
+    dr.eval(weight, lit)
+    first = dr.arange(UInt32, count) * stride
+
+    def body(q: UInt32, total: Float, reached: Float) -> tuple[UInt32, Float, Float]:
+        total += dr.gather(Float, weight, first + q)
+        reached += dr.gather(Float, lit, first + q)
+        return q + 1, total, reached
+
+    _, total, reached = dr.while_loop(
+        state=(dr.zeros(UInt32, count), dr.zeros(Float, count), dr.zeros(Float, count)),
+        cond=lambda q, total, reached: q < per_hit,
+        body=body,
+        labels=("q", "total", "reached"),
+    )
+    return total, reached

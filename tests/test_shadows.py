@@ -8,7 +8,12 @@ Scene: small spheres floating over a large "ground" sphere, diffuse albedo 0.5.
 * soft shadows (rectangle light, 8 x 8 stratified samples): Mitsuba at 512 spp is
   noisy, so: image means within 1.5 %, and the mean squared error in units of
   Mitsuba's per-ray standard error (z^2) below 2 (1 = pure Mitsuba noise; ours adds a
-  little noise of its own).
+  little noise of its own);
+* soft shadows with odd n (3, 5, 7: n^2 is no multiple of the 4 rays a lane traces):
+  ours averaged over 16 seeds, z^2 in units of both estimates' standard errors
+  (Mitsuba's over its 512 samples, ours over the 16 seeds): mean below 1.3 (pure noise
+  gives 1; rays traced from a neighbour's hit point gave 23, 5.7 and 2.5) and z^2 > 9 on
+  under 1 % of the rays (0.27 % for pure noise; 13 %, 8 % and 4 % with that bug).
 """
 
 from __future__ import annotations
@@ -23,8 +28,9 @@ from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.mitsuba_scene import ensure_variant
-from cgt_drjit.render import Settings, render
+from cgt_drjit.render import Settings, render, trace
 from cgt_drjit.shading import PointLight, RectangleLight
+from cgt_drjit.shadows import shadow_visibility
 
 ALBEDO = 0.5
 
@@ -83,9 +89,15 @@ def test_hard_shadows_match_mitsuba_ray_for_ray():
     assert np.mean(err.max(axis=1) <= 1e-3 * np.maximum(theirs[hit].max(axis=1), 1e-3)) >= 0.99
 
 
-def test_soft_shadows_match_mitsuba_within_noise():
+@pytest.fixture(scope="module")
+def rect_samples() -> np.ndarray:
+    """Mitsuba's direct integrator under RECT at 512 spp on the camera rays."""
+    return mitsuba_samples(scene(), RECT.to_mitsuba(), 512)
+
+
+def test_soft_shadows_match_mitsuba_within_noise(rect_samples):
     ps = scene()
-    samples = mitsuba_samples(ps, RECT.to_mitsuba(), 512)
+    samples = rect_samples
     theirs = samples.mean(axis=1)
     mine, hit = ours(ps, RECT, 8)
     assert abs(mine[hit].mean() - theirs[hit].mean()) < 0.015 * theirs[hit].mean()
@@ -97,6 +109,21 @@ def test_soft_shadows_match_mitsuba_within_noise():
     unshadowed, _ = ours(ps, RECT, 0)
     ratio = mine[hit, 0] / np.maximum(unshadowed[hit, 0], 1e-9)
     assert np.any((ratio > 0.1) & (ratio < 0.9))
+
+
+@pytest.mark.parametrize("n", [3, 5, 7])
+def test_odd_soft_shadow_sample_counts_match_mitsuba(rect_samples, n):
+    ps = scene()
+    seeds = 16
+    runs = np.stack([ours(ps, RECT, n, seed=k)[0] for k in range(seeds)])
+    hit = ours(ps, RECT, n)[1]
+    mine, mine_err = runs.mean(axis=0), runs.std(axis=0, ddof=1) / math.sqrt(seeds)
+    theirs = rect_samples.mean(axis=1)
+    theirs_err = rect_samples.std(axis=1, ddof=1) / math.sqrt(rect_samples.shape[1])
+    noisy = hit[:, None] & (theirs_err > 1e-6)
+    z2 = (mine - theirs)[noisy] ** 2 / (theirs_err[noisy] ** 2 + mine_err[noisy] ** 2)
+    assert z2.mean() < 1.3, z2.mean()
+    assert np.mean(z2 > 9.0) < 0.01, np.mean(z2 > 9.0)
 
 
 @pytest.mark.parametrize("n", [1, 2, 4])
@@ -138,3 +165,43 @@ def test_moving_the_light_or_reseeding_compiles_nothing():
 def test_shadows_need_a_light():
     with pytest.raises(ValueError, match="shadows need"):
         Settings(shadows=2)
+
+
+def _visibility(ps: ParticleSet, n: int, rays_per_lane: int) -> np.ndarray:
+    """Visibility of the rectangle light at every camera ray, shadow rays traced with
+    ``rays_per_lane`` rays in one Dr.Jit lane."""
+    grid = SphereCenterGrid.build(ps)
+    settings = Settings(light=RECT, shadows=n)
+    rays = CAMERA.generate_rays("tile", settings.ray_tile, settings.unroll)
+    hits = trace(grid, rays.o, rays.d, rays.valid, settings)
+    vis = shadow_visibility(grid, hits, rays.o, rays.d, RECT, n, seed=5,
+                            rays_per_lane=rays_per_lane)  # fmt: skip
+    return vis.numpy()
+
+
+@pytest.mark.parametrize("n", range(1, 9))
+def test_four_rays_a_lane_equal_one_ray_a_lane(n):
+    """Bit-identical visibility whether a lane traces 4 shadow rays or 1: a lane's rays
+    share its first ray's origin, so they must all leave the same hit point."""
+    ps = scene()
+    four, one = _visibility(ps, n, 4), _visibility(ps, n, 1)
+    assert np.mean(one < 1) > 0.05, "the scene should cast shadows"
+    differ = np.flatnonzero(four != one)
+    assert differ.size == 0, f"{differ.size} rays differ, max {np.abs(four - one).max()}"
+
+
+def test_another_sample_count_of_the_same_parity_compiles_nothing():
+    """n is opaque: only odd vs even (the sample order) and n^2 < 4 vs >= 4 (1 or 4 rays
+    a lane) pick another kernel; the padding of odd n to whole lanes is opaque too."""
+    grid = SphereCenterGrid.build(scene())
+
+    def first():
+        for n in (2, 3):
+            render(grid, CAMERA, Settings(light=RECT, shadows=n))
+
+    def later():
+        for n in (4, 5, 6, 7):
+            render(grid, CAMERA, Settings(light=RECT, shadows=n))
+
+    history, fresh = compiled_kernels(first, later)
+    assert history and not fresh
