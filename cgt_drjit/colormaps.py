@@ -4,6 +4,12 @@ The tables are matplotlib's maps sampled to 256 entries by ``experiments/export_
 and shipped in ``cgt_drjit/data/colormaps.npz``, so rendering needs no matplotlib. Entry i of
 a table is the map at i / (K - 1).
 
+Colour spaces: matplotlib's values are sRGB-encoded (what a screen shows), while the renderer
+shades in linear RGB and its PNG writer encodes linear to sRGB. So :func:`colormap` gives the
+table decoded to linear RGB (the renderer's albedo: an unshaded pixel shows matplotlib's
+colour), and :func:`colormap_srgb` gives matplotlib's values (for colour bars drawn by
+matplotlib). :func:`apply_colormap` interpolates whatever table it gets, linear in its values.
+
 Mapping a value v with a range [lo, hi]: ``x = (v - lo) / (hi - lo)`` is clamped to [0, 1]
 and the table is interpolated linearly between its entries at ``x (K - 1)``. Like
 matplotlib's ``Normalize``, ``lo == hi`` maps every value to entry 0; NaN maps to entry 0
@@ -38,12 +44,26 @@ def colormap_names() -> tuple[str, ...]:
     return tuple(sorted(_tables()))
 
 
-def colormap(name: str) -> np.ndarray:
-    """The lookup table of a named map: a fresh (256, 3) float32 RGB array in [0, 1]."""
+def colormap_srgb(name: str) -> np.ndarray:
+    """Matplotlib's table of a named map, sRGB-encoded: a fresh (256, 3) float32 array in
+    [0, 1] (for colour bars; the renderer uses :func:`colormap`)."""
     tables = _tables()
     if not isinstance(name, str) or name.lower() not in tables:
         raise ValueError(f"unknown colour map {name!r}; expected one of {list(colormap_names())}")
     return tables[name.lower()].copy()
+
+
+def colormap(name: str) -> np.ndarray:
+    """The renderer's table of a named map: matplotlib's colours decoded to linear RGB, a
+    fresh (256, 3) float32 array in [0, 1]."""
+    return srgb_to_linear(colormap_srgb(name)).astype(np.float32)
+
+
+def srgb_to_linear(srgb: np.ndarray) -> np.ndarray:
+    """sRGB-encoded values in [0, 1] to linear RGB (IEC 61966-2-1, in float64); the inverse
+    of the PNG writer's encoding."""
+    c = np.asarray(srgb, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
 def _check_lut(lut: np.ndarray) -> np.ndarray:

@@ -1,8 +1,10 @@
 """Shared by the figure scripts: render a dataset, draw image panels with colour bars.
 
-The colour bars use the very tables the renderer interpolates (``cgt_drjit.colormaps``), so a
-bar shows exactly the colours of unshaded particles; the rendered particles are those colours
-shaded by the light (by the headlight in ``render_colored``).
+The colour bars use the very tables the renderer interpolates (``cgt_drjit.colormaps``), in
+their sRGB encoding (``colormap_srgb``; the renderer shades the same table decoded to linear
+RGB and the PNG encodes it back), so a bar shows exactly the colours of unshaded particles;
+the rendered particles are those colours shaded by the light (by the headlight in
+``render_colored``).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from PIL import Image
 
 import cgt_drjit  # noqa: F401  (selects a working libLLVM before drjit loads)
 from cgt_drjit.camera import Camera
-from cgt_drjit.colormaps import colormap
+from cgt_drjit.colormaps import colormap_srgb
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.image_io import linear_to_srgb8
 from cgt_drjit.particles import ParticleSet
@@ -48,8 +50,9 @@ class Coloring:
 
 
 def mpl_colormap(name: str) -> ListedColormap:
-    """The renderer's table of a colour map as a matplotlib colour map."""
-    return ListedColormap(colormap(name), name=f"cgt_{name}")
+    """The renderer's table of a colour map as a matplotlib colour map (sRGB-encoded, as
+    matplotlib draws colours)."""
+    return ListedColormap(colormap_srgb(name), name=f"cgt_{name}")
 
 
 def value_range(particles: ParticleSet, attribute: str) -> tuple[float, float]:

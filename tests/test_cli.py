@@ -134,3 +134,28 @@ def test_unwritable_output_is_a_clear_error(tmp_path):
 def test_debug_shows_the_traceback(capsys):
     with pytest.raises(ValueError):
         main(["no-such-scene", "--debug"])
+
+
+@pytest.mark.parametrize("name", ["viridis", "coolwarm", "magma", "gray", "turbo"])
+def test_png_shows_the_colour_maps_colours(tmp_path, capsys, name):
+    """With --ambient 1 the shading factor is exactly 1, so a particle's pixel in the PNG
+    (8-bit sRGB) is its colour map entry: matplotlib's sRGB colour, within 1/255."""
+    matplotlib = pytest.importorskip("matplotlib")
+    image = pytest.importorskip("PIL.Image")
+    ps = ParticleSet(np.array([[-1.5, 0.0, 0.0], [1.5, 0.0, 0.0]]), 1.2,
+                     {"value": np.array([0.0, 1.0])})  # fmt: skip
+    scene = tmp_path / "two.npz"
+    save_scene(scene, ps)
+    cam = tmp_path / "cam.json"
+    Camera(origin=(0.0, -10.0, 0.0), target=(0.0, 0.0, 0.0), up=(0, 0, 1), fov=40, width=32,
+           height=16).save(cam)  # fmt: skip
+    out = tmp_path / "two.png"
+    code, _, err = run(capsys, str(scene), "--camera", str(cam), "--attr", "value",
+                       "--colormap", name, "--range", "0", "1", "--ambient", "1",
+                       "--out", str(out))  # fmt: skip
+    assert code == 0, err
+    rgb = np.asarray(image.open(out).convert("RGB"), dtype=np.int64)
+    expected = np.round(matplotlib.colormaps[name]([0.0, 1.0])[:, :3] * 255).astype(np.int64)
+    # The sphere centres project to pixels (row 8, column 9) and (row 8, column 22).
+    for pixel, colour in zip((rgb[8, 9], rgb[8, 22]), expected, strict=True):
+        assert np.abs(pixel - colour).max() <= 1, (name, pixel.tolist(), colour.tolist())

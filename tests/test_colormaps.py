@@ -13,14 +13,23 @@ from cgt_drjit.colormaps import (
     apply_colormap_numpy,
     colormap,
     colormap_names,
+    colormap_srgb,
     lut_to_drjit,
+    srgb_to_linear,
 )
+from cgt_drjit.image_io import linear_to_srgb8
 
 REQUIRED = ("viridis", "magma", "coolwarm", "gray", "plasma", "inferno", "turbo")
 
 
 def _rgb(c: Array3f) -> np.ndarray:
     return np.stack([c[i].numpy() for i in range(3)], axis=-1)
+
+
+def _encode_srgb(linear: np.ndarray) -> np.ndarray:
+    """Linear RGB to sRGB-encoded floats (IEC 61966-2-1)."""
+    c = np.asarray(linear, dtype=np.float64)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055)
 
 
 def test_names_and_table_shape():
@@ -46,9 +55,29 @@ def test_unknown_name_lists_the_valid_ones():
 
 @pytest.mark.parametrize("name", REQUIRED)
 def test_tables_equal_matplotlib(name):
+    """colormap_srgb is matplotlib's (sRGB) table; colormap is it decoded to linear RGB."""
     matplotlib = pytest.importorskip("matplotlib")
     expected = matplotlib.colormaps[name](np.linspace(0.0, 1.0, 256))[:, :3]
-    assert np.abs(colormap(name) - expected).max() < 1e-6
+    assert np.abs(colormap_srgb(name) - expected).max() < 1e-6
+    assert np.abs(colormap(name) - srgb_to_linear(expected)).max() < 1e-6
+
+
+def test_srgb_decoding():
+    """The sRGB transfer function (IEC 61966-2-1) at known points, and the inverse of the
+    PNG writer's encoding."""
+    np.testing.assert_allclose(srgb_to_linear([0.0, 0.04045, 0.5, 1.0]),
+                               [0.0, 0.04045 / 12.92, 0.21404114, 1.0], rtol=1e-6)  # fmt: skip
+    codes = np.arange(256)
+    assert np.array_equal(linear_to_srgb8(srgb_to_linear(codes / 255.0)), codes)
+
+
+@pytest.mark.parametrize("name", REQUIRED)
+def test_encoded_tables_are_matplotlibs_colours(name):
+    """What a PNG shows of an unshaded table entry is matplotlib's 8-bit colour, within 1."""
+    matplotlib = pytest.importorskip("matplotlib")
+    expected = np.round(matplotlib.colormaps[name](np.linspace(0.0, 1.0, 256))[:, :3] * 255)
+    shown = linear_to_srgb8(colormap(name)).astype(np.int64)
+    assert np.abs(shown - expected).max() <= 1
 
 
 @pytest.mark.parametrize("name", ["viridis", "coolwarm"])
@@ -63,11 +92,12 @@ def test_entries_and_midpoints(name):
 
 @pytest.mark.parametrize("name", ["gray", "coolwarm"])
 def test_interpolation_follows_a_continuous_map(name):
-    """For matplotlib's piecewise-linear maps, interpolating 256 entries is nearly exact."""
+    """For matplotlib's piecewise-linear maps, interpolating 256 (linear RGB) entries is
+    nearly exact in what is shown (sRGB, compared with matplotlib's own values)."""
     matplotlib = pytest.importorskip("matplotlib")
     x = np.linspace(0.0, 1.0, 4097)
     fine = matplotlib.colormaps[name].resampled(4097)(x)[:, :3]
-    ours = _rgb(apply_colormap(Float(x), 0.0, 1.0, colormap(name)))
+    ours = _encode_srgb(_rgb(apply_colormap(Float(x), 0.0, 1.0, colormap(name))))
     assert np.abs(ours - fine).max() < 1e-3
 
 
