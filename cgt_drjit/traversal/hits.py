@@ -53,7 +53,7 @@ def finish_hits(
     hit = record != NO_HIT
     sphere = dr.gather(Array4f, records, record * 2, hit)  # x y z r of the 8-float record
     center = Array3f(sphere.x, sphere.y, sphere.z)
-    normal = dr.select(hit, sphere_normal(dr.fma(d, t, o), center), Array3f(0.0))
+    normal = dr.select(hit, sphere_normal(o, d, t, center), Array3f(0.0))
     ids = record if record_to_id is None else dr.gather(UInt32, record_to_id, record, hit)
     ids = dr.select(hit, ids, UInt32(NO_HIT))
     return dr.select(hit, t, dr.inf), ids, normal

@@ -57,6 +57,12 @@ def keep_nearest(
     return dr.select(closer, t, t_best), dr.select(closer, rec, best)
 
 
-def sphere_normal(p: Array3f, center: Array3f) -> Array3f:
-    """Unit outward normal of a sphere at a point on it."""
-    return dr.normalize(p - center)
+def sphere_normal(o: Array3f, d: Array3f, t: Float, center: Array3f) -> Array3f:
+    """Unit outward normal of a sphere where the ray ``o + t d`` meets it.
+
+    Formed as ``(o - c) + t d``, not ``(o + t d) - c``: the difference of the eye and a
+    nearby centre is exact in float32, while the hit point ``o + t d`` far from the world
+    origin is rounded to an ulp of its coordinates (0.06 at 1e6, a fifth of a small
+    sphere's radius).
+    """
+    return dr.normalize(dr.fma(d, t, o - center))

@@ -10,9 +10,13 @@ Conventions shared by both grids:
 * The ray is clipped to the grid box enlarged by ``reach`` (the largest
   radius plus a rounding margin), so a sphere that pokes out of the box is
   found even by a ray that never enters the box; t is clamped at 0 (the eye
-  may be inside). The ray origin is then moved to that entry point and t is
-  measured from there (the float32 precision of the ray/sphere test depends
-  on ``|o - c|``); the entry t is added back at the end.
+  may be inside). Everything after that is measured from the ray's own
+  origin: the walls, the cells and the ray/sphere tests. The origin is
+  never moved to the entry point, since that point, rounded to float32,
+  lies off the ray by an ulp of its coordinates (0.06 at 1e6, a fifth of a
+  small sphere), while the difference of the eye and a nearby centre or
+  grid corner is exact. Only the entry cell is looked up from the rounded
+  entry point, and then corrected by the walls' own t (see ``_dda_setup``).
 * Virtual cell coordinates run over ``[-1, n]`` per axis: -1 and n stand for
   the whole outside on that side (the DDA never steps further out), and a
   cell lookup clamps them to the border cell.
@@ -48,8 +52,6 @@ cells against 2.4M cell lists), so the kernel runs about 1.3x longer.
 
 from __future__ import annotations
 
-import math
-
 import drjit as dr
 from drjit.llvm import Array3b, Array3f, Array3i, Array4f, Bool, Float, Int32, UInt32
 
@@ -67,9 +69,15 @@ def rounding_margin(layout: GridLayout, r_max: float) -> float:
     """Slack added to r_max so float32 rounding (cell filing, walls) never loses a sphere.
 
     About 8 float32 ulps of the largest coordinate, plus 1e-5 of a cell and of r_max.
+    The traversal adds as much of the eye's largest coordinate per ray (``eye_margin``).
     """
     scale = max(max(abs(v) for v in layout.lo), max(abs(v) for v in layout.hi))
     return 1e-6 * scale + 1e-5 * (layout.h + r_max)
+
+
+def eye_margin(o: Array3f) -> Float:
+    """Per-ray slack for the rounding of ``o - lo`` and of t far from the eye: 8 ulps of |o|."""
+    return 1e-6 * dr.max(dr.abs(o))
 
 
 def trace_single_ray(
@@ -96,32 +104,29 @@ def trace_single_ray(
     g = layout.kernel_params()
     standard = isinstance(grid, StandardGrid)
     reach_host = grid.r_max + rounding_margin(layout, grid.r_max)
-    reach = dr.opaque(Float, reach_host)
+    reach = dr.opaque(Float, reach_host) + eye_margin(o)
 
-    # Clip every ray to the enlarged box and move its origin to the entry point. A -0.0
+    # Clip every ray to the enlarged box: [t_start, t_end] in the ray's own t. A -0.0
     # component becomes +0.0, so that a ray lying in a slab plane counts as inside it.
     d = dr.select(d == 0, 0.0, d)
     t_in, t_out = ray_box_interval(o, d, g.lo - reach, grid_upper(g) + reach)
     t_start = dr.maximum(t_in, 0.0)
     alive = active & (t_start <= t_out) & (dr.squared_norm(d) > 0)
     t_start = dr.select(alive, t_start, 0.0)
-    o_entry = dr.fma(d, t_start, o)
-    t_end = dr.select(alive, t_out - t_start, 0.0)
+    t_end = dr.select(alive, t_out, 0.0)
 
     if standard:
         t, record, counters = _traverse_standard(
-            o_entry, d, alive, t_end, g, grid.records, grid.cell_start, grid.refs, stats
+            o, d, alive, t_start, t_end, g, grid.records, grid.cell_start, grid.refs, stats
         )
     else:
-        w = dr.opaque(Int32, max(1, math.ceil(reach_host / layout.h)))
+        # Cells a sphere filed by its centre may be away from a cell the ray meets.
+        w = dr.maximum(Int32(dr.ceil(reach * g.inv_h)), 1)
         t, record, counters = _traverse_sphere_center(
-            o_entry, d, alive, t_end, g, grid.records, grid.cell_start, reach, w, stats
+            o, d, alive, t_start, t_end, g, grid.records, grid.cell_start, reach, w, stats
         )
-    # Normals from the entry-relative hit point (more precise for a far eye), then t from o.
-    t, ids, normal = finish_hits(
-        o_entry, d, t, record, grid.records, None if standard else grid.ids
-    )
-    hits = Hits(t=t + t_start, ids=ids, normal=normal, record=record)
+    t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
+    hits = Hits(t=t, ids=ids, normal=normal, record=record)
     if stats:
         dr.eval(hits.t, ids, normal, record, counters)
         hits.stats = {name: int(dr.sum(c)[0]) for name, c in zip(STAT_NAMES, counters, strict=True)}
@@ -144,9 +149,15 @@ def _cell_wall(
 
 
 def _dda_setup(
-    o: Array3f, d: Array3f, alive: Bool, g: GridParams
+    o: Array3f, d: Array3f, t_start: Float, alive: Bool, g: GridParams
 ) -> tuple[Array3i, Array3i, Array3i, Array3f, Array3f, Array3b, Array3f]:
-    """Entry cell (virtual, in [-1, n]), step, wall offset, base, 1/d, zero mask, first walls."""
+    """Entry cell (virtual, in [-1, n]), step, wall offset, base, 1/d, zero mask, first walls.
+
+    The entry cell is looked up from the float32 entry point ``o + t_start d``, which
+    may lie a rounding error beyond a wall the ray crosses only after ``t_start``; the
+    wall's own t (the one the walk uses) decides, and such a cell is stepped back. A
+    cell that is one too early costs one extra visit and loses nothing.
+    """
     base = g.lo - o  # wall at plane i lies at t = (base + i h) / d
     inv_d = dr.rcp(d)
     zero = d == 0
@@ -154,7 +165,13 @@ def _dda_setup(
     step = dr.select(up, Array3i(1), Array3i(-1))
     pos = dr.select(up, Array3i(1), Array3i(0))
     dims_f = Array3f(g.dims)
-    v = Array3i(dr.clip(dr.floor(-base * g.inv_h), -1.0, dims_f))
+    entry = dr.fma(d, t_start, o) - g.lo
+    v = Array3i(dr.clip(dr.floor(entry * g.inv_h), -1.0, dims_f))
+    # -- the wall through which the walk enters cell v: crossed after t_start, step back
+    plane = v + 1 - pos
+    t_enter = dr.fma(Array3f(plane), g.h, base) * inv_d
+    late = ~zero & (plane >= 0) & (plane <= Array3i(g.dims)) & (t_enter > t_start)
+    v = dr.select(late, v - step, v)
     v = dr.select(alive, v, Array3i(0))
     t_next = _cell_wall(v, pos, base, inv_d, zero, g)
     return v, step, pos, base, inv_d, zero, t_next
@@ -177,6 +194,7 @@ def _traverse_standard(
     o: Array3f,
     d: Array3f,
     alive: Bool,
+    t_start: Float,
     t_end: Float,
     g: GridParams,
     records: Float,
@@ -191,7 +209,7 @@ def _traverse_standard(
     (Nesting a reference loop inside a cell loop was 1.4x slower: its SIMD lanes
     wait for the fullest cell of the vector at every step.)
     """
-    v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, alive, g)
+    v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, t_start, alive, g)
     upper = Array3i(g.dims) - 1
     cell = _linear(dr.clip(v, 0, upper), g)
     p = dr.gather(UInt32, cell_start, cell, alive)
@@ -314,6 +332,7 @@ def _traverse_sphere_center(
     o: Array3f,
     d: Array3f,
     alive: Bool,
+    t_start: Float,
     t_end: Float,
     g: GridParams,
     records: Float,
@@ -329,7 +348,7 @@ def _traverse_sphere_center(
     either tests the next particle of the current row or fetches the next row
     of the box (a nested row/particle loop was 1.1x slower).
     """
-    v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, alive, g)
+    v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, t_start, alive, g)
     upper = Array3i(g.dims) - 1
     rel = -base  # the origin relative to the grid corner
     box_lo = v - w
