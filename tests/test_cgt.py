@@ -5,7 +5,7 @@ from __future__ import annotations
 import drjit as dr
 import numpy as np
 import pytest
-from hit_checks import compare_with_reference
+from hit_checks import MAX_N_MODEL, MAX_T_MODEL, MEDIAN_T_MODEL, compare_with_reference
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from jit_checks import compiled_kernels
@@ -13,6 +13,7 @@ from jit_checks import compiled_kernels
 from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from cgt_drjit.reference import trace_reference
 from cgt_drjit.traversal import trace_cgt
 from cgt_drjit.traversal.frustum import setup_packets
 
@@ -39,16 +40,38 @@ def trace(
     return h["ids"][valid], h["t"][valid], o, d, hits
 
 
-def check(ps: ParticleSet, grid, camera: Camera, packet: int, culling=True, unroll=1, flat=True):
-    ids, t, o, d, _ = trace(grid, camera, packet, culling, unroll=unroll, flat=flat)
-    agreement = compare_with_reference(ids, t, o, d, ps.positions.astype(np.float64), ps.radii)
-    # Tolerance: no difference other than float32 ties/grazes (see hit_checks); t within
-    # median 1e-5 and at most 1e-3 relative of the float64 oracle on the same float32 rays
-    # (the maximum is set by eyes a hair from a sphere's surface, where |o-c|^2 - r^2
-    # cancels in float32 whatever the formulation).
+def check(
+    ps: ParticleSet,
+    grid,
+    camera: Camera,
+    packet: int,
+    culling=True,
+    unroll=1,
+    flat=True,
+    median_rel: float | None = 1e-6,
+    max_rel: float = 2e-5,
+):
+    """Trace and compare with the float64 oracle on the same float32 rays.
+
+    Tolerance: no difference other than float32 ties/grazes (see hit_checks). Depth against
+    the oracle's own t with nothing forgiven: median relative error <= ``median_rel``
+    (measured <= 9.9e-8 over tests 01-08, 10x) and max <= ``max_rel`` (measured <= 2.2e-6,
+    the 170 degree view of test 05; 6.2e-7 elsewhere; ~10x). Per ray, t and the normal
+    within the hit_checks error models (MAX_T_MODEL, MEDIAN_T_MODEL, MAX_N_MODEL), which
+    also bound eyes a hair from a sphere's surface, where |o-c|^2 - r^2 cancels in float32.
+    """
+    ids, t, o, d, hits = trace(grid, camera, packet, culling, unroll=unroll, flat=flat)
+    normals = hits.numpy()["normal"][camera.generate_rays("tile", packet, unroll).valid.numpy()]
+    agreement = compare_with_reference(
+        ids, t, o, d, ps.positions.astype(np.float64), ps.radii, normals=normals
+    )
     assert agreement.errors == 0, agreement
-    assert agreement.median_rel_t <= 1e-5, agreement
-    assert agreement.max_rel_t <= 1e-3, agreement
+    if median_rel is not None:
+        assert agreement.median_rel_t <= median_rel, agreement
+    assert agreement.max_rel_t <= max_rel, agreement
+    assert agreement.median_t_model <= MEDIAN_T_MODEL, agreement
+    assert agreement.max_t_model <= MAX_T_MODEL, agreement
+    assert agreement.max_n_model <= MAX_N_MODEL, agreement
     return agreement
 
 
@@ -75,6 +98,30 @@ def scene(kind: str, seed: int = 0) -> ParticleSet:
 def framing(ps: ParticleSet, w: int = 40, h: int = 30, **kw) -> Camera:
     lo, hi = ps.bounds
     return Camera.auto_frame(lo, hi, w, h, **kw)
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e3])
+def test_00_the_checker_catches_depths_3e_6_too_far(offset):
+    """The oracle's own answer rounded to float32 passes ``check``'s bounds; the same answer
+    with every t inflated by 3e-6 (relative) fails them, also with the scene 1e3 away from
+    the origin (where 8 ulps of the coordinates are 1e-3)."""
+    base = scene("uniform")
+    ps = ParticleSet(base.positions + offset, base.radii)
+    rays = framing(ps, azimuth=30, elevation=25).generate_rays()
+    o = np.stack([rays.o[i].numpy() for i in range(3)], 1).astype(np.float64)
+    d = np.stack([rays.d[i].numpy() for i in range(3)], 1).astype(np.float64)
+    pos = ps.positions.astype(np.float64)
+    ref = trace_reference(o, d / np.linalg.norm(d, axis=1, keepdims=True), (pos, ps.radii))
+    ids = np.where(ref.hit, ref.ids, 0xFFFFFFFF).astype(np.uint32)
+    t = ref.t.astype(np.float32)
+    good = compare_with_reference(ids, t, o, d, pos, ps.radii)
+    assert good.errors == 0 and good.hits > 200
+    assert good.median_rel_t <= 1e-6 and good.max_rel_t <= 2e-5, good
+    assert good.median_t_model <= MEDIAN_T_MODEL and good.max_t_model <= MAX_T_MODEL, good
+    bad = compare_with_reference(ids, t * np.float32(1 + 3e-6), o, d, pos, ps.radii)
+    assert bad.errors == 0
+    assert bad.median_rel_t > 1e-6, bad
+    assert bad.median_t_model > MEDIAN_T_MODEL, bad
 
 
 @pytest.mark.parametrize("grid_kind", list(GRIDS))
@@ -111,14 +158,19 @@ def test_01c_nested_loops_match_oracle(grid_kind, kind, packet, unroll):
     assert np.array_equal(ids_flat, ids_nested) and np.array_equal(t_flat, t_nested)
 
 
-@pytest.mark.parametrize("culling", [True, False])
-def test_02_culling_does_not_change_hits(culling):
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+@pytest.mark.parametrize(("packet", "unroll"), [(4, 1), (8, 2)])
+def test_02_culling_does_not_change_hits(grid_kind, packet, unroll):
+    """Frustum culling on vs off: bit-identical hits, and culling did cull spheres."""
     ps = scene("uniform", 3)
-    grid = SphereCenterGrid.build(ps)
+    grid = GRIDS[grid_kind].build(ps)
     cam = framing(ps)
-    ids_on, t_on, *_ = trace(grid, cam, 4, culling=True)
-    ids, t, *_ = trace(grid, cam, 4, culling=culling)
-    assert np.array_equal(ids, ids_on) and np.array_equal(t, t_on)
+    ids_on, t_on, *_, on = trace(grid, cam, packet, culling=True, stats=True, unroll=unroll)
+    ids_off, t_off, *_, off = trace(grid, cam, packet, culling=False, stats=True, unroll=unroll)
+    assert on.stats["culled"] > 0 and off.stats["culled"] == 0
+    assert on.stats["ray_sphere_tests"] < off.stats["ray_sphere_tests"]
+    assert (ids_on != 0xFFFFFFFF).sum() > 100
+    assert np.array_equal(ids_on, ids_off) and np.array_equal(t_on, t_off)
 
 
 @pytest.mark.parametrize("grid_kind", list(GRIDS))
@@ -264,4 +316,7 @@ def test_11_property_random_tiny_scenes(
                      0.3]), up=(0, 0, 1), fov=100, width=16, height=12)  # fmt: skip
     else:
         cam = framing(ps, 16, 12, azimuth=azimuth, elevation=elevation)
-    check(ps, grid, cam, packet, unroll=min(unroll, packet))
+    # Random eyes can sit a hair inside or outside a sphere, where the relative error of
+    # every ray is ill-conditioned (raw median measured up to 1.1e-4 over 1400 draws): the
+    # per-ray models bound these; max relative t measured <= 1.7e-4 (bound 1e-3, ~6x).
+    check(ps, grid, cam, packet, unroll=min(unroll, packet), median_rel=None, max_rel=1e-3)

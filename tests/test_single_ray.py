@@ -3,8 +3,10 @@
 Tolerance (see hit_checks): the same particle id as the oracle except near-ties, where
 the float64 t of our sphere lies within 1e-4 (relative) of the oracle's nearest t; a
 hit/miss difference only for a graze (the sphere passes the ray line within 1e-5 |o - c|
-of its radius); t within 1e-4 relative of the oracle's, plus 1e-6 of the eye's largest
-coordinate (8 float32 ulps: an eye inside a sphere sees short t); normals within 1e-3.
+of its radius). Depth against the oracle's own t, nothing forgiven: median relative error
+<= 1e-6 (measured <= 7.3e-8, 14x), max relative error per test (stated at ``check_rays``),
+and per ray t and normal within the hit_checks error models; normals also within 1e-3
+(measured <= 2.8e-4, the far camera of test 08; 1.0e-4 elsewhere).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import drjit as dr
 import numpy as np
 import pytest
 from drjit.llvm import Array3f, Bool, Float
-from hit_checks import compare_with_reference
+from hit_checks import MAX_N_MODEL, MAX_T_MODEL, MEDIAN_T_MODEL, classify, compare_with_reference
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from jit_checks import compiled_kernels
@@ -22,7 +24,6 @@ from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.grid.particle_data import upload_records
-from cgt_drjit.reference import trace_reference
 from cgt_drjit.traversal import NO_HIT, trace_cgt, trace_single_ray
 
 GRIDS = {"sphere-center": SphereCenterGrid, "standard": StandardGrid}
@@ -55,29 +56,41 @@ def host(v: Array3f) -> np.ndarray:
     return np.stack([v[i].numpy() for i in range(3)], axis=1)
 
 
-def check_rays(ps: ParticleSet, grid, o: Array3f, d: Array3f, active: Bool | None = None):
-    """Trace (o, d) and compare with the oracle on the same float32 rays; return the hits."""
+def check_rays(
+    ps: ParticleSet,
+    grid,
+    o: Array3f,
+    d: Array3f,
+    active: Bool | None = None,
+    median_rel: float | None = 1e-6,
+    max_rel: float = 3e-5,
+):
+    """Trace (o, d) and compare with the oracle on the same float32 rays; return the hits.
+
+    ``max_rel``: measured <= 2.5e-6 (tests 01-03, 06, 08), so 3e-5 (12x) by default.
+    """
     if active is None:
         active = dr.full(Bool, True, dr.width(d))
     hits = trace_single_ray(grid, o, d, active)
     h = hits.numpy()
     a = compare_with_reference(
-        h["ids"], h["t"], host(o), host(d), ps.positions.astype(np.float64), ps.radii
-    )
+        h["ids"], h["t"], host(o), host(d), ps.positions.astype(np.float64), ps.radii,
+        normals=h["normal"],
+    )  # fmt: skip
     assert a.errors == 0, a
-    ref = trace_reference(host(o), host(d), (ps.positions.astype(np.float64), ps.radii))
-    same = (h["ids"] != NO_HIT) & (h["ids"].astype(np.int64) == ref.ids)
-    err = np.abs(h["t"][same] - ref.t[same])
-    slack = 1e-4 * ref.t[same] + 1e-6 * np.abs(host(o)).max()
-    assert np.all(err <= slack), (err / slack).max()
+    if median_rel is not None:
+        assert a.median_rel_t <= median_rel, a
+    assert a.max_rel_t <= max_rel, a
+    assert a.median_t_model <= MEDIAN_T_MODEL and a.max_t_model <= MAX_T_MODEL, a
+    assert a.max_n_model <= MAX_N_MODEL, a
     # Unit outward normals within 1e-3 of the oracle's where both hit the same sphere.
-    assert np.abs(h["normal"][same] - ref.normals[same]).max(initial=0.0) <= 1e-3
+    assert a.max_normal <= 1e-3, a
     return a, h
 
 
-def check(ps: ParticleSet, grid, camera: Camera):
+def check(ps: ParticleSet, grid, camera: Camera, **bounds):
     rays = camera.generate_rays()
-    return check_rays(ps, grid, rays.o, rays.d, rays.valid)
+    return check_rays(ps, grid, rays.o, rays.d, rays.valid, **bounds)
 
 
 @pytest.mark.parametrize("grid_kind", list(GRIDS))
@@ -136,7 +149,10 @@ def test_04_axis_aligned_rays_with_zero_components(grid_kind, kind):
     o = np.concatenate(o_list).astype(np.float32)
     d = np.concatenate(d_list).astype(np.float32)
     assert (d == 0).any() and np.signbit(d[d == 0]).any()
-    a, _ = check_rays(ps, grid, Array3f(o.T), Array3f(d.T))
+    # Origins on cell walls inside spheres, a hair from their surface: max relative t
+    # measured 5.5e-5; bound 1e-4 (the former bound without its floor; the per-ray model,
+    # MAX_T_MODEL, is the tight check on these rays).
+    a, _ = check_rays(ps, grid, Array3f(o.T), Array3f(d.T), max_rel=1e-4)
     assert a.hits > 0
 
 
@@ -182,24 +198,31 @@ def test_06_spheres_outside_the_grid_box_are_found():
             h["ids"], h["t"], o, d, ps.positions.astype(np.float64), ps.radii
         )
         assert a.errors == 0 and a.hits > 20, a
+        # Depth as check_rays: measured median 4.9e-8, max 2.4e-7.
+        assert a.median_rel_t <= 1e-6 and a.max_rel_t <= 3e-6, a
+        assert a.max_t_model <= MAX_T_MODEL, a
 
 
 @pytest.mark.parametrize("grid_kind", list(GRIDS))
 @pytest.mark.parametrize("kind", ["uniform", "polydisperse"])
 def test_07_agrees_with_cgt(grid_kind, kind):
+    """CGT as the reference: ids differ only on ties/grazes (hit_checks), and t within
+    median 1e-7 and max 1e-6 relative. Measured: the same id on every ray and bit-identical
+    t (both call intersect.keep_nearest on the same rays)."""
     ps = scene(kind, 7)
     grid = GRIDS[grid_kind].build(ps)
     rays = framing(ps, azimuth=120, elevation=-20).generate_rays("tile", 4)
     single = trace_single_ray(grid, rays.o, rays.d, rays.valid).numpy()
     cgt = trace_cgt(grid, rays.o, rays.d, rays.valid, 16).numpy()
     valid = rays.valid.numpy()
-    same = single["ids"] == cgt["ids"]
-    assert same[valid].mean() >= 0.995
-    # Where they differ it is a near-tie: both t within 1e-4 relative of each other.
-    diff = ~same & valid
-    assert np.all(np.abs(single["t"][diff] - cgt["t"][diff]) <= 1e-4 * cgt["t"][diff])
-    hit = same & valid & (single["ids"] != NO_HIT)
-    assert np.allclose(single["t"][hit], cgt["t"][hit], rtol=1e-5)
+    cgt_ids = np.where(cgt["ids"] == NO_HIT, -1, cgt["ids"].astype(np.int64))[valid]
+    a = classify(
+        single["ids"][valid], single["t"][valid], cgt_ids, cgt["t"][valid],
+        host(rays.o)[valid], host(rays.d)[valid], ps.positions, ps.radii,
+    )  # fmt: skip
+    assert a.errors == 0 and a.hits > 100, a
+    assert a.mismatched_ids + a.mismatched_hit_mask <= 0.005 * a.rays, a
+    assert a.median_rel_t <= 1e-7 and a.max_rel_t <= 1e-6, a
 
 
 def test_08_far_camera():
@@ -308,4 +331,7 @@ def test_11_property_random_tiny_scenes(
                      up=(0, 0, 1), fov=100, width=16, height=12)  # fmt: skip
     else:
         cam = framing(ps, 16, 12, azimuth=azimuth, elevation=elevation)
-    check(ps, grid, cam)
+    # Random eyes can sit a hair from a sphere's surface, where every ray's relative error
+    # is ill-conditioned (raw median measured up to 2.2e-5 over 1400 draws): the per-ray
+    # models bound these; max relative t measured <= 1.7e-4 (bound 1e-3, ~6x).
+    check(ps, grid, cam, median_rel=None, max_rel=1e-3)
