@@ -1,8 +1,9 @@
 """Measured agreement of every traversal with Mitsuba 3 on the same rays.
 
-The numbers behind tests/test_mitsuba_validation.py (which asserts hit masks >= 99.9 %,
-ids >= 99.9 % of common hits, median relative depth <= 1e-5): three scene kinds x
-methods x packet sizes / mappings. Writes paper_tables/validation_mitsuba.{json,md}.
+Three scene kinds x methods x packet sizes / mappings, the views of
+tests/test_mitsuba_validation.py (which asserts more per pixel: every difference a float32
+tie or graze, relative depth median <= 1e-6 and max <= 1e-4, normals within 5e-3).
+Writes paper_tables/validation_mitsuba.{json,md}.
 """
 
 from __future__ import annotations
@@ -30,8 +31,9 @@ def main() -> None:
     write_json(TABLES / "validation_mitsuba.json", {"machine": info, "results": results})
     md = ["# Agreement with Mitsuba 3 on the same rays", "", machine_markdown(info), "",
           "96x80 rays per scene, Mitsuba 3 `sphere` shapes (llvm_ad_rgb) as ground truth. "
-          "Thresholds asserted in the tests: hit mask >= 99.9 %, same particle >= 99.9 % of "
-          "rays both hit, median relative depth <= 1e-5.", "",
+          "Asserted in tests/test_mitsuba_validation.py: every hit/id difference a float32 "
+          "tie or graze, relative depth median <= 1e-6 and max <= 1e-4, normals within "
+          "5e-3.", "",
           markdown_table(["scene", "method", "packet", "unroll", "hits", "hit mask",
                           "same id", "median rel. depth"], rows)]  # fmt: skip
     (TABLES / "validation_mitsuba.md").write_text("\n".join(md) + "\n")
