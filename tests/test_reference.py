@@ -1,8 +1,9 @@
 """Float64 reference tracer: hand-made cases, invariances, and agreement with Mitsuba 3.
 
-Metrics against Mitsuba (stated per test): hit-mask agreement over all pixels, same particle
-id over the pixels both hit, relative t error and normal error over the pixels with the same
-id. Silhouette pixels may differ by float32 rounding in Mitsuba, hence fractions, not equality.
+Metrics against Mitsuba (stated per test): every hit/miss or particle difference must be a
+float32 tie or graze as tests/hit_checks.py classifies them (except where a test states
+Mitsuba's ellipsoids err), hit-mask agreement over all pixels, same particle id over the
+pixels both hit, relative t error and normal error over the pixels with the same id.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from decimal import Decimal, getcontext
 
 import numpy as np
 import pytest
+from hit_checks import MAX_T_MODEL, classify
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -149,16 +151,19 @@ def test_chunked_candidates_equal_all_pairs(seed, n, inside, ray_chunk, sphere_c
     np.testing.assert_allclose(np.linalg.norm(p - c, axis=1), ps.radii[hits.ids[hit]], rtol=1e-9)
 
 
-def test_ten_thousand_squared_is_fast() -> None:
-    import time
-
+def test_ten_thousand_spheres_and_rays_equal_all_pairs() -> None:
+    """10^4 rays x 10^4 spheres (several sphere chunks): every 37th ray equals the all-pairs
+    solution exactly, and the view hits a plausible fraction (measured 0.32). Speed is a
+    benchmark's business, not a test's."""
     ps = _random_scene(2, 10_000, spread=10, r=(0.1, 0.3))
     cam = Camera.auto_frame(*ps.bounds, width=100, height=100)
     o, d, _, _ = cam.generate_rays_numpy()
-    start = time.perf_counter()
     hits = trace_reference(o, d, ps)
-    assert time.perf_counter() - start < 10.0  # ~1 s on 2 cores
     assert 0.2 < hits.hit.mean() < 0.6
+    sub = np.arange(0, len(o), 37)
+    t, ids = _all_pairs(o[sub], d[sub], ps.positions.astype(np.float64), ps.radii.astype(float))
+    np.testing.assert_array_equal(hits.t[sub], t)
+    np.testing.assert_array_equal(hits.ids[sub], ids)
 
 
 # -- against Mitsuba 3 --------------------------------------------------------------------
@@ -202,34 +207,59 @@ def ellipsoids_scene(small_scene):
     return build_scene(small_scene[0], "ellipsoids")
 
 
+def _classified(ref: ReferenceHits, theirs, o, d, ps: ParticleSet):
+    """Mitsuba's hits classified against ``ref`` (float32 ties and grazes, hit_checks)."""
+    normals = getattr(theirs, "normals", None)
+    return classify(
+        theirs.ids, theirs.t, ref.ids, ref.t, o, d, ps.positions, ps.radii,
+        normals=normals, ref_normals=ref.normals if normals is not None else None,
+    )  # fmt: skip
+
+
 def test_reference_vs_mitsuba_spheres(small_scene, sphere_scene) -> None:
-    """Metric: hit mask >= 99.5 % of pixels, same id >= 99.5 % of common hits, median
-    relative t <= 1e-5, median normal error <= 1e-4. Measured: 100 %, 100 %, ~2e-8, ~6e-7."""
+    """Metric: every hit/id difference a float32 tie or graze (hit_checks; measured: none,
+    100 % agreement), hit mask and same id >= 99.9 %; over the same ids relative t median
+    <= 2e-7 and max <= 1e-6 (measured 2.0e-8, 1.1e-7: 10x), t within the per-ray error
+    model (MAX_T_MODEL; measured 0.12), normal error median <= 6e-6 and max <= 7e-5
+    (measured 6.3e-7, 6.8e-6: 10x)."""
     ps, o, d, ref = small_scene
     assert 0.2 < ref.hit.mean() < 0.5
-    m = _agreement(ref, trace_mitsuba(sphere_scene, o, d, normals=True))
-    print("reference vs Mitsuba sphere shapes:", m)
-    assert m["hit_agreement"] >= 0.995 and m["same_id"] >= 0.995
-    assert m["median_rel_t"] <= 1e-5 and m["median_normal"] <= 1e-4
+    mitsuba = trace_mitsuba(sphere_scene, o, d, normals=True)
+    m = _agreement(ref, mitsuba)
+    a = _classified(ref, mitsuba, o, d, ps)
+    print("reference vs Mitsuba sphere shapes:", m, a)
+    assert a.errors == 0, a
+    assert m["hit_agreement"] >= 0.999 and m["same_id"] >= 0.999
+    assert m["median_rel_t"] <= 2e-7 and m["max_rel_t"] <= 1e-6, m
+    assert a.max_t_model <= MAX_T_MODEL, a
+    assert m["median_normal"] <= 6e-6 and m["max_normal"] <= 7e-5, m
 
 
 def test_ellipsoids_vs_spheres(small_scene, sphere_scene, ellipsoids_scene) -> None:
     """The ellipsoids shape needs origin_shift to be usable (its float32 solver degrades
-    with distance in radii). Metric with the shift, ellipsoids vs sphere shapes: hit mask
-    >= 99.5 %, same id >= 99.5 %, median relative t <= 1e-5. Measured: 100 %, 100 %, ~1e-6."""
-    _, o, d, _ = small_scene
+    with distance in radii). Metric with the shift, ellipsoids vs sphere shapes: every
+    difference a float32 tie or graze (measured: none), hit mask and same id >= 99.9 %,
+    relative t median <= 1e-5 and max <= 2.5e-3 (measured 1.3e-6 and 2.5e-4, ~10x)."""
+    ps, o, d, _ = small_scene
     spheres = trace_mitsuba(sphere_scene, o, d)
     ellipsoids = trace_mitsuba(ellipsoids_scene, o, d, origin_shift=True)
-    m = _agreement(ReferenceHits(spheres.t, spheres.ids, np.zeros((len(o), 3))), ellipsoids)
-    print("Mitsuba ellipsoids (shifted) vs sphere shapes:", m)
-    assert m["hit_agreement"] >= 0.995 and m["same_id"] >= 0.995
-    assert m["median_rel_t"] <= 1e-5
+    as_ref = ReferenceHits(spheres.t, spheres.ids, np.zeros((len(o), 3)))
+    m = _agreement(as_ref, ellipsoids)
+    a = _classified(as_ref, ellipsoids, o, d, ps)
+    print("Mitsuba ellipsoids (shifted) vs sphere shapes:", m, a)
+    assert a.errors == 0, a
+    assert m["hit_agreement"] >= 0.999 and m["same_id"] >= 0.999
+    assert m["median_rel_t"] <= 1e-5 and m["max_rel_t"] <= 2.5e-3, m
 
 
 def test_origin_shift_on_far_camera(small_scene, sphere_scene, ellipsoids_scene) -> None:
     """Eye ~780 units away (fov 0.3 degrees). Ellipsoids without the shift pick the oracle's
-    particle on only ~35 % of common hits, with it >= 99.5 %; sphere shapes keep their ids
-    either way, and the shift cuts their worst normal error (~1e-3 -> ~1e-5)."""
+    particle on only ~39 % of common hits, with it >= 99.5 % (measured 99.9 %: one pixel
+    is a wrong particle, one a graze) and relative t median <= 2e-7 (measured 1.8e-8).
+    Sphere shapes keep their ids either way: every difference a tie or graze (measured:
+    none); relative t median <= 2e-7, max <= 2e-6 unshifted (measured 1.9e-8, 2.2e-7) and
+    median <= 1e-7, max <= 5e-7 shifted (measured 1.1e-8, 4.4e-8); the shift cuts their
+    worst normal error (measured 1.5e-3 -> 3.1e-5; asserted <= 1e-4)."""
     ps, _, _, _ = small_scene
     cam = Camera.auto_frame(*ps.bounds, width=64, height=64, fov=0.3)
     assert np.linalg.norm(cam.origin) > 500
@@ -241,11 +271,18 @@ def test_origin_shift_on_far_camera(small_scene, sphere_scene, ellipsoids_scene)
     shifted = _agreement(ref, trace_mitsuba(ellipsoids_scene, o, d, True, normals=True))
     print("far camera, ellipsoids:", plain, "shifted:", shifted)
     assert plain["same_id"] < 0.9 <= 0.995 <= shifted["same_id"]
-    assert shifted["hit_agreement"] >= 0.995 and shifted["median_rel_t"] <= 1e-6
-    plain = _agreement(ref, trace_mitsuba(sphere_scene, o, d, normals=True))
-    shifted = _agreement(ref, trace_mitsuba(sphere_scene, o, d, True, normals=True))
+    assert shifted["hit_agreement"] >= 0.995 and shifted["median_rel_t"] <= 2e-7
+    sphere_plain = trace_mitsuba(sphere_scene, o, d, normals=True)
+    sphere_shifted = trace_mitsuba(sphere_scene, o, d, True, normals=True)
+    plain = _agreement(ref, sphere_plain)
+    shifted = _agreement(ref, sphere_shifted)
     print("far camera, spheres:", plain, "shifted:", shifted)
     assert min(plain["same_id"], shifted["same_id"]) >= 0.995
+    for hits in (sphere_plain, sphere_shifted):
+        a = _classified(ref, hits, o, d, ps)
+        assert a.errors == 0 and a.max_t_model <= MAX_T_MODEL, a
+    assert plain["median_rel_t"] <= 2e-7 and plain["max_rel_t"] <= 2e-6, plain
+    assert shifted["median_rel_t"] <= 1e-7 and shifted["max_rel_t"] <= 5e-7, shifted
     assert shifted["max_normal"] < 0.1 * plain["max_normal"]
     assert shifted["max_normal"] <= 1e-4
 
