@@ -345,15 +345,23 @@ def test_container_breaks_up_and_fuel_sprays_out(series: TimeSeries) -> None:
 
 
 @pytest.mark.slow
-def test_series_steps_are_cheap_at_scale_one() -> None:
-    import time
+def test_series_steps_at_scale_one_keep_the_count_and_reuse_the_state(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The paper's 815,345 particles in every step, from one build of the intact state
+    (each step is derived from it, never rebuilt). Speed belongs to the benchmarks."""
+    calls = []
+    real = ds._jp8_state
 
+    def counting(count: int, seed: int):
+        calls.append(count)
+        return real(count, seed)
+
+    monkeypatch.setattr(ds, "_jp8_state", counting)
     s = jp8_series()
-    s[0]
-    for k in (50, 100, 172):
-        t0 = time.perf_counter()
+    for k in (0, 50, 100, 172):
         assert len(s[k]) == 815_345
-        assert time.perf_counter() - t0 < 1.0
+    assert calls == [815_345]
 
 
 # -- memory --------------------------------------------------------------------------------------
