@@ -48,7 +48,7 @@ from .frustum import (
     setup_packets,
 )
 from .hits import NO_HIT, Hits, finish_hits
-from .intersect import keep_nearest
+from .intersect import MAILBOX_SLOTS, Mailbox, keep_nearest
 
 STAT_NAMES = (
     "slices",
@@ -58,6 +58,7 @@ STAT_NAMES = (
     "sphere_visits",
     "culled",
     "ray_sphere_tests",
+    "mailbox_skips",
 )
 
 
@@ -76,6 +77,7 @@ def trace_cgt(
     ignore: UInt32 | None = None,
     any_hit: bool = False,
     range_macrocells: bool = True,
+    mailbox: int = MAILBOX_SLOTS,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * unroll`` rays a packet.
 
@@ -92,6 +94,8 @@ def trace_cgt(
     so culling off costs nothing (the kernel with range code is compiled once, on first
     use). Statistics (``stats=True``) compile
     a separate kernel; off, they cost nothing.
+    ``mailbox`` (standard grid): how many records each lane remembers, so that a sphere
+    met again in the next cells is passed over (0: none; ``mailbox_skips`` counts them).
 
     Shadow rays: ``t_max`` (per ray) keeps only hits closer than the light, ``ignore``
     (per ray) names a record never to report (the sphere the ray leaves), and
@@ -124,7 +128,7 @@ def trace_cgt(
         dr.gather(Array3f, o, first_ray), lane_d, lane_active, packet_frustum,
         g, grid.records, grid.cell_start, grid.refs if standard else None,
         _skip_test(grid, ranges, range_macrocells), enlarge, dr.opaque(Bool, culling), stats, flat,
-        lane_t_max, lane_ignore, any_hit,
+        lane_t_max, lane_ignore, any_hit, mailbox if standard else 0,
     )  # fmt: skip
     # One kernel for the traversal loop and all its outputs, then rays back in their order.
     dr.eval(t_q, record_q, handled, counters)
@@ -143,7 +147,7 @@ def trace_cgt(
     if unroll > 1 and dr.any(retry)[0]:
         # Lanes whose own rays disagree in sign on the major axis: one lane per ray instead.
         again = trace_cgt(grid, o, d, retry, 1, culling, False, 1, flat, ranges, t_max, ignore,
-                          any_hit, range_macrocells)  # fmt: skip
+                          any_hit, range_macrocells, mailbox)  # fmt: skip
         t = dr.select(retry, again.t, t)
         record = dr.select(retry, again.record, record)
     t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
@@ -472,14 +476,18 @@ def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1
 
 
 def _fetch_and_cull(
-    lane: _Lane, p: UInt32, refs, records: Float, culling: Bool, skip: _Skip, active=True
-):
+    lane: _Lane, p: UInt32, refs, records: Float, culling: Bool, skip: _Skip, active=True,
+    box: tuple = (),
+):  # fmt: skip
     """Sphere ``p`` of the current range, and the cull mask: keep it unless its centre
     lies farther than its radius outside one of the four frustum planes, or (range
-    culling) one of its attributes lies outside its valid range."""
+    culling) one of its attributes lies outside its valid range, or (mailbox ``box``,
+    standard grid) the lane dealt with its record a moment ago (``seen``: not fetched)."""
     rec = p if refs is None else dr.gather(UInt32, refs, p, active)
+    seen = Mailbox.holds(box, rec)
+    active = Bool(active) & ~seen
     sphere = dr.gather(Array4f, records, rec * 2, active)
-    in_range = _in_range(records, rec, skip, Bool(active))
+    in_range = _in_range(records, rec, skip, active)
     center = Array3f(sphere.x, sphere.y, sphere.z)
     r = sphere.w
     tc = (axis_component(center, lane.k) - lane.o_k) * lane.sgn
@@ -491,7 +499,7 @@ def _fetch_and_cull(
         & ((bc - lane.sb0 * tc) * lane.nb0 >= -r)
         & ((lane.sb1 * tc - bc) * lane.nb1 >= -r)
     )
-    return rec, center, r, (inside | ~culling) & in_range
+    return rec, center, r, (inside | ~culling) & in_range & ~seen, seen
 
 
 @dr.syntax
@@ -512,6 +520,7 @@ def _traverse(
     t_max: tuple,
     ignore: tuple,
     any_hit: bool,
+    slots: int = 0,
 ) -> tuple[tuple, tuple, list[UInt32], Bool]:
     """Per-lane traversal of the lane's rays ``ds`` through its packet frustum.
 
@@ -529,7 +538,8 @@ def _traverse(
     # Statistics counters (only incremented, and so only compiled, when stats=True).
     n_slices_seen, n_cells_seen, n_macro_skips = UInt32(0), UInt32(0), UInt32(0)
     n_slab_skips = UInt32(0)
-    n_visits, n_culled, n_tests = UInt32(0), UInt32(0), UInt32(0)
+    n_visits, n_culled, n_tests, n_mailbox = UInt32(0), UInt32(0), UInt32(0), UInt32(0)
+    box = Mailbox.empty(slots)  # records the lane dealt with last (standard grid)
     slab_next = Int32(0)  # slice index at which the next macrocell slab starts
 
     if dr.hint(flat, mode="scalar"):
@@ -541,17 +551,19 @@ def _traverse(
         while alive:
             # -- sphere step: a lane with a sphere pending culls and tests it
             pending = p < p_end
-            rec, center, r, keep = _fetch_and_cull(
-                lane, p, refs, records, culling, skip_test, pending
+            rec, center, r, keep, seen = _fetch_and_cull(
+                lane, p, refs, records, culling, skip_test, pending, box
             )
             test = pending & keep
             while test:  # runs at most once: a real branch, skipped if no lane tests
                 t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best, ignore)
                 test = Bool(False)
+            box = Mailbox.push(box, rec, pending & ~seen)
             if stats:
-                n_visits += UInt32(pending)
-                n_culled += UInt32(pending & ~keep)
+                n_visits += UInt32(pending & ~seen)
+                n_culled += UInt32(pending & ~keep & ~seen)
                 n_tests += UInt32(pending & keep)
+                n_mailbox += UInt32(pending & seen)
             p = dr.select(pending, p + 1, p)
             # -- advance step: a lane with nothing pending moves to its next slice ...
             next_slice = ~pending & (cb > cb1)
@@ -606,8 +618,8 @@ def _traverse(
                     n_macro_skips += skipped
                 # -- sphere loop: cull mask, then intersection
                 while p < p_end:
-                    rec, center, r, keep = _fetch_and_cull(
-                        lane, p, refs, records, culling, skip_test
+                    rec, center, r, keep, seen = _fetch_and_cull(
+                        lane, p, refs, records, culling, skip_test, True, box
                     )
                     # A loop that runs at most once is a real branch: when the cull mask
                     # rejects the sphere for every lane of a vector, no lane tests it.
@@ -615,14 +627,16 @@ def _traverse(
                     while test:
                         t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best, ignore)
                         test = Bool(False)
+                    box = Mailbox.push(box, rec, ~seen)
                     if stats:
-                        n_visits += 1
-                        n_culled += UInt32(~keep)
+                        n_visits += UInt32(~seen)
+                        n_culled += UInt32(~keep & ~seen)
                         n_tests += UInt32(keep)
+                        n_mailbox += UInt32(seen)
                     p += 1
             i = dr.select(done, n_slices, dr.select(skip, slab_next, i + 1))
     counters = [n_slices_seen, n_slab_skips, n_cells_seen, n_macro_skips, n_visits, n_culled]
-    counters.append(n_tests)
+    counters += [n_tests, n_mailbox]
     return t_best, best, counters, handled
 
 

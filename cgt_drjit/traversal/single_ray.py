@@ -31,7 +31,8 @@ loop either tests one sphere or advances the traversal (next cell, next row),
 so lanes of a vector do not wait for the fullest cell at every step.
 
 Standard grid: each visited cell's reference list is tested (a cell reached
-twice in a row through the outside is skipped). Sphere-center grid: a sphere
+twice in a row through the outside is skipped), except references to the last
+few spheres the ray tested (a mailbox, ``intersect.Mailbox``). Sphere-center grid: a sphere
 is filed under its centre only, so it can be hit from up to
 ``w = ceil(reach / h)`` cells away. The kernel keeps, along the DDA walk, the
 union of the (2w+1)^3 blocks around the visited cells: the first cell adds its
@@ -45,8 +46,8 @@ shift by r_max: a sphere hit inside the visited cells has its centre within
 w cells of one of them, hence in the union already.
 
 Cost, sphere-center against standard grid (1M spheres r = 0.5, λ = 1,
-1024^2 rays): no sphere is tested twice (4.9M ray/sphere tests against
-7.5M), but the particles come in many short ranges (4.3M rows of about 1.3
+1024^2 rays, measured before the mailbox): no sphere is tested twice (4.9M
+ray/sphere tests against 7.5M), but the particles come in many short ranges (4.3M rows of about 1.3
 cells against 2.4M cell lists), so the kernel runs about 1.3x longer.
 """
 
@@ -60,9 +61,9 @@ from ..grid.sphere_center import SphereCenterGrid
 from ..grid.standard import StandardGrid
 from .frustum import grid_upper, ray_box_interval
 from .hits import NO_HIT, Hits, finish_hits
-from .intersect import keep_nearest
+from .intersect import MAILBOX_SLOTS, Mailbox, keep_nearest
 
-STAT_NAMES = ("dda_cells", "rows", "cells", "ray_sphere_tests")
+STAT_NAMES = ("dda_cells", "rows", "cells", "ray_sphere_tests", "mailbox_skips")
 
 
 def rounding_margin(layout: GridLayout, r_max: float) -> float:
@@ -86,6 +87,7 @@ def trace_single_ray(
     d: Array3f,
     active: Bool,
     stats: bool = False,
+    mailbox: int = MAILBOX_SLOTS,
 ) -> Hits:
     """Nearest hit of each ray by a per-ray 3D-DDA over ``grid`` (directions unit length).
 
@@ -98,7 +100,10 @@ def trace_single_ray(
     Statistics (``stats=True``, a separate kernel; off they cost nothing):
     ``dda_cells`` cells the DDA walked, ``rows`` runs of cells whose particle
     range was read (one per non-empty cell on the standard grid), ``cells``
-    cells in those runs, ``ray_sphere_tests``.
+    cells in those runs, ``ray_sphere_tests``, ``mailbox_skips`` (references passed
+    over because the ray had just tested their sphere).
+    ``mailbox`` (standard grid): how many records each ray remembers (0: none); the
+    sphere-center grid tests no sphere twice and has no mailbox.
     """
     layout = grid.layout
     g = layout.kernel_params()
@@ -117,7 +122,17 @@ def trace_single_ray(
 
     if standard:
         t, record, counters = _traverse_standard(
-            o, d, alive, t_start, t_end, g, grid.records, grid.cell_start, grid.refs, stats
+            o,
+            d,
+            alive,
+            t_start,
+            t_end,
+            g,
+            grid.records,
+            grid.cell_start,
+            grid.refs,
+            stats,
+            mailbox,
         )
     else:
         # Cells a sphere filed by its centre may be away from a cell the ray meets.
@@ -201,6 +216,7 @@ def _traverse_standard(
     cell_start: UInt32,
     refs: UInt32,
     stats: bool,
+    slots: int,
 ) -> tuple[Float, UInt32, list[UInt32]]:
     """3D-DDA over a standard grid: test each visited cell's references, stop at a final hit.
 
@@ -208,6 +224,8 @@ def _traverse_standard(
     once the cell is done, takes one DDA step and fetches the next cell's range.
     (Nesting a reference loop inside a cell loop was 1.4x slower: its SIMD lanes
     wait for the fullest cell of the vector at every step.)
+    A sphere overlaps several cells: a reference whose record is in the ray's
+    mailbox of ``slots`` records is passed over (no gather of its sphere, no test).
     """
     v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, t_start, alive, g)
     upper = Array3i(g.dims) - 1
@@ -216,16 +234,16 @@ def _traverse_standard(
     p_end = dr.gather(UInt32, cell_start, cell + 1, alive)
     t_best = Float(dr.inf)
     best = UInt32(NO_HIT)
+    box = Mailbox.empty(slots)
     n_dda, n_rows, n_cells, n_tests = UInt32(alive), UInt32(p < p_end), UInt32(0), UInt32(0)
+    n_mailbox = UInt32(0)
     while alive:
         if p < p_end:
-            # -- ray/sphere test of the next reference
+            # -- ray/sphere test of the next reference, unless its sphere was just tested
             rec = dr.gather(UInt32, refs, p)
-            sphere = dr.gather(Array4f, records, rec * 2)
-            center = Array3f(sphere.x, sphere.y, sphere.z)
-            t_best, best = keep_nearest(o, d, center, sphere.w, rec, t_best, best)
-            if stats:
-                n_tests += 1
+            t_best, best, box, n_tests, n_mailbox = _test_reference(
+                o, d, rec, records, t_best, best, box, n_tests, n_mailbox, stats
+            )
             p += 1
         else:
             # -- early exit: a hit before the ray leaves this cell is final
@@ -246,7 +264,30 @@ def _traverse_standard(
                 n_rows += UInt32(p < p_end)
     if stats:
         n_cells = n_rows
-    return t_best, best, [n_dda, n_rows, n_cells, n_tests]
+    return t_best, best, [n_dda, n_rows, n_cells, n_tests, n_mailbox]
+
+
+def _test_reference(
+    o: Array3f,
+    d: Array3f,
+    rec: UInt32,
+    records: Float,
+    t_best: Float,
+    best: UInt32,
+    box: tuple[UInt32, ...],
+    n_tests: UInt32,
+    n_mailbox: UInt32,
+    stats: bool,
+) -> tuple[Float, UInt32, tuple[UInt32, ...], UInt32, UInt32]:
+    """Test record ``rec`` against the ray unless it is in the ray's mailbox ``box``."""
+    fresh = ~Mailbox.holds(box, rec)
+    sphere = dr.gather(Array4f, records, rec * 2, fresh)
+    center = Array3f(sphere.x, sphere.y, sphere.z)
+    t_best, best = keep_nearest(o, d, center, sphere.w, rec, t_best, best, None, fresh)
+    if stats:
+        n_tests += UInt32(fresh)
+        n_mailbox += UInt32(~fresh)
+    return t_best, best, Mailbox.push(box, rec, fresh), n_tests, n_mailbox
 
 
 def _slab(lower: Float, width: Float, inv_d: Float) -> tuple[Float, Float]:
@@ -406,4 +447,4 @@ def _traverse_sphere_center(
         face = v + step * w
         box_lo = dr.select(axis, face, v - w)
         box_hi = dr.select(axis, face, v + w)
-    return t_best, best, [n_dda, n_rows, n_cells, n_tests]
+    return t_best, best, [n_dda, n_rows, n_cells, n_tests, UInt32(0)]
