@@ -1,8 +1,11 @@
 """Ablations the paper did not run: resolution factor lambda, macrocell size M, culling on/off x
 packet size, and kernel mapping x packet size x image resolution.
 
-On the JP8 analog (the paper's Table I-IX workhorse), all cores, median frames after a
-warm-up. Writes paper_tables/ablations.{md,json} and figures/ablations.png.
+On the JP8 analog (the paper's Table I-IX workhorse), all cores. Each section's
+configurations are timed round-robin in one loop (median (min-max) of the frames after a
+warm-up) and every section contains the default configuration, whose readings across the
+sections show how much the machine drifted between them: compare within a section only.
+Writes paper_tables/ablations.{md,json} and figures/ablations.png.
 """
 
 from __future__ import annotations
@@ -11,8 +14,19 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from common import FIGURES, TABLES, machine_info, machine_markdown, markdown_table, write_json  # noqa: E402
-from tables import camera_for, datasets, frame_ms, parse_mode  # noqa: E402
+from common import (  # noqa: E402
+    FIGURES,
+    TABLES,
+    Spread,
+    machine_info,
+    machine_markdown,
+    markdown_table,
+    ratio,
+    timing_note,
+    within_noise,
+    write_json,
+)
+from tables import camera_for, datasets, frames_ms, parse_mode  # noqa: E402
 
 from cgt_drjit.grid import SphereCenterGrid  # noqa: E402
 from cgt_drjit.render import Settings  # noqa: E402
@@ -29,41 +43,55 @@ def main() -> None:
     best = Settings()
     out: dict[str, list] = {"lambda": [], "macrocell": [], "culling": [], "mapping": []}
 
-    for lam in LAMBDAS:
-        grid = SphereCenterGrid.build(ps, lambda_=lam)
-        ms, _ = frame_ms(grid, cam, best, mode.repeats)
-        out["lambda"].append({"lambda": lam, "render_ms": ms, "build_ms": grid.build_ms,
-                              "bytes_per_particle": grid.memory_bytes / ps.n,
-                              "cells": grid.layout.ncells})  # fmt: skip
-    for m in MACROCELLS:
-        grid = SphereCenterGrid.build(ps, macrocell=m)
-        ms, _ = frame_ms(grid, cam, best, mode.repeats)
-        out["macrocell"].append({"macrocell": m, "render_ms": ms, "build_ms": grid.build_ms})
+    default_ms: dict[str, Spread] = {}  # section -> the default configuration's frame ms
+
+    grids = {lam: SphereCenterGrid.build(ps, lambda_=lam) for lam in LAMBDAS}
+    times, _ = frames_ms({lam: (g, cam, best) for lam, g in grids.items()}, mode.repeats)
+    for lam, g in grids.items():
+        out["lambda"].append({"lambda": lam, "render_ms": times[lam], "build_ms": g.build_ms,
+                              "bytes_per_particle": g.memory_bytes / ps.n,
+                              "cells": g.layout.ncells})  # fmt: skip
+    default_ms["lambda"] = times[1.0]
+    grids = {m: SphereCenterGrid.build(ps, macrocell=m) for m in MACROCELLS}
+    times, _ = frames_ms({m: (g, cam, best) for m, g in grids.items()}, mode.repeats)
+    for m, g in grids.items():
+        out["macrocell"].append({"macrocell": m, "render_ms": times[m], "build_ms": g.build_ms})
+    default_ms["macrocell"] = times[6]
+    del grids
     grid = SphereCenterGrid.build(ps)
-    for p in PACKETS:
-        for unroll in (1, 2):
-            if p % unroll:
-                continue
-            on, _ = frame_ms(grid, cam, Settings(packet=p, unroll=unroll), mode.repeats)
-            off, _ = frame_ms(grid, cam, Settings(packet=p, unroll=unroll, culling=False),
-                              mode.repeats)  # fmt: skip
+    configs = {(p, unroll, culling): (grid, cam, Settings(packet=p, unroll=unroll,
+                                                          culling=culling))
+               for p in PACKETS for unroll in (1, 2) if p % unroll == 0
+               for culling in (True, False)}  # fmt: skip
+    times, _ = frames_ms(configs, mode.repeats)
+    for p, unroll, culling in configs:
+        if culling:
+            on, off = times[p, unroll, True], times[p, unroll, False]
             out["culling"].append({"packet": p, "unroll": unroll, "on_ms": on, "off_ms": off,
-                                   "speedup": off / on})  # fmt: skip
+                                   "speedup": ratio(off, on)})  # fmt: skip
+    default_ms["culling"] = times[best.packet, best.unroll, True]
     for size in (mode.size // 2, mode.size, 2 * mode.size):
         cam_s = camera_for(ps, size)
-        for p in PACKETS:
-            for unroll in (1, 2):
-                for flat in (False, True):
-                    if p % unroll or (flat and unroll == 1 and p > 4):
-                        continue
-                    s = Settings(packet=p, unroll=unroll, flat=flat)
-                    ms, _ = frame_ms(grid, cam_s, s, mode.repeats)
-                    out["mapping"].append({"size": size, "packet": p, "unroll": unroll,
-                                           "flat": flat, "render_ms": ms})  # fmt: skip
+        configs = {(p, unroll, flat): (grid, cam_s, Settings(packet=p, unroll=unroll, flat=flat))
+                   for p in PACKETS for unroll in (1, 2) for flat in (False, True)
+                   if not (p % unroll or (flat and unroll == 1 and p > 4))}  # fmt: skip
+        times, _ = frames_ms(configs, mode.repeats)
+        for (p, unroll, flat), ms in times.items():
+            out["mapping"].append({"size": size, "packet": p, "unroll": unroll,
+                                   "flat": flat, "render_ms": ms})  # fmt: skip
+        if size == mode.size:
+            default_ms["mapping"] = times[best.packet, best.unroll, best.flat]
+    out["default_ms"] = default_ms
 
     info = machine_info()
     write_json(TABLES / "ablations.json", {"machine": info, "quick": mode.quick,
-                                           "particles": ps.n, **out})  # fmt: skip
+                                           "repeats": mode.repeats, "particles": ps.n,
+                                           **out})  # fmt: skip
+    lo = min(v.lo for v in default_ms.values())
+    hi = max(v.hi for v in default_ms.values())
+    drift = ("; the section medians " + ", ".join(f"{k} {float(v):.1f}"
+                                                  for k, v in default_ms.items())
+             + " ms")  # fmt: skip
     best_lam = min(out["lambda"], key=lambda r: r["render_ms"])
     best_m = min(out["macrocell"], key=lambda r: r["render_ms"])
     best_map = min((r for r in out["mapping"] if r["size"] == mode.size),
@@ -72,16 +100,22 @@ def main() -> None:
           "**Quick mode** (small scale)." if mode.quick else "", machine_markdown(info), "",
           f"{ps.n:,} particles, {mode.size}^2 unless stated, all cores, default traversal "
           "(2x2 packets unrolled in one lane) unless the row varies it.", "",
+          timing_note(mode.repeats), "",
+          f"The default configuration is timed in every section: {lo:.1f}-{hi:.1f} ms over "
+          f"all its frames{drift}. The sections ran one after another, so compare rows "
+          "within a section, not across.", "",
           "## Resolution factor lambda (cells per particle)", "",
           markdown_table(["lambda", "cells", "build ms", "render ms", "bytes/particle"],
                          [[r["lambda"], r["cells"], r["build_ms"], r["render_ms"],
                            r["bytes_per_particle"]] for r in out["lambda"]]), "",
-          f"Fastest render at lambda = {best_lam['lambda']} (the paper settled on 1).", "",
+          f"Fastest render at lambda = {best_lam['lambda']} (the paper settled on 1)"
+          + noise_note(out["lambda"], best_lam, "lambda", 1.0) + ".", "",
           "## Macrocell size M", "",
           markdown_table(["M", "build ms", "render ms"],
                          [[r["macrocell"], r["build_ms"], r["render_ms"]]
                           for r in out["macrocell"]]), "",
-          f"Fastest render at M = {best_m['macrocell']} (the paper: 6).", "",
+          f"Fastest render at M = {best_m['macrocell']} (the paper: 6)"
+          + noise_note(out["macrocell"], best_m, "macrocell", 6) + ".", "",
           "## Culling on/off x packet size", "",
           markdown_table(["packet", "rays per lane", "culling on ms", "culling off ms",
                           "speed-up"],
@@ -98,6 +132,15 @@ def main() -> None:
           f"({best_map['render_ms']:.1f} ms)."]  # fmt: skip
     (TABLES / "ablations.md").write_text("\n".join(md) + "\n")
     plot(out, mode.size)
+
+
+def noise_note(rows: list[dict], best: dict, key: str, paper: object) -> str:
+    """', within noise of the paper's choice' when their frame-time ranges overlap."""
+    chosen = next(r for r in rows if r[key] == paper)
+    if chosen is best:
+        return ""
+    same = within_noise(chosen["render_ms"], best["render_ms"])
+    return f"; {key} = {paper} is " + ("within noise of it" if same else "slower beyond the noise")
 
 
 def plot(out: dict, size: int) -> None:

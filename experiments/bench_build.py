@@ -13,17 +13,22 @@ Goal (issue "Foundation"): sphere-center build of 1M particles <= 20 ms,
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
-import drjit as dr
 import numpy as np
-from common import TABLES, machine_info, machine_markdown, markdown_table, write_json
+from common import (
+    REPEATS,
+    TABLES,
+    machine_info,
+    machine_markdown,
+    markdown_table,
+    ratio,
+    write_json,
+)
+from tables import time_builds
 
 from cgt_drjit import ParticleSet
 from cgt_drjit.datasets import make_dataset
-from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution
-from cgt_drjit.grid.particle_data import upload_records
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 
 
 def uniform_scene(n: int, seed: int = 0) -> ParticleSet:
@@ -33,50 +38,19 @@ def uniform_scene(n: int, seed: int = 0) -> ParticleSet:
                        {"speed": rng.random(n), "temperature": rng.random(n)})  # fmt: skip
 
 
-def bench_grid(grid_cls, ps: ParticleSet, repeats: int) -> dict:
-    """Median build and phase times of one grid type over ``repeats`` builds."""
-    t0 = time.perf_counter()
-    records = upload_records(ps)
-    dr.eval(records)
-    dr.sync_thread()
-    upload_ms = (time.perf_counter() - t0) * 1e3
-    lo, hi = ps.bounds if grid_cls is StandardGrid else ps.center_bounds
-    layout = resolution(lo, hi, ps.n, r_max=ps.r_max)
-
-    def build():
-        return grid_cls.build_from_records(records, layout, ps.n, ps.r_max, ps.attribute_names)
-
-    build()  # warm-up: compiles the kernels
-    # Each grid is released before the next build, as when a series rebuilds per frame, so
-    # Dr.Jit's allocator reuses its memory (fresh pages would add first-touch faults).
-    phase_runs = []
-    for _ in range(repeats):
-        g = build()
-        phase_runs.append(dict(g.phase_ms))
-        last = g
-        del g
-    totals = [sum(p.values()) for p in phase_runs]
-    phases = {p: statistics.median(run[p] for run in phase_runs) for p in phase_runs[0]}
-    g = last
-    out = {
-        "grid": g.summary()["kind"],
-        "dims": list(layout.dims),
-        "build_ms": statistics.median(totals),
-        "build_ms_min": min(totals),
-        "build_ms_max": max(totals),
-        "phase_ms": phases,
-        "upload_ms": upload_ms,
-        "memory_bytes": g.memory_bytes,
-        "bytes_per_particle": g.memory_bytes / ps.n,
-    }
-    if isinstance(g, StandardGrid):
-        out["refs_per_particle"] = g.n_refs / ps.n
-    return out
+def bench_grids(ps: ParticleSet, repeats: int) -> dict[str, dict]:
+    """Build times of both grids, interleaved build by build (``tables.time_builds``): the
+    total as a Spread, the phases of the median build (they add up to it)."""
+    timing = time_builds({"sphere_center": SphereCenterGrid, "standard": StandardGrid}, ps,
+                         repeats)  # fmt: skip
+    for t in timing.values():
+        t["build_ms"], t["phase_ms"] = t.pop("total"), t.pop("phases")
+    return timing
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--repeats", type=int, default=REPEATS)
     parser.add_argument("--quick", action="store_true", help="small scenes (a smoke test)")
     args = parser.parse_args()
     scale = 0.05 if args.quick else 1.0
@@ -87,10 +61,10 @@ def main() -> None:
     }
     results = []
     for name, ps in scenes.items():
-        sc = bench_grid(SphereCenterGrid, ps, args.repeats)
-        std = bench_grid(StandardGrid, ps, args.repeats)
+        timing = bench_grids(ps, args.repeats)
+        sc, std = timing["sphere_center"], timing["standard"]
         results.append({"scene": name, "particles": ps.n, "sphere_center": sc, "standard": std,
-                        "speedup": std["build_ms"] / sc["build_ms"]})  # fmt: skip
+                        "speedup": ratio(std["build_ms"], sc["build_ms"])})  # fmt: skip
         print(f"{name}: sc {sc['build_ms']:.1f} ms, std {std['build_ms']:.1f} ms")
     info = machine_info()
     write_json(TABLES / "bench_build.json", {"machine": info, "repeats": args.repeats,
@@ -112,9 +86,10 @@ def main() -> None:
         "",
         machine_markdown(info),
         "",
-        f"Median of {args.repeats} builds after a warm-up, all cores, from records already in "
+        f"Median (min-max) of {args.repeats} builds after a warm-up, the two grids "
+        "alternating, all cores, from records already in "
         "Dr.Jit memory (each grid released before the next build); each phase evaluated and "
-        "synced. Bytes per particle count everything a "
+        "synced, phases those of the median build. Bytes per particle count everything a "
         "traversal reads: 32-byte records, CSR cell starts, the id map (sphere-center) or the "
         "4-byte references (standard), and macrocells.",
         "",

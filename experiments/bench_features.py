@@ -4,7 +4,8 @@
   (area light at 5 % of the data's solid angle, ``--light auto``);
 * range culling keeping ~40 % of the particles (a temperature range), during
   traversal, against rendering a grid built from only the kept particles.
-Medians of ``--repeats`` frames after a warm-up, all cores. Writes
+Median (min-max) of ``--repeats`` frames after a warm-up, each section's frames timed
+round-robin in one loop, all cores. Writes
 paper_tables/bench_features.{json,md}.
 
 Goals (issue "Visualization features"): 4x4 shadows <= 6x the unshadowed frame (the paper:
@@ -14,26 +15,30 @@ Goals (issue "Visualization features"): 4x4 shadows <= 6x the unshadowed frame (
 from __future__ import annotations
 
 import argparse
-import statistics
 
 import numpy as np
-from common import TABLES, machine_info, machine_markdown, markdown_table, write_json
+from common import (
+    REPEATS,
+    TABLES,
+    machine_info,
+    machine_markdown,
+    markdown_table,
+    ratio,
+    timing_note,
+    write_json,
+)
+from tables import frames_ms
 
 from cgt_drjit.camera import Camera
 from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid
-from cgt_drjit.render import Settings, render
+from cgt_drjit.render import Settings
 from cgt_drjit.shading import auto_rectangle_light
-
-
-def frame_ms(grid, camera, settings, repeats: int) -> float:
-    render(grid, camera, settings)  # warm-up: compiles
-    return statistics.median(render(grid, camera, settings).render_ms for _ in range(repeats))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=REPEATS)
     parser.add_argument("--quick", action="store_true", help="small scene and image")
     args = parser.parse_args()
     scale, size = (0.05, 256) if args.quick else (1.0, 1024)
@@ -42,31 +47,32 @@ def main() -> None:
     cam = Camera.auto_frame(*ps.bounds, size, size)
     light = auto_rectangle_light(*ps.bounds, cam.origin, cam.up)
 
-    shadows = []
-    for n in (0, 2, 4, 8):
-        ms = frame_ms(grid, cam, Settings(light=light, shadows=n), args.repeats)
-        shadows.append({"shadows": n, "rays_per_hit": n * n, "frame_ms": ms})
-    base = shadows[0]["frame_ms"]
-    for row in shadows:
-        row["cost_vs_unshadowed"] = row["frame_ms"] / base
+    times, _ = frames_ms({n: (grid, cam, Settings(light=light, shadows=n))
+                          for n in (0, 2, 4, 8)}, args.repeats)  # fmt: skip
+    shadows = [{"shadows": n, "rays_per_hit": n * n, "frame_ms": ms,
+                "cost_vs_unshadowed": ratio(ms, times[0])} for n, ms in times.items()]  # fmt: skip
 
     temperature = ps.attribute("temperature")
     lo, hi = (float(v) for v in np.quantile(temperature, [0.0, 0.40]))
     keep = (temperature >= np.float32(lo)) & (temperature <= np.float32(hi))
-    culled_ms = frame_ms(grid, cam, Settings(cull=(("temperature", lo, hi),)), args.repeats)
     subset_grid = SphereCenterGrid.build(ps.subset(keep))
-    pre_ms = frame_ms(subset_grid, cam, Settings(), args.repeats)
+    times, _ = frames_ms({"culled": (grid, cam, Settings(cull=(("temperature", lo, hi),))),
+                          "pre": (subset_grid, cam, Settings()),
+                          "full": (grid, cam, Settings())}, args.repeats)  # fmt: skip
+    culled_ms, pre_ms = times["culled"], times["pre"]
     culling = {"attribute": "temperature", "range": [lo, hi], "kept_fraction": float(keep.mean()),
                "culled_frame_ms": culled_ms, "preprocessed_frame_ms": pre_ms,
-               "full_frame_ms": base, "culled_vs_preprocessed": culled_ms / pre_ms}  # fmt: skip
+               "full_frame_ms": times["full"],
+               "culled_vs_preprocessed": ratio(culled_ms, pre_ms)}  # fmt: skip
 
     info = machine_info()
     payload = {"machine": info, "particles": ps.n, "size": size, "shadows": shadows,
                "range_culling": culling}  # fmt: skip
     write_json(TABLES / "bench_features.json", payload)
     md = ["# Feature benchmark (JP8 analog)", "", machine_markdown(info), "",
-          f"{ps.n:,} particles, {size}x{size}, default traversal, median of {args.repeats} "
-          "frames after a warm-up.", "", "## Soft shadows (area light, 5 % solid angle)", "",
+          f"{ps.n:,} particles, {size}x{size}, default traversal; each section's frames "
+          "interleaved in one loop.", "", timing_note(args.repeats), "",
+          "## Soft shadows (area light, 5 % solid angle)", "",
           markdown_table(["shadow rays per hit", "frame ms", "x unshadowed"],
                          [[f"{r['shadows']}x{r['shadows']}" if r["shadows"] else "none",
                            r["frame_ms"], r["cost_vs_unshadowed"]] for r in shadows]),
@@ -75,7 +81,7 @@ def main() -> None:
           markdown_table(["kept", "culled during traversal ms", "preprocessed ms",
                           "culled / preprocessed", "all particles ms"],
                          [[f"{100 * culling['kept_fraction']:.1f} %", culled_ms, pre_ms,
-                           culling["culled_vs_preprocessed"], base]]),
+                           culling["culled_vs_preprocessed"], times["full"]]]),
           "", f"Range: temperature in [{lo:.1f}, {hi:.1f}]. Goal: within 1.4x of the "
           "preprocessed set (paper: 1.38-2.28x)."]  # fmt: skip
     (TABLES / "bench_features.md").write_text("\n".join(md) + "\n")

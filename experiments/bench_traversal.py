@@ -18,12 +18,17 @@ import argparse
 import drjit as dr
 import numpy as np
 from common import (
+    REPEATS,
     TABLES,
+    Spread,
     compile_ms,
+    interleave,
     machine_info,
     machine_markdown,
     markdown_table,
-    time_ms,
+    ratio,
+    timed,
+    timing_note,
     write_json,
 )
 
@@ -68,75 +73,76 @@ def analog_scene(name: str, scale: float, size: int) -> tuple[ParticleSet, Camer
     return ps, Camera.auto_frame(*ps.bounds, size, size)
 
 
-def bench_config(grids, camera, label, method, packet, unroll, culling, repeats) -> dict:
+def bench_config(grids, camera, label, method, packet, unroll, culling, order="tile") -> dict:
+    """One configuration: its timed run (trace only, evaluated and synced) and what it hits."""
     grid = grids["standard" if method in ("standard", "single-standard") else "sc"]
     settings = Settings(method="single" if method.startswith("single") else method,
                         packet=packet, unroll=unroll, culling=culling)  # fmt: skip
-    rays = camera.generate_rays("tile", settings.ray_tile, unroll)
+    rays = (camera.generate_rays("scanline") if order == "scanline"
+            else camera.generate_rays("tile", settings.ray_tile, unroll))  # fmt: skip
     dr.eval(rays.o, rays.d, rays.valid)
 
     def frame():
         h = trace(grid, rays.o, rays.d, rays.valid, settings)
         return h.t, h.ids, h.normal
 
-    first_compile_ms, _ = compile_ms(frame)
-    timing = time_ms(frame, repeats=repeats, warmup=1)
-    second_compile_ms, kernels = compile_ms(frame)
-    stats_settings = Settings(**{**vars(settings), "stats": True})
-    stats = trace(grid, rays.o, rays.d, rays.valid, stats_settings).stats
-    n = camera.width * camera.height
-    hits = trace(grid, rays.o, rays.d, rays.valid, settings)
-    return {
-        "config": label,
-        "method": method,
-        "packet": packet,
-        "unroll": unroll,
-        "culling": culling,
-        "render_ms": timing["median_ms"],
-        "render_ms_min": timing["min_ms"],
-        "render_ms_max": timing["max_ms"],
-        "compile_ms": first_compile_ms,
-        "second_frame_compile_ms": second_compile_ms,
-        "mrays_per_s": n / timing["median_ms"] / 1e3,
-        "ray_sphere_tests_per_ray": stats.get("ray_sphere_tests", 0) / n,
-        "sphere_visits_per_ray": stats.get("sphere_visits", 0) / n,
-        "stats": stats,
-        "hit_pixels": int(dr.count(hits.ids != 0xFFFFFFFF)[0]),
-    }
+    def describe(timing: Spread) -> dict:
+        second_compile_ms, _ = compile_ms(frame)
+        stats_settings = Settings(**{**vars(settings), "stats": True})
+        stats = trace(grid, rays.o, rays.d, rays.valid, stats_settings).stats
+        n = camera.width * camera.height
+        hits = trace(grid, rays.o, rays.d, rays.valid, settings)
+        return {
+            "config": label, "method": method, "packet": packet, "unroll": unroll,
+            "culling": culling, "order": order, "render_ms": timing,
+            "compile_ms": timing.compile_ms, "second_frame_compile_ms": second_compile_ms,
+            "mrays_per_s": n / timing / 1e3,
+            "ray_sphere_tests_per_ray": stats.get("ray_sphere_tests", 0) / n,
+            "sphere_visits_per_ray": stats.get("sphere_visits", 0) / n,
+            "stats": stats,
+            "hit_pixels": int(dr.count(hits.ids != 0xFFFFFFFF)[0]),
+        }  # fmt: skip
+
+    return {"run": timed(frame), "describe": describe}
 
 
-def bench_mitsuba(ps: ParticleSet, camera: Camera, repeats: int) -> dict:
+def bench_mitsuba(ps: ParticleSet, camera: Camera) -> dict[str, dict]:
+    """Mitsuba's ray_intersect_preliminary on the same rays in scanline and in CGT's tile
+    order (8x8 tiles of 2x2 blocks), each with Embree's coherent flag off and on."""
     mi = ensure_variant()
     scene = build_scene(ps, "ellipsoids")
-    rays = camera.generate_rays("scanline")
-    o = [rays.o[i].numpy() for i in range(3)]
-    d = [rays.d[i].numpy() for i in range(3)]
-    ray = mi.Ray3f(mi.Point3f(*(mi.Float(v) for v in o)), mi.Vector3f(*(mi.Float(v) for v in d)))
-    dr.eval(ray)
+    best = Settings()
+    out = {}
+    for order in ("scanline", "tile"):
+        rays = (camera.generate_rays("scanline") if order == "scanline"
+                else camera.generate_rays("tile", best.ray_tile, best.unroll))  # fmt: skip
+        ray = mi.Ray3f(mi.Point3f(*(mi.Float(rays.o[i]) for i in range(3))),
+                       mi.Vector3f(*(mi.Float(rays.d[i]) for i in range(3))))  # fmt: skip
+        valid = mi.Bool(rays.valid)
+        dr.eval(ray, valid)
+        for coherent in (False, True):
 
-    def frame():
-        pi = scene.ray_intersect_preliminary(ray)
-        return pi.t, pi.prim_index
+            def frame(ray=ray, valid=valid, coherent=coherent):
+                pi = scene.ray_intersect_preliminary(ray, coherent=coherent, active=valid)
+                return pi.t, pi.prim_index
 
-    first_compile_ms, _ = compile_ms(frame)
-    timing = time_ms(frame, repeats=repeats, warmup=1)
-    pi = scene.ray_intersect_preliminary(ray)
-    n = camera.width * camera.height
-    return {
-        "config": "Mitsuba 3 ray_intersect_preliminary (ellipsoids, Embree)",
-        "method": "mitsuba",
-        "render_ms": timing["median_ms"],
-        "render_ms_min": timing["min_ms"],
-        "render_ms_max": timing["max_ms"],
-        "compile_ms": first_compile_ms,
-        "mrays_per_s": n / timing["median_ms"] / 1e3,
-        "hit_pixels": int(dr.count(dr.isfinite(pi.t))[0]),
-    }
+            def describe(timing: Spread, frame=frame, order=order, coherent=coherent) -> dict:
+                t, _ = frame()
+                n = camera.width * camera.height
+                return {"config": f"Mitsuba 3 ray_intersect_preliminary (ellipsoids, Embree), "
+                        f"{order}{', coherent' if coherent else ''}", "method": "mitsuba",
+                        "order": order, "coherent": coherent, "render_ms": timing,
+                        "compile_ms": timing.compile_ms, "mrays_per_s": n / timing / 1e3,
+                        "hit_pixels": int(dr.count(dr.isfinite(t))[0])}  # fmt: skip
+
+            key = f"mitsuba {order}{' coherent' if coherent else ''}"
+            out[key] = {"run": timed(frame), "describe": describe}
+    return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=REPEATS)
     parser.add_argument("--quick", action="store_true", help="small scenes and images")
     parser.add_argument("--scenes", nargs="*", default=["uniform", "cylinder", "jp8"])
     args = parser.parse_args()
@@ -148,29 +154,40 @@ def main() -> None:
         else:
             ps, camera = analog_scene("cylinder" if name == "uniform" else name, scale, size)
         grids = {"sc": SphereCenterGrid.build(ps), "standard": StandardGrid.build(ps)}
-        rows = [bench_config(grids, camera, *c, args.repeats) for c in CONFIGS]
-        rows.append(bench_mitsuba(ps, camera, args.repeats))
-        peer = rows[-1]["render_ms"]
-        # The fairer single-ray peer: the faster of its two grids.
-        single = min(r["render_ms"] for r in rows if r["method"].startswith("single"))
+        configs = {c[0]: bench_config(grids, camera, *c) for c in CONFIGS}
+        for c in CONFIGS:  # the single-ray DDA accepts any lane order: scanline too
+            if c[1].startswith("single"):
+                configs[c[0] + ", scanline"] = bench_config(grids, camera, *c, order="scanline")
+        configs.update(bench_mitsuba(ps, camera))
+        times = interleave({k: v["run"] for k, v in configs.items()}, args.repeats)
+        rows = [configs[k]["describe"](times[k]) for k in configs]
+        # Every peer at its best ray order (and Mitsuba at its best coherent flag); the
+        # fairer single-ray peer is the fastest of its grids and orders.
+        peer_row = min((r for r in rows if r["method"] == "mitsuba"), key=lambda r: r["render_ms"])
+        single_row = min((r for r in rows if r["method"].startswith("single")),
+                         key=lambda r: r["render_ms"])  # fmt: skip
         for r in rows:
-            r["vs_mitsuba"] = peer / r["render_ms"]
-            r["vs_single_ray"] = single / r["render_ms"]
+            r["vs_mitsuba"] = ratio(peer_row["render_ms"], r["render_ms"])
+            r["vs_single_ray"] = ratio(single_row["render_ms"], r["render_ms"])
         best = min((r for r in rows if r["method"] == "cgt"), key=lambda r: r["render_ms"])
         results.append({"scene": name, "particles": ps.n, "width": camera.width,
                         "height": camera.height, "best_cgt": best["config"],
+                        "best_mitsuba": peer_row["config"], "best_single": single_row["config"],
                         "rows": rows})  # fmt: skip
         for r in rows:
-            print(f"{name:9s} {r['config']:40s} {r['render_ms']:8.1f} ms  "
+            print(f"{name:9s} {r['config']:60s} {r['render_ms']:8.1f} ms  "
                   f"x{r['vs_mitsuba']:.2f} vs Mitsuba", flush=True)  # fmt: skip
     info = machine_info()
     payload = {"machine": info, "repeats": args.repeats, "quick": args.quick, "results": results}
     write_json(TABLES / "bench_traversal.json", payload)
     md = ["# Traversal benchmark", "", machine_markdown(info), "",
-          f"Median of {args.repeats} frames after a warm-up (compile time apart), all cores, "
-          "same rays for every row; speed-ups are Mitsuba's (or the faster single-ray "
-          "baseline's) time over the row's. Tests per ray: ray/sphere intersections "
-          "actually evaluated (culled ones excluded), per primary ray.", ""]  # fmt: skip
+          timing_note(args.repeats) + " Every row of a scene is in one loop; all cores; "
+          "traversal alone (trace, no shading). Same rays for every row: CGT in its tile "
+          "order, the single-ray DDA and Mitsuba also in scanline order (Mitsuba with "
+          "Embree's coherent flag off and on); speed-ups are the fastest Mitsuba row's (or "
+          "the fastest single-ray row's) time over the row's, paired per round. Tests per "
+          "ray: ray/sphere intersections actually evaluated (culled ones excluded), per "
+          "primary ray.", ""]  # fmt: skip
     for res in results:
         md += [f"## {res['scene']} ({res['particles']:,} particles, {res['width']}x"
                f"{res['height']})", ""]  # fmt: skip
@@ -179,7 +196,12 @@ def main() -> None:
                  r["vs_single_ray"]] for r in res["rows"]]  # fmt: skip
         md.append(markdown_table(["configuration", "render ms", "compile ms", "Mrays/s",
                                   "tests/ray", "vs Mitsuba", "vs single-ray"], rows))  # fmt: skip
-        md += ["", f"Fastest CGT configuration: {res['best_cgt']}.", ""]
+        md += [
+            "",
+            f"Fastest CGT configuration: {res['best_cgt']}; fastest Mitsuba: "
+            f"{res['best_mitsuba']}; fastest single-ray: {res['best_single']}.",
+            "",
+        ]
     (TABLES / "bench_traversal.md").write_text("\n".join(md) + "\n")
 
 

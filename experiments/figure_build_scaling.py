@@ -8,7 +8,6 @@ A slope of 1 is linear scaling (a counting sort); below 1 at small N means fixed
 from __future__ import annotations
 
 import argparse
-import statistics
 
 import matplotlib
 
@@ -16,38 +15,33 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from bench_build import uniform_scene  # noqa: E402
-from common import FIGURES, TABLES, machine_info, machine_markdown, markdown_table, write_json  # noqa: E402
+from common import (  # noqa: E402
+    FIGURES,
+    REPEATS,
+    TABLES,
+    machine_info,
+    machine_markdown,
+    markdown_table,
+    write_json,
+)
+from tables import time_builds  # noqa: E402
 
-from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution  # noqa: E402
-from cgt_drjit.grid.particle_data import upload_records  # noqa: E402
-
-
-def median_build_ms(grid_cls, ps, repeats: int) -> float:
-    records = upload_records(ps)
-    lo, hi = grid_cls.domain(ps)
-    layout = resolution(lo, hi, ps.n, r_max=ps.r_max)
-    times = []
-    for i in range(repeats + 1):
-        g = grid_cls.build_from_records(records, layout, ps.n, ps.r_max, ps.attribute_names)
-        if i:
-            times.append(g.build_ms)
-        del g
-    return statistics.median(times)
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid  # noqa: E402
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=REPEATS)
     args = parser.parse_args()
     counts = [10**4, 3 * 10**4, 10**5, 3 * 10**5] if args.quick else [
         10**4, 3 * 10**4, 10**5, 3 * 10**5, 10**6, 3 * 10**6, 10**7]  # fmt: skip
     rows = []
     for n in counts:
         ps = uniform_scene(n)
-        rows.append({"particles": n, "sphere_center_ms": median_build_ms(SphereCenterGrid, ps,
-                     args.repeats), "standard_ms": median_build_ms(StandardGrid, ps,
-                     args.repeats)})  # fmt: skip
+        timing = time_builds({"sc": SphereCenterGrid, "std": StandardGrid}, ps, args.repeats)
+        rows.append({"particles": n, "sphere_center_ms": timing["sc"]["total"],
+                     "standard_ms": timing["std"]["total"]})  # fmt: skip
         print(n, rows[-1], flush=True)
     x = np.log10([r["particles"] for r in rows])
     fits = {}
@@ -58,8 +52,9 @@ def main() -> None:
     info = machine_info()
     write_json(TABLES / "build_scaling.json", {"machine": info, "rows": rows, "slopes": fits})
     md = ["# Grid build time against particle count", "", machine_markdown(info), "",
-          "Uniform random spheres (r = 0.5, density of scene (a)), all cores, median of "
-          f"{args.repeats} builds after a warm-up.", "",
+          "Uniform random spheres (r = 0.5, density of scene (a)), all cores, median "
+          f"(min-max) of {args.repeats} builds after a warm-up, the two grids alternating.",
+          "",
           markdown_table(["particles", "sphere-center ms", "standard ms"],
                          [[r["particles"], r["sphere_center_ms"], r["standard_ms"]]
                           for r in rows]), "",

@@ -17,11 +17,21 @@ Writes paper_tables/profile_cgt.{json,md}.
 from __future__ import annotations
 
 import argparse
-import time
 
 import drjit as dr
 import numpy as np
-from common import TABLES, machine_info, machine_markdown, markdown_table, write_json
+from common import (
+    REPEATS,
+    TABLES,
+    Spread,
+    interleave,
+    machine_info,
+    machine_markdown,
+    markdown_table,
+    time_ms,
+    timed,
+    write_json,
+)
 from drjit.llvm import Array3f, Bool, UInt32
 
 from cgt_drjit import ParticleSet
@@ -48,16 +58,18 @@ def scene(n: int, size: int) -> tuple[SphereCenterGrid, Camera]:
     return SphereCenterGrid.build(ps), cam
 
 
-def frame_ms(grid, o, d, v, lanes, rays_per_lane, flat, repeats) -> float:
-    samples = []
-    for _ in range(repeats + 1):
-        dr.sync_thread()
-        start = time.perf_counter()
+def frame_run(grid, o, d, v, lanes, rays_per_lane, flat):
+    """One traced frame, its outputs returned (so ``timed`` evaluates and syncs them)."""
+
+    def frame():
         h = trace_cgt(grid, o, d, v, lanes, unroll=rays_per_lane, flat=flat)
-        dr.eval(h.t, h.ids, h.normal)
-        dr.sync_thread()
-        samples.append((time.perf_counter() - start) * 1e3)
-    return float(np.median(samples[1:]))
+        return h.t, h.ids, h.normal
+
+    return frame
+
+
+def frame_ms(grid, o, d, v, lanes, rays_per_lane, flat, repeats) -> Spread:
+    return time_ms(frame_run(grid, o, d, v, lanes, rays_per_lane, flat), repeats)
 
 
 def lane_iterations(grid, o, d, v, lanes, rays_per_lane, flat) -> tuple[int, dict]:
@@ -97,7 +109,7 @@ def kernel_breakdown(grid, o, d, v, lanes, rays_per_lane, flat) -> list[list]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=REPEATS)
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
     n, size = (50_000, 256) if args.quick else (1_000_000, 1024)
@@ -109,10 +121,13 @@ def main() -> None:
         dr.eval(rays.o, rays.d, rays.valid)
         lanes, rpl = (packet // unroll) ** 2, unroll * unroll
         args_ = (rays.o, rays.d, rays.valid, lanes, rpl, flat)
-        ms = frame_ms(grid, *args_, args.repeats)
-        iters, stats = lane_iterations(grid, *args_)
         uo, ud, uv = uniform_lanes(rays.o, rays.d, rays.valid, rpl)
-        ums = frame_ms(grid, uo, ud, uv, lanes, rpl, flat, args.repeats)
+        # the real frame and its uniform-lanes twin, interleaved in one loop
+        pair = interleave({"real": timed(frame_run(grid, *args_)),
+                           "uniform": timed(frame_run(grid, uo, ud, uv, lanes, rpl, flat))},
+                          args.repeats)  # fmt: skip
+        ms, ums = pair["real"], pair["uniform"]
+        iters, stats = lane_iterations(grid, *args_)
         uiters, _ = lane_iterations(grid, uo, ud, uv, lanes, rpl, flat)
         cache = []
         for g_small, cam_small in small:

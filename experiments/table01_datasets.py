@@ -1,15 +1,16 @@
 """Table I: each dataset's particles, data size, grid and frame rate at 1024^2.
 
 All cores; our fastest traversal (2x2 packets unrolled in one lane) and the paper's 8x8
-packets, Lambertian headlight. Data size counts the 32-byte particle records as the
-paper does; bytes are everything the traversal reads (records, cell starts, id map,
-macrocells).
+packets, Lambertian headlight, the two timed round-robin in one loop. Data size counts the
+32-byte particle records as the paper does; bytes are everything the traversal reads
+(records, cell starts, id map, macrocells).
 """
 
 from __future__ import annotations
 
+from common import within_noise
 from paper_values import TABLE_I
-from tables import camera_for, datasets, fps, frame_ms, parse_mode, write_table
+from tables import camera_for, datasets, fps, frames_ms, parse_mode, write_table
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
@@ -21,8 +22,9 @@ def main() -> None:
     for name, ps in datasets(mode):
         grid = SphereCenterGrid.build(ps)
         cam = camera_for(ps, mode.size)
-        best_ms, _ = frame_ms(grid, cam, Settings(), mode.repeats)
-        paper8_ms, _ = frame_ms(grid, cam, Settings(packet=8, unroll=2), mode.repeats)
+        configs = {"best": (grid, cam, Settings()), "8x8": (grid, cam, Settings(packet=8))}
+        times, _ = frames_ms(configs, mode.repeats)
+        best_ms, paper8_ms = times["best"], times["8x8"]
         p_count, p_size, p_fps = TABLE_I[name]
         rows.append([name, ps.n, p_count, f"{32 * ps.n / 2**20:.2f} MB", p_size,
                      "x".join(map(str, grid.layout.dims)), grid.memory_bytes / ps.n,
@@ -43,6 +45,7 @@ def main() -> None:
         f"{min(r[8] for r in rows):.1f}-{max(r[8] for r in rows):.1f} fps here. "
         f"BulletTorso (34.9 M) renders at {torso[7]:.1f} fps against Foam's (7.2 M) "
         f"{foam[7]:.1f}: "
+        + ("within noise (their ranges overlap). " if within_noise(torso[7], foam[7]) else "")
         + ("faster, as in the paper (depth complexity, not particle count, sets the cost)."
            if torso[7] > foam[7] else
            "not faster, unlike the paper: our torso analog is a dense solid seen face-on, "

@@ -8,8 +8,9 @@ our 16-wide AVX-512 vectors hold several small packets at once.
 
 from __future__ import annotations
 
+from common import within_noise
 from paper_values import TABLE_II, TABLE_II_PACKETS
-from tables import camera_for, datasets, fps, frame_ms, parse_mode, threads, write_table
+from tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
@@ -34,11 +35,14 @@ def main() -> None:
             grid = SphereCenterGrid.build(ps)
             cam = camera_for(ps, mode.size)
             res = {"paper": dict(zip(TABLE_II_PACKETS, TABLE_II[name], strict=True))}
-            for mapping, unroll in MAPPINGS.items():
-                res[mapping] = {}
-                for p in TABLE_II_PACKETS:
-                    ms, _ = frame_ms(grid, cam, Settings(packet=p, unroll=unroll), mode.repeats)
-                    res[mapping][p] = fps(ms)
+            configs = {
+                (mapping, p): (grid, cam, Settings(packet=p, unroll=unroll))
+                for mapping, unroll in MAPPINGS.items()
+                for p in TABLE_II_PACKETS
+            }
+            times, _ = frames_ms(configs, mode.repeats)  # all eight interleaved
+            for mapping in MAPPINGS:
+                res[mapping] = {p: fps(times[mapping, p]) for p in TABLE_II_PACKETS}
             results[name] = res
             print(name, {k: label(argmax(v)) for k, v in res.items()}, flush=True)
             del grid, ps
@@ -54,13 +58,40 @@ def main() -> None:
             row += [label(argmax(res[k])) for k in ("lanes", "unrolled", "paper")]
             rows.append(row)
         best = {d: {k: argmax(v) for k, v in res.items()} for d, res in results.items()}
-        write_table(2, "packet size, single thread", header, rows, mode,
-                    {"image": f"{mode.size}^2", "method": "cgt (sphere-center grid)",
-                     "packets": ", ".join(map(label, TABLE_II_PACKETS)),
-                     "mappings": "lanes = unroll 1, unrolled = unroll 2 (2x2 rays per lane)",
-                     "culling": "on", "shading": "Lambertian headlight", "lambda": 1,
-                     "macrocell": 6, "repeats": f"median of {mode.repeats}"},
-                    reading(results), "1 (single thread)", {"best_packet": best})  # fmt: skip
+        # packets whose fps range overlaps the best one's: not distinguishable from it
+        ties = {
+            d: {
+                k: [p for p in TABLE_II_PACKETS if within_noise(v[p], v[argmax(v)])]
+                for k, v in res.items()
+                if k in MAPPINGS
+            }
+            for d, res in results.items()
+        }
+        write_table(
+            2,
+            "packet size, single thread",
+            header,
+            rows,
+            mode,
+            {
+                "image": f"{mode.size}^2",
+                "method": "cgt (sphere-center grid)",
+                "packets": ", ".join(map(label, TABLE_II_PACKETS)),
+                "mappings": "lanes = unroll 1, unrolled = unroll 2 (2x2 rays per lane)",
+                "culling": "on",
+                "shading": "Lambertian headlight",
+                "lambda": 1,
+                "macrocell": 6,
+                "frames": "all eight of a dataset interleaved",
+            },
+            reading(results),
+            "1 (single thread)",
+            {
+                "best_packet": best,
+                "within_noise_of_best": ties,
+                "default": {"packet": Settings().packet, "unroll": Settings().unroll},
+            },
+        )
 
 
 def reading(results: dict[str, dict[str, dict[int, float]]]) -> str:

@@ -8,8 +8,9 @@ is what the paper calls sublinear in image resolution.
 
 from __future__ import annotations
 
+from common import ratio
 from paper_values import TABLE_III
-from tables import camera_for, datasets, fps, frame_ms, parse_mode, threads, write_table
+from tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
@@ -27,22 +28,21 @@ def main() -> None:
     with threads(1):
         for name, ps in datasets(mode):
             grid = SphereCenterGrid.build(ps)
-            rates = []
-            for size, packet in columns:
-                cam = camera_for(ps, size)
-                ms, _ = frame_ms(grid, cam, Settings(packet=packet, unroll=UNROLL), mode.repeats)
-                rates.append(fps(ms))
+            configs = {i: (grid, camera_for(ps, size), Settings(packet=packet, unroll=UNROLL))
+                       for i, (size, packet) in enumerate(columns)}  # fmt: skip
+            times, _ = frames_ms(configs, mode.repeats)  # the four columns interleaved
+            rates = [fps(times[i]) for i in range(len(columns))]
             lo_best = max((0, 1), key=rates.__getitem__)
             hi_best = max((2, 3), key=rates.__getitem__)
             wins[name] = (columns[lo_best][1], columns[hi_best][1])
-            ratio = rates[hi_best] / rates[lo_best]
+            ratio_ = ratio(rates[hi_best], rates[lo_best])
             paper = TABLE_III[name]
-            ratios[name] = (ratio, paper[4])
+            ratios[name] = (ratio_, paper[4])
             row: list[object] = [name]
             for ours, theirs in zip(rates, paper[:4], strict=True):
                 row += [ours, theirs]
-            rows.append([*row, ratio, paper[4]])
-            print(name, f"ratio {ratio:.2f}", flush=True)
+            rows.append([*row, ratio_, paper[4]])
+            print(name, f"ratio {ratio_:.2f}", flush=True)
             del grid, ps
         header = ["dataset"]
         for (size, packet), paper_size in zip(columns, (1024, 1024, 2048, 2048), strict=True):
@@ -54,7 +54,7 @@ def main() -> None:
                      "mapping": f"unroll {UNROLL} (2x2 rays per lane)",
                      "ratio": f"best {large}^2 fps / best {small}^2 fps",
                      "culling": "on", "shading": "Lambertian headlight", "lambda": 1,
-                     "macrocell": 6, "repeats": f"median of {mode.repeats}"},
+                     "macrocell": 6, "frames": "the four columns interleaved"},
                     reading(ratios, wins, small, large), "1 (single thread)")  # fmt: skip
 
 

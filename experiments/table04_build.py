@@ -2,54 +2,30 @@
 grid per dataset, all cores.
 
 Each build starts from the particle records already in Dr.Jit memory (the upload is not a
-build phase), runs once to warm up (JIT compilation), then ``repeats`` times; every phase is
+build phase), runs once per grid to warm up (JIT compilation), then ``repeats`` rounds build
+the standard and the sphere-center grid alternately (``tables.time_builds``); every phase is
 evaluated and synced before its clock reading, and each grid is released before the next
-build (as a time series rebuilding per frame does). Medians per phase; the total is the
-median of the per-build sums. The paper used 8 threads on its 16 cores.
+build (as a time series rebuilding per frame does). The total is the median (min-max) of
+the builds' totals, and the phases are those of the median build, so phases and total come
+from the same build and add up. The paper used 8 threads on its 16 cores.
 """
 
 from __future__ import annotations
 
-import statistics
-
 import drjit as dr
+from common import ratio, spread_range
 from paper_values import TABLE_IV
-from tables import Mode, datasets, parse_mode, threads, write_table
+from tables import Mode, datasets, parse_mode, threads, time_builds, write_table
 
-from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution
-from cgt_drjit.grid.particle_data import upload_records
-from cgt_drjit.particles import ParticleSet
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 
 PHASES = ("insert", "merge", "macrocells")
 
 
-def time_builds(grid_cls: type[SphereCenterGrid] | type[StandardGrid], ps: ParticleSet,
-                repeats: int) -> dict[str, object]:  # fmt: skip
-    """Median phase and total ms of ``repeats`` builds after a warm-up, one grid alive."""
-    records = upload_records(ps)
-    dr.eval(records)
-    dr.sync_thread()
-    lo, hi = grid_cls.domain(ps)
-    layout = resolution(lo, hi, ps.n, r_max=ps.r_max)
-
-    def build() -> SphereCenterGrid | StandardGrid:
-        return grid_cls.build_from_records(records, layout, ps.n, ps.r_max, ps.attribute_names)
-
-    grid = build()  # warm-up: compiles the kernels
-    del grid
-    runs: list[dict[str, float]] = []
-    extra: dict[str, object] = {}
-    for _ in range(repeats):
-        grid = build()
-        runs.append({p: grid.phase_ms[p] for p in PHASES})
-        extra = {"bytes_per_particle": grid.memory_bytes / ps.n}
-        if isinstance(grid, StandardGrid):
-            extra["refs_per_particle"] = grid.n_refs / ps.n
-        del grid
-    out: dict[str, object] = {p: statistics.median(r[p] for r in runs) for p in PHASES}
-    out["total"] = statistics.median(sum(r.values()) for r in runs)
-    out["dims"] = "x".join(map(str, layout.dims))
-    return {**out, **extra}
+def flat(timing: dict[str, object]) -> dict[str, object]:
+    """One grid's build as the results record it: phases of the median build and the total."""
+    return {**timing["phases"], "total": timing["total"],
+            **{k: v for k, v in timing.items() if k not in ("phases", "total")}}  # fmt: skip
 
 
 def reading(results: list[dict[str, object]]) -> str:
@@ -57,6 +33,8 @@ def reading(results: list[dict[str, object]]) -> str:
     ours = [r["speedup"] for r in results]
     paper = [TABLE_IV[r["dataset"]][8] for r in results]
     faster = sum(s > 1 for s in ours)
+    noisy = [r["dataset"] for r in results if spread_range(r["speedup"])[0] <= 1.0
+             <= spread_range(r["speedup"])[1]]  # fmt: skip
     big = max(results, key=lambda r: r["particles"])
     refs = [r["std"]["refs_per_particle"] for r in results]
     extra = {ph: sum(r["std"][ph] - r["sc"][ph] for r in results) for ph in PHASES}
@@ -68,8 +46,13 @@ def reading(results: list[dict[str, object]]) -> str:
     text = (
         f"The sphere-center grid builds faster than the standard grid on {faster} of "
         f"{len(results)} datasets, {min(ours):.2f}x to {max(ours):.2f}x (paper: "
-        f"{min(paper):.2f}x to {max(paper):.2f}x). "
-        f"The standard grid files each particle in every cell it overlaps "
+        f"{min(paper):.2f}x to {max(paper):.2f}x)"
+        + (
+            f"; within noise (the per-round ratios straddle 1) on {', '.join(noisy)}. "
+            if noisy
+            else "; every ratio's range lies above 1 (not noise). "
+        )
+        + f"The standard grid files each particle in every cell it overlaps "
         f"({min(refs):.1f} to {max(refs):.1f} references per particle here); most of its "
         f"extra time is in the {top} phase ({share:.0f} % of the difference summed over the "
         f"datasets), where the paper's is in {paper_top} ({paper_share:.0f} %). "
@@ -90,9 +73,9 @@ def main() -> None:
     with threads(None):
         n_threads = dr.thread_count()
         for name, ps in datasets(mode):
-            std = time_builds(StandardGrid, ps, mode.repeats)
-            sc = time_builds(SphereCenterGrid, ps, mode.repeats)
-            speedup = std["total"] / sc["total"]
+            timing = time_builds({"std": StandardGrid, "sc": SphereCenterGrid}, ps, mode.repeats)
+            std, sc = flat(timing["std"]), flat(timing["sc"])
+            speedup = ratio(std["total"], sc["total"])
             results.append({"dataset": name, "particles": ps.n, "std": std, "sc": sc,
                             "speedup": speedup})  # fmt: skip
             p = TABLE_IV[name]
@@ -105,11 +88,13 @@ def main() -> None:
     header = ["dataset", "source", "particles", "std insert", "std merge", "std mcell",
               "std total", "sc insert", "sc merge", "sc mcell", "sc total", "speed-up"]  # fmt: skip
     write_table(4, "grid construction (ms)", header, rows, mode,
-                {"lambda": 1, "macrocell": 6, "builds": f"median of {mode.repeats} after a "
-                 "warm-up", "start": "records already in memory (upload excluded)",
+                {"lambda": 1, "macrocell": 6, "builds": f"{mode.repeats} rounds after a "
+                 "warm-up, standard and sphere-center alternating", "phases": "those of the "
+                 "median build (they add up to its total)",
+                 "start": "records already in memory (upload excluded)",
                  "release": "each grid freed before the next build"},
                 reading(results), f"all cores ({n_threads}; the paper: 8)",
-                {"results": results})  # fmt: skip
+                {"results": results}, warmup=1)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -4,15 +4,17 @@ CGT over a standard grid (each particle referenced by every cell its sphere over
 and over the sphere-center grid (each particle in the one cell holding its centre, cells
 searched one sphere radius beyond the frustum), at the paper's 8x8 packets and at our
 best configuration (2x2 packets, each unrolled in one lane); speed-up = sphere-center
-fps / standard fps. One grid is built at a time.
+fps / standard fps. Both grids are alive at once, and the four frames of a dataset are
+timed round-robin in one loop, so each speed-up is a median (min-max) of per-round ratios.
 """
 
 from __future__ import annotations
 
 from statistics import geometric_mean
 
+from common import ratio, spread_range
 from paper_values import TABLE_V
-from tables import camera_for, datasets, fps, frame_ms, parse_mode, threads, write_table
+from tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
 
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.render import Settings
@@ -29,18 +31,18 @@ def main() -> None:
     with threads(1):
         for name, ps in datasets(mode):
             cam = camera_for(ps, mode.size)
-            rate: dict[tuple[str, str], float] = {}
-            for method, cls in GRIDS.items():
-                grid = cls.build(ps)
-                if isinstance(grid, StandardGrid):
-                    refs[name] = grid.n_refs / ps.n
+            grids = {method: cls.build(ps) for method, cls in GRIDS.items()}
+            refs[name] = grids["standard"].n_refs / ps.n
+            configs = {}
+            for method in GRIDS:
                 for label, (packet, unroll) in CONFIGS.items():
                     settings = Settings(method=method, packet=packet, unroll=unroll)
-                    ms, _ = frame_ms(grid, cam, settings, mode.repeats)
-                    rate[method, label] = fps(ms)
-                del grid
+                    configs[method, label] = (grids[method], cam, settings)
+            times, _ = frames_ms(configs, mode.repeats)
+            rate = {key: fps(ms) for key, ms in times.items()}
+            del grids, configs
             paper_std, paper_sc, paper_x = TABLE_V[name]
-            speedups[name] = {lb: rate["cgt", lb] / rate["standard", lb] for lb in CONFIGS}
+            speedups[name] = {lb: ratio(rate["cgt", lb], rate["standard", lb]) for lb in CONFIGS}
             speedups[name]["paper"] = paper_x
             row: list[object] = [name, refs[name]]
             for label in CONFIGS:
@@ -59,7 +61,7 @@ def main() -> None:
                                              "2x2 packets unroll 2 (our best)",
                            "paper": "8x8 packets", "culling": "on",
                            "shading": "Lambertian headlight", "lambda": 1, "macrocell": 6,
-                           "repeats": f"median of {mode.repeats}"},
+                           "frames": f"{mode.repeats} rounds, the four frames interleaved"},
                     reading(speedups, refs), "1 (single thread)")  # fmt: skip
 
 
@@ -69,11 +71,14 @@ def reading(speedups: dict[str, dict[str, float]], refs: dict[str, float]) -> st
     parts = []
     for label in (*CONFIGS, "paper"):
         xs = [s[label] for s in speedups.values()]
-        wins = sum(x > 1.0 for x in xs)
+        wins = sum(spread_range(x)[0] > 1.0 for x in xs)
+        noise = sum(spread_range(x)[0] <= 1.0 <= spread_range(x)[1] for x in xs)
         who = "the paper" if label == "paper" else f"ours at {label}"
         parts.append(
             f"{who} {min(xs):.2f}-{max(xs):.2f}x (geometric mean {geometric_mean(xs):.2f}x, "
-            f"sphere-center faster for {wins} of {n})"
+            f"sphere-center faster beyond the noise for {wins} of {n}"
+            + (f", within noise for {noise}" if noise else "")
+            + ")"
         )
     most = max(refs, key=refs.__getitem__)
     rank = 1 + sorted(speedups, key=lambda d: -speedups[d]["8x8"]).index(most)

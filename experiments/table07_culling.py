@@ -11,8 +11,9 @@ from __future__ import annotations
 from statistics import geometric_mean
 
 import drjit as dr
+from common import ratio, spread_range
 from paper_values import TABLE_VII
-from tables import camera_for, datasets, fps, frame_ms, parse_mode, threads, write_table
+from tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
@@ -30,13 +31,14 @@ def main() -> None:
             cam = camera_for(ps, mode.size)
             row: list[object] = [name]
             speedups[name] = {}
-            for label, (packet, unroll) in CONFIGS.items():
-                rate = {}
-                for culling in (False, True):
-                    settings = Settings(packet=packet, unroll=unroll, culling=culling)
-                    ms, _ = frame_ms(grid, cam, settings, mode.repeats)
-                    rate[culling] = fps(ms)
-                speedups[name][label] = rate[True] / rate[False]
+            configs = {(label, culling): (grid, cam, Settings(packet=packet, unroll=unroll,
+                                                              culling=culling))
+                       for label, (packet, unroll) in CONFIGS.items()
+                       for culling in (False, True)}  # fmt: skip
+            times, _ = frames_ms(configs, mode.repeats)  # all four interleaved
+            for label in CONFIGS:
+                rate = {culling: fps(times[label, culling]) for culling in (False, True)}
+                speedups[name][label] = ratio(rate[True], rate[False])
                 row += [rate[False], rate[True], speedups[name][label]]
             paper_off, paper_on, paper_x = TABLE_VII[name]
             speedups[name]["paper"] = paper_x
@@ -52,7 +54,7 @@ def main() -> None:
                      "configurations": "8x8 packets unroll 2; 4x4 packets unroll 1 (ray lanes)",
                      "culling": "Settings.culling off / on", "paper": "8x8 packets, 16 threads",
                      "shading": "Lambertian headlight", "lambda": 1, "macrocell": 6,
-                     "repeats": f"median of {mode.repeats}"},
+                     "frames": "all four of a dataset interleaved"},
                     reading(speedups), f"all cores ({dr.thread_count()})")  # fmt: skip
 
 
@@ -64,11 +66,14 @@ def reading(speedups: dict[str, dict[str, float]]) -> str:
     for label in (*CONFIGS, "paper"):
         xs = [s[label] for s in speedups.values()]
         means[label] = geometric_mean(xs)
-        wins = sum(x > 1.0 for x in xs)
+        wins = sum(spread_range(x)[0] > 1.0 for x in xs)
+        noise = sum(spread_range(x)[0] <= 1.0 <= spread_range(x)[1] for x in xs)
         who = "the paper (8x8, 4-wide SSE)" if label == "paper" else f"ours at {label}"
         parts.append(
             f"{who} {min(xs):.2f}-{max(xs):.2f}x (geometric mean {means[label]:.2f}x, "
-            f"faster with culling for {wins} of {n})"
+            f"faster with culling beyond the noise for {wins} of {n}"
+            + (f", within noise for {noise}" if noise else "")
+            + ")"
         )
     ours = [means[label] for label in CONFIGS]
     verdict = (

@@ -19,7 +19,7 @@ from tables import (
     camera_for,
     datasets,
     fps,
-    frame_ms,
+    frames_ms,
     paper_settings,
     parse_mode,
     threads,
@@ -74,17 +74,16 @@ def measure(name: str, ps: ParticleSet, mode, base: Settings) -> dict[str, objec
                               "culled": int(ps.n - keep.sum())}  # fmt: skip
     grid = SphereCenterGrid.build(ps)
     out.update(macrocells_outside(grid, grid.attribute_names.index(attr), lo, hi))
-    ids = {}
-    for key, macro in (("without", False), ("with", True)):
-        s = Settings(**{**vars(base), "cull": cull, "range_macrocells": macro})
-        ms, frame = frame_ms(grid, cam, s, mode.repeats)
-        out[f"{key}_ms"], ids[key] = ms, frame.ids
-        out[f"{key}_stats"] = stats_of(grid, cam, s)
-    del grid
     sub = SphereCenterGrid.build(ps.subset(keep))
-    ms, frame = frame_ms(sub, cam, base, mode.repeats)
-    out["pre_ms"], out["pre_stats"] = ms, stats_of(sub, cam, base)
-    del sub
+    configs = {key: (grid, cam, Settings(**{**vars(base), "cull": cull, "range_macrocells": m}))
+               for key, m in (("without", False), ("with", True))}  # fmt: skip
+    configs["pre"] = (sub, cam, base)
+    times, frames = frames_ms(configs, mode.repeats)  # the three frames interleaved
+    ids = {key: frames[key].ids for key in ("without", "with")}
+    frame = frames["pre"]
+    for key, (g, _, s) in configs.items():
+        out[f"{key}_ms"], out[f"{key}_stats"] = times[key], stats_of(g, cam, s)
+    del grid, sub, configs
     kept = np.flatnonzero(keep)
     pre_ids = np.where(frame.ids == NO_HIT, NO_HIT, kept[np.minimum(frame.ids, len(kept) - 1)])
     out["identical_hits"] = bool(np.array_equal(ids["without"], ids["with"])

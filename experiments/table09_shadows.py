@@ -11,12 +11,13 @@ its Table I frame (headlight).
 from __future__ import annotations
 
 import drjit as dr
+from common import ratio
 from paper_values import TABLE_IX
 from tables import (
     camera_for,
     datasets,
     fps,
-    frame_ms,
+    frames_ms,
     paper_settings,
     parse_mode,
     threads,
@@ -66,11 +67,12 @@ def main() -> None:
             grid = SphereCenterGrid.build(ps)
             cam = camera_for(ps, mode.size)
             light = auto_rectangle_light(*ps.bounds, cam.origin, cam.up)
-            plain_ms, _ = frame_ms(grid, cam, paper_settings(light=light), mode.repeats)
-            shadow_ms = [frame_ms(grid, cam, paper_settings(light=light, shadows=n),
-                                  mode.repeats)[0] for n in SHADOW_EDGES]  # fmt: skip
-            del grid, ps
-            ratios = [ms / plain_ms for ms in shadow_ms]
+            configs = {n: (grid, cam, paper_settings(light=light, shadows=n))
+                       for n in (0, *SHADOW_EDGES)}  # fmt: skip
+            times, _ = frames_ms(configs, mode.repeats)  # all four interleaved
+            plain_ms, shadow_ms = times[0], [times[n] for n in SHADOW_EDGES]
+            del grid, ps, configs
+            ratios = [ratio(ms, plain_ms) for ms in shadow_ms]
             results.append({"dataset": name, "plain_ms": plain_ms, "shadow_ms": shadow_ms,
                             "ratios": ratios})  # fmt: skip
             p = TABLE_IX[name]

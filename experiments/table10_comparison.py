@@ -9,25 +9,43 @@ integrator with one emitter sample and no BSDF sample, a diffuse 0.8 grey BSDF a
 light at the camera: primary visibility, one shadow ray per hit, Lambertian headlight
 shading); and OVITO's Tachyon and OSPRay renderers (when the ``ovito`` package and a
 Vulkan loader are present) with anti-aliasing, shadows and ambient occlusion off.
+
+Every peer gets its best ray order: the single-ray DDA and Mitsuba's traversal run on the
+same primary rays in scanline order and in CGT's tile order (8x8 tiles of 2x2 blocks, the
+same rays reordered; Mitsuba also with and without its ``coherent`` flag), and the faster
+one enters the ratios. Three interleaved loops per dataset, each with CGT in it: (A) CGT
+and the four single-ray frames; (B) CGT, Mitsuba's four traversals and mi.render; (C) CGT
+and OVITO's two renderers. Each ratio pairs CGT with the peer of the same loop.
 """
 
 from __future__ import annotations
 
-import statistics
+import argparse
 import time
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import drjit as dr
 import numpy as np
-from common import compile_ms, time_ms
+from common import interleave, ratio, timed
 from paper_values import TABLE_X
-from tables import Mode, camera_for, datasets, fps, frame_ms, parse_mode, write_table
+from tables import (
+    Mode,
+    camera_for,
+    datasets,
+    fps,
+    parse_mode,
+    rays_frame,
+    time_builds,
+    write_table,
+)
 
 from cgt_drjit.camera import Camera
+from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.mitsuba_scene import ensure_variant
 from cgt_drjit.particles import ParticleSet
-from cgt_drjit.render import Settings, grid_for_method
+from cgt_drjit.render import Settings, grid_for_method, render
 
 # Mitsuba's ellipsoids BVH builds at ~1 M particles/s on 2 cores, so even BulletTorso
 # (34.9 M) stays within a minute or two; above this count the Mitsuba rows are skipped.
@@ -36,7 +54,6 @@ MITSUBA_MAX_PARTICLES = 40_000_000
 # million particles on 2 cores), so BulletTorso would take minutes a frame and several GB;
 # above this count its rows are skipped.
 OVITO_MAX_PARTICLES = 10_000_000
-OVITO_SLOW_MS = 5_000.0  # a warm-up frame slower than this: time one frame, not ``repeats``
 ABSENT = "n/a"
 
 
@@ -68,35 +85,41 @@ def mitsuba_scene_dict(ps: ParticleSet, camera: Camera) -> dict[str, Any]:
     }
 
 
-def mitsuba_times(ps: ParticleSet, camera: Camera, repeats: int) -> dict[str, Any]:
-    """Scene build ms, ray_intersect_preliminary ms on our rays, and mi.render ms."""
+def mitsuba_loop(ps: ParticleSet, camera: Camera, cgt: Callable[[], float],
+                 repeats: int) -> dict[str, Any]:  # fmt: skip
+    """Loop B: CGT, Mitsuba's ray_intersect_preliminary (scanline / tile order, coherent
+    flag off / on, the same rays) and mi.render, interleaved; plus Mitsuba's scene build."""
     if ps.n > MITSUBA_MAX_PARTICLES:
         return {"skipped": f"{ps.n:,} particles > {MITSUBA_MAX_PARTICLES:,}"}
     mi = ensure_variant()
     start = time.perf_counter()
     scene = mi.load_dict(mitsuba_scene_dict(ps, camera))
     build_ms = (time.perf_counter() - start) * 1e3
-    rays = camera.generate_rays("scanline")
-    o = [mi.Float(rays.o[i].numpy()) for i in range(3)]
-    d = [mi.Float(rays.d[i].numpy()) for i in range(3)]
-    ray = mi.Ray3f(mi.Point3f(*o), mi.Vector3f(*d))
-    dr.eval(ray)
+    best = Settings()
+    orders = {"scanline": camera.generate_rays("scanline"),
+              "tile": camera.generate_rays("tile", best.ray_tile, best.unroll)}  # fmt: skip
+    runs: dict[str, Callable[[], float]] = {"cgt": cgt}
+    for order, rays in orders.items():
+        ray = mi.Ray3f(mi.Point3f(*(mi.Float(rays.o[i]) for i in range(3))),
+                       mi.Vector3f(*(mi.Float(rays.d[i]) for i in range(3))))  # fmt: skip
+        valid = mi.Bool(rays.valid)
+        dr.eval(ray, valid)
+        for coherent in (False, True):
 
-    def intersect() -> tuple:
-        pi = scene.ray_intersect_preliminary(ray)
-        return pi.t, pi.prim_index
+            def intersect(ray=ray, valid=valid, coherent=coherent) -> tuple:
+                pi = scene.ray_intersect_preliminary(ray, coherent=coherent, active=valid)
+                return pi.t, pi.prim_index
 
-    def full_render() -> Any:
-        return mi.render(scene, spp=1)
-
-    prelim_compile_ms, _ = compile_ms(intersect)
-    prelim = time_ms(intersect, repeats=repeats, warmup=1)
-    render_compile_ms, _ = compile_ms(full_render)
-    full = time_ms(full_render, repeats=repeats, warmup=1)
-    hit_pixels = int(dr.count(dr.isfinite(scene.ray_intersect_preliminary(ray).t))[0])
-    return {"build_ms": build_ms, "preliminary_ms": prelim["median_ms"],
-            "preliminary_compile_ms": prelim_compile_ms, "render_ms": full["median_ms"],
-            "render_compile_ms": render_compile_ms, "hit_pixels": hit_pixels}  # fmt: skip
+            runs[f"preliminary_{order}{'_coherent' if coherent else ''}"] = timed(intersect)
+        if order == "scanline":
+            t = scene.ray_intersect_preliminary(ray).t
+            hit_pixels = int(dr.count(dr.isfinite(t))[0])
+    runs["render"] = timed(lambda: mi.render(scene, spp=1))
+    times = interleave(runs, repeats)
+    prelim = {k: v for k, v in times.items() if k.startswith("preliminary_")}
+    best_order = min(prelim, key=prelim.__getitem__)
+    return {"build_ms": build_ms, "hit_pixels": hit_pixels, **times,
+            "best_preliminary": best_order, "preliminary": times[best_order]}  # fmt: skip
 
 
 def ovito_status() -> tuple[bool, str]:
@@ -119,8 +142,10 @@ def ovito_status() -> tuple[bool, str]:
     return True, f"ovito {ovito.version_string}"
 
 
-def ovito_times(ps: ParticleSet, camera: Camera, repeats: int) -> dict[str, Any]:
-    """Median ms of Viewport.render_image with Tachyon and OSPRay (after a warm-up)."""
+def ovito_loop(ps: ParticleSet, camera: Camera, cgt: Callable[[], float],
+               repeats: int) -> dict[str, Any]:  # fmt: skip
+    """Loop C: CGT and Viewport.render_image with Tachyon and OSPRay, interleaved (wall ms
+    of the whole call, OVITO's per-call scene preparation included)."""
     if ps.n > OVITO_MAX_PARTICLES:
         return {"skipped": f"{ps.n:,} particles > {OVITO_MAX_PARTICLES:,}"}
     from ovito.data import DataCollection
@@ -145,80 +170,140 @@ def ovito_times(ps: ParticleSet, camera: Camera, repeats: int) -> dict[str, Any]
         ),  # fmt: skip
     }
     size = (camera.width, camera.height)
-    out: dict[str, Any] = {}
+
+    def frame(renderer: Any) -> Callable[[], float]:
+        def once() -> float:
+            start = time.perf_counter()
+            viewport.render_image(size=size, renderer=renderer, background=(1, 1, 1))
+            return (time.perf_counter() - start) * 1e3
+
+        return once
+
     try:
-        for name, renderer in renderers.items():
-            samples: list[float] = []
-            while len(samples) < repeats + 1:  # the first frame is a warm-up
-                start = time.perf_counter()
-                viewport.render_image(size=size, renderer=renderer, background=(1, 1, 1))
-                samples.append((time.perf_counter() - start) * 1e3)
-                if samples[0] > OVITO_SLOW_MS and len(samples) == 2:
-                    break  # slow frames: one timed frame is enough
-            out[f"{name}_ms"] = statistics.median(samples[1:])
-            out[f"{name}_first_ms"] = samples[0]
-            out[f"{name}_frames"] = len(samples) - 1
+        runs = {"cgt": cgt, **{f"{name}": frame(r) for name, r in renderers.items()}}
+        return interleave(runs, repeats, warmup=1)
     finally:
         pipeline.remove_from_scene()
-    return out
 
 
 def measure(name: str, ps: ParticleSet, mode: Mode, ovito_ok: bool) -> dict[str, Any]:
-    """Every method's frame ms for one dataset (grids freed before the peers build theirs)."""
+    """Every method's frame ms for one dataset, in the three interleaved loops."""
     camera = camera_for(ps, mode.size)
     result: dict[str, Any] = {"dataset": name, "particles": ps.n}
-    grid = grid_for_method("cgt").build(ps)
-    result["cgt_ms"], _ = frame_ms(grid, camera, Settings(), mode.repeats)
-    result["single_sc_ms"], _ = frame_ms(grid, camera, Settings(method="single"), mode.repeats)
-    del grid
-    grid = grid_for_method("standard").build(ps)
-    result["single_std_ms"], _ = frame_ms(grid, camera, Settings(method="single"), mode.repeats)
-    del grid
-    result["mitsuba"] = mitsuba_times(ps, camera, mode.repeats)
-    result["ovito"] = ovito_times(ps, camera, mode.repeats) if ovito_ok else {}
+    grids = {"sc": grid_for_method("cgt").build(ps), "std": grid_for_method("standard").build(ps)}
+    best = Settings()
+    cgt = frames_run(grids["sc"], camera, best)
+    scanline = camera.generate_rays("scanline")
+    dr.eval(scanline.o, scanline.d, scanline.valid, scanline.pixel)
+    single = Settings(method="single")
+    runs = {"cgt": cgt}
+    for key, grid in grids.items():
+        runs[f"single_{key}_tile"] = frames_run(grid, camera, single)
+        runs[f"single_{key}_scanline"] = rays_frame(grid, scanline, single)
+    result["loop_a"] = interleave(runs, mode.repeats)
+    del grids["std"], runs, scanline
+    result["cgt_build"] = time_builds({"sc": SphereCenterGrid}, ps, mode.repeats)["sc"]
+    result["mitsuba"] = mitsuba_loop(ps, camera, cgt, mode.repeats)
+    ovito_repeats = mode.args.ovito_repeats or mode.repeats
+    result["ovito"] = ovito_loop(ps, camera, cgt, ovito_repeats) if ovito_ok else {}
     return result
 
 
-def fps_or_absent(times: dict[str, Any], key: str) -> float | str:
-    return fps(times[key]) if key in times else ABSENT
+def frames_run(grid: Any, camera: Camera, settings: Settings) -> Callable[[], float]:
+    """One render (tile-ordered rays, as ``render`` makes them) returning its render_ms."""
+    return lambda: render(grid, camera, settings).render_ms
+
+
+def peer_fps(loop: dict[str, Any], key: str) -> float | str:
+    return fps(loop[key]) if key in loop else ABSENT
+
+
+def peer_ratio(loop: dict[str, Any], key: str) -> float | str:
+    """CGT fps / the peer's fps, paired within the loop that timed both."""
+    return ratio(loop[key], loop["cgt"]) if key in loop and "cgt" in loop else ABSENT
+
+
+def ovito_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--ovito-repeats", type=int, default=None,
+                        help="timed OVITO frames (default: --repeats); OVITO's frames take "
+                        "seconds per million particles")  # fmt: skip
+
+
+def best_of(loop: dict[str, Any], keys: list[str]) -> str:
+    """The key (of those present) with the smallest median ms."""
+    return min((k for k in keys if k in loop), key=lambda k: loop[k])
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0])
+    mode = parse_mode(__doc__.splitlines()[0], ovito_arguments)
     ovito_ok, ovito_note = ovito_status()
     print("OVITO:", ovito_note, flush=True)
     results, rows = [], []
     for name, ps in datasets(mode):
         r = measure(name, ps, mode, ovito_ok)
         results.append(r)
-        best_single = min(r["single_sc_ms"], r["single_std_ms"])
+        a, mit, ov = r["loop_a"], r["mitsuba"], r["ovito"]
+        singles = [k for k in a if k.startswith("single_")]
+        r["best_single"] = best_of(a, singles)
+        order = {o: best_of(mit, [f"preliminary_{o}", f"preliminary_{o}_coherent"])
+                 for o in ("scanline", "tile")} if "preliminary" in mit else {}  # fmt: skip
+        build = r["cgt_build"]["total"]
+        ovito_best = best_of(ov, ["tachyon", "ospray"]) if ov.get("tachyon") else None
+        r["ovito_best"] = ovito_best
+        with_build = ratio(ov[ovito_best], a["cgt"] + float(build)) if ovito_best else ABSENT
         p_cgt, p_rtrt, p_gpu = TABLE_X[name]
-        rows.append([name, ps.n, fps(r["cgt_ms"]), fps(r["single_sc_ms"]),
-                     fps(r["single_std_ms"]), best_single / r["cgt_ms"],
-                     fps_or_absent(r["mitsuba"], "preliminary_ms"),
-                     fps_or_absent(r["mitsuba"], "render_ms"),
-                     fps_or_absent(r["ovito"], "tachyon_ms"),
-                     fps_or_absent(r["ovito"], "ospray_ms"),
+        rows.append([name, ps.n, fps(a["cgt"]),
+                     *(fps(a[f"single_{g}_{o}"]) for g in ("sc", "std")
+                       for o in ("tile", "scanline")),
+                     ratio(a[r["best_single"]], a["cgt"]), build,
+                     peer_fps(mit, "preliminary"),
+                     *(peer_fps(mit, order[o]) if order else ABSENT for o in ("scanline", "tile")),
+                     peer_ratio(mit, "preliminary"),
+                     peer_fps(mit, "render"), peer_ratio(mit, "render"),
+                     peer_fps(ov, "tachyon"), peer_fps(ov, "ospray"),
+                     peer_ratio(ov, "tachyon"), peer_ratio(ov, "ospray"), with_build,
                      p_cgt, p_rtrt, p_gpu, p_cgt / p_rtrt])  # fmt: skip
         print(name, " ".join(f"{v:.1f}" if isinstance(v, float) else str(v) for v in rows[-1]),
               flush=True)  # fmt: skip
-    header = ["dataset", "particles", "CGT fps", "single-ray fps (sphere-center grid)",
-              "single-ray fps (standard grid)", "CGT / best single-ray",
-              "Mitsuba ray_intersect_preliminary fps", "Mitsuba render fps",
-              "OVITO Tachyon fps", "OVITO OSPRay fps", "paper CGT fps",
+    header = ["dataset", "particles", "CGT fps",
+              "single-ray fps (sphere-center grid, tile order)",
+              "single-ray fps (sphere-center grid, scanline)",
+              "single-ray fps (standard grid, tile order)",
+              "single-ray fps (standard grid, scanline)", "CGT / best single-ray",
+              "CGT build ms", "Mitsuba ray_intersect_preliminary fps (best order)",
+              "Mitsuba traversal fps (scanline)", "Mitsuba traversal fps (tile order)",
+              "CGT / Mitsuba traversal", "Mitsuba render fps", "CGT / Mitsuba render",
+              "OVITO Tachyon fps", "OVITO OSPRay fps", "CGT / OVITO Tachyon",
+              "CGT / OVITO OSPRay", "CGT build + frame / faster OVITO", "paper CGT fps",
               "paper RTRT single-ray fps", "paper GPU impostors fps",
               "paper CGT / RTRT"]  # fmt: skip
     skipped = [f"{r['dataset']}: Mitsuba {r['mitsuba']['skipped']}" for r in results
                if "skipped" in r["mitsuba"]] + [
         f"{r['dataset']}: OVITO {r['ovito']['skipped']}" for r in results
         if "skipped" in r.get("ovito", {})]  # fmt: skip
+    orders = {}
+    for r in results:
+        if "best_preliminary" in r["mitsuba"]:
+            orders[r["dataset"]] = r["mitsuba"]["best_preliminary"].removeprefix("preliminary_")
+    single_orders = ", ".join(f"{r['dataset']} {r['best_single'].removeprefix('single_')}"
+                              for r in results)  # fmt: skip
     reading = (
         "Every column renders the same particles from the same camera at the same size on "
         "all cores. CGT and our single-ray 3D-DDA time trace + shading + image scatter "
-        "(Lambertian headlight); 'CGT / best single-ray' is the speed-up over the faster "
-        "of the two single-ray grids, our analog of the paper's CGT over RTRT (the paper's "
-        "1.35-14.48x). Mitsuba's ray_intersect_preliminary is its traversal alone on the "
-        "same primary rays (Embree BVH over one ellipsoids shape, extent 1.0); the Mitsuba "
+        "(Lambertian headlight); 'CGT / best single-ray' is the speed-up over the fastest "
+        "of the four single-ray frames (two grids, each with tile-ordered and scanline rays; "
+        f"fastest: {single_orders}), our analog of the paper's CGT over RTRT (the paper's "
+        "1.35-14.48x; its RTRT was scalar, our single-ray runs 16 or 8 rays per SIMD "
+        "vector). The CGT column is Table I's 'fps (2x2 unrolled)' configuration, timed "
+        "here in loop A with the single-ray frames (Table I times it with the 8x8 frame), "
+        "so the two differ only by when they ran. Each 'CGT / peer' ratio pairs CGT with "
+        "the peer frame by frame in the loop that timed both. Mitsuba's "
+        "ray_intersect_preliminary is its traversal alone on the same primary rays (Embree "
+        "BVH over one ellipsoids shape, extent 1.0), timed with scanline and with CGT's "
+        "tile-ordered rays, each with and without its coherent flag; the best enters the "
+        "ratio (fastest: "
+        + (", ".join(f"{k} {v}" for k, v in orders.items()) or "none")
+        + "). The Mitsuba "
         "render is mi.render at 1 spp (pixel centres) with the direct integrator (1 emitter "
         "sample, 0 BSDF samples), a diffuse 0.8 grey BSDF and a point light at the camera: "
         "primary visibility plus one shadow ray per hit and film accumulation, so it does "
@@ -227,9 +312,10 @@ def main() -> None:
             f"{ovito_note}; Viewport.render_image with Tachyon (anti-aliasing, shadows and "
             "ambient occlusion off, direct light on) and OSPRay (1 sample per pixel, 1 "
             "refinement pass, denoiser off), wall ms of the whole call, which includes "
-            "OVITO's per-call scene preparation (it grows with the particle count), the "
-            "first call discarded (one timed frame where it took "
-            f"over {OVITO_SLOW_MS / 1e3:.0f} s)."
+            "OVITO's per-call scene preparation (it grows with the particle count) while "
+            "'CGT / OVITO' excludes our grid build; 'CGT build + frame / faster OVITO' "
+            "charges CGT its sphere-center build too (the 'CGT build ms' column, the median "
+            "of its own builds). The first OVITO call is discarded."
             if ovito_ok
             else f"absent: {ovito_note}."
         )
@@ -241,7 +327,10 @@ def main() -> None:
                 {"image": f"{mode.size}^2", "CGT": "Settings() (2x2 unrolled)",
                  "single-ray": "Settings(method='single')",
                  "Mitsuba": "llvm_ad_rgb, ellipsoids extent 1.0, direct, 1 spp",
-                 "repeats": mode.repeats}, reading, "all cores",
+                 "Mitsuba rays": "scanline and tile order (8x8 tiles of 2x2), coherent off/on",
+                 "single-ray rays": "scanline and tile order",
+                 "repeats": mode.repeats,
+                 "OVITO repeats": mode.args.ovito_repeats or mode.repeats}, reading, "all cores",
                 {"results": results, "ovito": {"available": ovito_ok, "note": ovito_note},
                  "skipped": skipped})  # fmt: skip
 
