@@ -2,9 +2,12 @@
 
 Each ``experiments/tableNN_*.py`` runs in its own subprocess (so its memory goes back to
 the system before the next starts), in sorted order, with ``--quick`` when asked; then
-``experiments/ablations.py`` if present. The README lists the paper's claims, each with
-the verdict computed from the JSON of the table it comes from (``claim_*`` functions
-below); a missing table reads "not measured yet". ``--readme-only`` skips the runs.
+``experiments/ablations.py`` if present. ``--only 4 5 10`` (or ``table04 ablations``) runs
+just those scripts, ``--repeats N`` passes the timed-frame count on. The README lists the
+paper's claims, each with the verdict computed from the JSON of the table it comes from
+(``claim_*`` functions below; a difference smaller than the measured spread reads "within
+noise"), then consistency checks between tables; a missing table reads "not measured yet".
+``--readme-only`` skips the runs and rebuilds the README from the JSON there.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 TABLES = HERE.parent / "paper_tables"
 INTERACTIVE_FPS = 10.0  # the paper calls its slowest rates (14-18 fps) interactive
+TIMESERIES_GOAL_FPS = 15.0  # the project's goal for JP8 playback at 1024^2
 
 
 class Missing(Exception):
@@ -62,9 +66,21 @@ class Table:
         raise Missing(f"{self.name} has no column {' '.join(needles)!r}")
 
     def values(self, *needles: str, exclude: Sequence[str] = ()) -> dict[str, float]:
-        """dataset -> our numeric value in that column."""
+        """dataset -> our numeric value (the median, for a timed cell) in that column."""
         i = self.col(*needles, exclude=exclude)
         return {str(r[0]): float(r[i]) for r in self.rows() if _is_number(r[i])}
+
+    def ranges(self, *needles: str, exclude: Sequence[str] = ()) -> dict[str, tuple[float, float]]:
+        """dataset -> (min, max) of that column's timed cells (tables written with ranges)."""
+        i = self.col(*needles, exclude=exclude)
+        rows, spans = self.data.get("rows", []), self.data.get("ranges") or []
+        out = {}
+        for row, span_row in zip(rows, spans, strict=False):
+            if "source" in self.header and row[self.header.index("source")] != "ours":
+                continue
+            if span_row and i < len(span_row) and span_row[i] is not None:
+                out[str(row[0])] = (float(span_row[i][0]), float(span_row[i][1]))
+        return out
 
 
 def _is_number(v: object) -> bool:
@@ -76,6 +92,39 @@ def load(name: str) -> Table:
     if not path.exists():
         raise Missing(f"{name}.json is absent")
     return Table(name, json.loads(path.read_text()))
+
+
+def _median(v: Any) -> float:
+    """A JSON number, or the median of a timed value's summary dict."""
+    return float(v["median"]) if isinstance(v, dict) else float(v)
+
+
+def _span_of(v: Any) -> tuple[float, float]:
+    """(min, max) of a timed value's summary dict; (v, v) for a plain number."""
+    return (float(v["min"]), float(v["max"])) if isinstance(v, dict) else (float(v), float(v))
+
+
+def straddles(ranges: dict[str, tuple[float, float]], pivot: float = 1.0) -> list[str]:
+    """The datasets whose measured range contains ``pivot`` (no effect beyond the noise)."""
+    return [k for k, (lo, hi) in ranges.items() if lo <= pivot <= hi]
+
+
+def noise_note(t: Table, needle: str, pivot: float = 1.0) -> str:
+    """'; within noise (range spans 1): A, B' for the column's ratios, '' if none or unknown."""
+    try:
+        noisy = straddles(t.ranges(needle), pivot)
+    except Missing:
+        return ""
+    return f"; within noise (the range spans {pivot:g}): {', '.join(noisy)}" if noisy else ""
+
+
+def noisy_verdict(verdict: str, t: Table, needle: str, n: int, pivot: float = 1.0) -> str:
+    """The verdict, or 'within noise' when every dataset's range spans the pivot."""
+    try:
+        noisy = straddles(t.ranges(needle), pivot)
+    except Missing:
+        return verdict
+    return "within noise" if n and len(noisy) == n else verdict
 
 
 def span(values: dict[str, float], fmt: str = "{:.2f}") -> str:
@@ -118,42 +167,70 @@ def claim_depth_complexity() -> tuple[str, str]:
     fps8 = t.values("fps (8x8)")
     if not {"Foam", "BulletTorso"} <= fps8.keys():
         raise Missing("table01 lacks Foam or BulletTorso")
+    spans = t.ranges("fps (8x8)")
     verdict = "holds" if fps8["BulletTorso"] > fps8["Foam"] else "does not hold"
-    return verdict, f"8x8: BulletTorso {fps8['BulletTorso']:.1f} fps, Foam {fps8['Foam']:.1f} fps"
+    noise = ""
+    if {"Foam", "BulletTorso"} <= spans.keys():
+        (a_lo, a_hi), (b_lo, b_hi) = spans["BulletTorso"], spans["Foam"]
+        if a_lo <= b_hi and b_lo <= a_hi:
+            verdict, noise = "within noise", " (their fps ranges overlap)"
+    return verdict, (f"8x8: BulletTorso {fps8['BulletTorso']:.1f} fps, Foam "
+                     f"{fps8['Foam']:.1f} fps{noise}")  # fmt: skip
 
 
 def claim_packet_size() -> tuple[str, str]:
+    """Judged on the paper's mapping (one lane per ray) and on the default one (Settings():
+    2x2 rays unrolled per lane): do 4x4 or 8x8 packets give the best rate (or one within
+    the noise of the best)?"""
     t = load("table02")
-    best = {str(r[0]): str(r[t.col("best lanes")]) for r in t.rows()}
-    unrolled = {str(r[0]): str(r[t.col("best unrolled")]) for r in t.rows()}
-    good = sum(b in ("4x4", "8x8") for b in best.values())
-    verdict = "holds" if good == len(best) else "partly holds" if good else "does not hold"
-    return verdict, ("best (ray lanes): " + ", ".join(f"{k} {v}" for k, v in best.items())
-                     + "; best (unrolled 2x2 per lane): "
-                     + ", ".join(f"{k} {v}" for k, v in unrolled.items()))  # fmt: skip
+    ties = t.data.get("within_noise_of_best", {})
+    default = t.data.get("default", {"packet": 2, "unroll": 2})
+    parts, verdicts = [], []
+    for mapping, label in (("lanes", "paper's mapping, a lane per ray"),
+                           ("unrolled", f"default mapping, {default['unroll']}x"
+                                        f"{default['unroll']} rays per lane")):  # fmt: skip
+        best = {str(r[0]): str(r[t.col(f"best {mapping}")]) for r in t.rows()}
+        near = {d: {f"{p}x{p}" for p in ties.get(d, {}).get(mapping, [])} for d in best}
+        good = sum(b in ("4x4", "8x8") for b in best.values())
+        tied = sum(b not in ("4x4", "8x8") and bool(near[d] & {"4x4", "8x8"})
+                   for d, b in best.items())  # fmt: skip
+        v = ("holds" if good == len(best) else "holds only within noise" if good + tied == len(best)
+             else "partly holds" if good + tied else "does not hold")  # fmt: skip
+        verdicts.append(f"{mapping}: {v}")
+        parts.append(f"best ({label}): " + ", ".join(f"{k} {b}" for k, b in best.items())
+                     + f" ({good} of {len(best)} at 4x4/8x8"
+                     + (f", {tied} more within noise of one" if tied else "") + ")")  # fmt: skip
+    return "; ".join(verdicts), "; ".join(parts)
 
 
 def claim_resolution() -> tuple[str, str]:
     ratio = load("table03").values("ratio")
+    t = load("table03")
     verdict = range_verdict(ratio, 0.35, 0.50, lambda v: v > 0.25)
-    return verdict, f"best-fps ratio at 4x the pixels {span(ratio)} (linear: 0.25)"
+    return verdict, (f"best-fps ratio at 4x the pixels {span(ratio)} (linear: 0.25)"
+                     + noise_note(t, "ratio", 0.25))  # fmt: skip
 
 
 def claim_build() -> tuple[str, str]:
-    speed = load("table04").values("speed-up")
-    verdict = range_verdict(speed, 1.58, 4.28, lambda v: v > 1.0)
-    return verdict, f"sphere-center over standard build {span(speed)}x"
+    t = load("table04")
+    speed = t.values("speed-up")
+    verdict = noisy_verdict(range_verdict(speed, 1.58, 4.28, lambda v: v > 1.0), t, "speed-up",
+                            len(speed))  # fmt: skip
+    return verdict, f"sphere-center over standard build {span(speed)}x" + noise_note(t, "speed-up")
 
 
 def claim_render_grid() -> tuple[str, str]:
     t = load("table05")
     s8 = t.values("speed-up 8x8")
-    verdict = range_verdict(s8, 1.02, 1.27, lambda v: v >= 1.0)
+    verdict = noisy_verdict(range_verdict(s8, 1.02, 1.27, lambda v: v >= 1.0), t,
+                            "speed-up 8x8", len(s8))  # fmt: skip
     try:
-        s2 = f"; 2x2 unrolled {span(t.values('speed-up 2x2'))}x"
+        s2 = f"; 2x2 unrolled {span(t.values('speed-up 2x2'))}x" + noise_note(t, "speed-up 2x2")
     except Missing:
         s2 = ""
-    return verdict, f"sphere-center over standard, 8x8: {span(s8)}x{s2}"
+    return verdict, f"sphere-center over standard, 8x8: {span(s8)}x" + noise_note(
+        t, "speed-up 8x8"
+    ) + s2
 
 
 def claim_memory() -> tuple[str, str]:
@@ -177,10 +254,11 @@ def claim_cull_speed() -> tuple[str, str]:
     t = load("table07")
     i = t.col("speed-up")
     speed = t.values(t.header[i])
-    verdict = range_verdict(speed, 1.17, 1.68, lambda v: v > 1.0)
+    verdict = noisy_verdict(range_verdict(speed, 1.17, 1.68, lambda v: v > 1.0), t,
+                            t.header[i], len(speed))  # fmt: skip
     others = [h for h in t.header if "speed-up" in h and "paper" not in h and h != t.header[i]]
-    extra = "".join(f"; {h}: {span(t.values(h))}x" for h in others)
-    return verdict, f"{t.header[i]}: {span(speed)}x{extra}"
+    extra = "".join(f"; {h}: {span(t.values(h))}x{noise_note(t, h)}" for h in others)
+    return verdict, f"{t.header[i]}: {span(speed)}x{noise_note(t, t.header[i])}{extra}"
 
 
 def _range_columns(t: Table) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
@@ -224,39 +302,83 @@ def claim_shadows() -> tuple[str, str]:
 
 
 def claim_single_ray() -> tuple[str, str]:
-    speed = load("table10").values("CGT / best single-ray")
-    verdict = range_verdict(speed, 1.35, 14.48, lambda v: v > 1.0)
-    return verdict, f"CGT over the faster of our two single-ray grids {span(speed)}x"
+    t = load("table10")
+    speed = t.values("CGT / best single-ray")
+    lo, hi = 1.35, 14.48
+    inside = [k for k, v in speed.items() if lo <= v <= hi]
+    verdict = noisy_verdict(range_verdict(speed, lo, hi, lambda v: v > 1.0), t,
+                            "CGT / best single-ray", len(speed))  # fmt: skip
+    machine = t.data.get("machine", {}).get("simd", "SIMD")
+    return verdict, (
+        f"CGT over the fastest of our single-ray frames (two grids, scanline and tile order) "
+        f"{span(speed)}x; {len(inside)} of {len(speed)} datasets in the paper's "
+        f"{lo}-{hi}x"
+        + (f" ({', '.join(inside)})" if inside else "")
+        + noise_note(t, "CGT / best single-ray")
+        + f". Our single-ray DDA is SIMD ({machine}, one ray per lane), the paper's RTRT "
+        "was scalar (its CGT gain includes SIMD itself; ours does not)"
+    )
 
 
 def claim_gpu() -> tuple[str, str]:
+    """The 2006 GPU cannot be rerun; the verdict counts the datasets where CGT beats modern
+    peers (beyond the noise) on the same frames."""
     t = load("table10")
-    cgt = t.values("CGT fps")
-    parts = []
-    for label, needle in (("Mitsuba traversal", "ray_intersect_preliminary"),
-                          ("Mitsuba render", "Mitsuba render"),
-                          ("OVITO Tachyon", "Tachyon"), ("OVITO OSPRay", "OSPRay")):  # fmt: skip
-        peer = t.values(needle)
-        ratio = {k: cgt[k] / v for k, v in peer.items() if k in cgt and v > 0}
-        if ratio:
-            parts.append(f"CGT / {label} {span(ratio)}x")
+    parts, wins, total = [], 0, 0
+    for label, needle in (("Mitsuba traversal (best ray order)", "CGT / Mitsuba traversal"),
+                          ("Mitsuba render", "CGT / Mitsuba render"),
+                          ("OVITO Tachyon, its per-call scene preparation included, our "
+                           "build excluded", "CGT / OVITO Tachyon"),
+                          ("OVITO OSPRay, the same", "CGT / OVITO OSPRay"),
+                          ("faster OVITO, our build + frame against its call",
+                           "CGT build + frame / faster OVITO")):  # fmt: skip
+        try:
+            ratio = t.values(needle)
+        except Missing:
+            continue
+        if not ratio:
+            continue
+        try:
+            spans = t.ranges(needle)
+        except Missing:
+            spans = {}
+        above = [k for k in ratio if spans.get(k, (ratio[k], ratio[k]))[0] > 1.0]
+        wins, total = wins + len(above), total + len(ratio)
+        parts.append(f"CGT / {label} {span(ratio)}x (faster beyond the noise on {len(above)} "
+                     f"of {len(ratio)})")  # fmt: skip
     ovito = t.data.get("ovito", {})
     if not ovito.get("available", True):
         parts.append(f"OVITO absent: {ovito.get('note', '')}")
-    return "not reproducible (2006 GPU); modern peers instead", "; ".join(parts)
+    if not total:
+        raise Missing("table10 has no peer ratios")
+    verdict = (f"not reproducible (2006 GPU); against modern peers CGT is faster in {wins} of "
+               f"{total} dataset/peer pairs")  # fmt: skip
+    return verdict, "; ".join(parts)
 
 
 def claim_lambda() -> tuple[str, str]:
     t = load("ablations")
-    lam = {float(r["lambda"]): float(r["render_ms"]) for r in t.data.get("lambda", [])}
-    mc = {int(r["macrocell"]): float(r["render_ms"]) for r in t.data.get("macrocell", [])}
-    if 1.0 not in lam or 6 not in mc:
+    raw_l = {float(r["lambda"]): r["render_ms"] for r in t.data.get("lambda", [])}
+    raw_m = {int(r["macrocell"]): r["render_ms"] for r in t.data.get("macrocell", [])}
+    if 1.0 not in raw_l or 6 not in raw_m:
         raise Missing("ablations.json lacks lambda = 1 or macrocell = 6")
+    lam = {k: _median(v) for k, v in raw_l.items()}
+    mc = {k: _median(v) for k, v in raw_m.items()}
     best_l, best_m = min(lam, key=lam.get), min(mc, key=mc.get)
     l_off, m_off = lam[1.0] / lam[best_l] - 1, mc[6] / mc[best_m] - 1
-    verdict = "holds" if best_l == 1.0 else "holds nearly" if l_off < 0.1 else "does not hold"
-    return verdict, (f"best lambda {best_l:g} (lambda 1 {100 * l_off:.0f} % slower), best "
-                     f"macrocell {best_m} (6: {100 * m_off:.0f} % slower), JP8")  # fmt: skip
+
+    def overlap(a: Any, b: Any) -> bool:
+        (a_lo, a_hi), (b_lo, b_hi) = _span_of(a), _span_of(b)
+        return a_lo <= b_hi and b_lo <= a_hi
+
+    l_noise = best_l != 1.0 and overlap(raw_l[1.0], raw_l[best_l])
+    m_noise = best_m != 6 and overlap(raw_m[6], raw_m[best_m])
+    verdict = ("holds" if best_l == 1.0 else "holds within noise" if l_noise
+               else "holds nearly" if l_off < 0.1 else "does not hold")  # fmt: skip
+    return verdict, (f"best lambda {best_l:g} (lambda 1 {100 * l_off:.0f} % slower"
+                     + (", within noise" if l_noise else "") + f"), best macrocell {best_m} "
+                     f"(6: {100 * m_off:.0f} % slower" + (", within noise" if m_noise else "")
+                     + "), JP8")  # fmt: skip
 
 
 def claim_timeseries() -> tuple[str, str]:
@@ -265,11 +387,17 @@ def claim_timeseries() -> tuple[str, str]:
     if not results:
         raise Missing("bench_timeseries.json has no results")
     r = max(results, key=lambda r: r["size"])
-    verdict = "holds" if r["frames_per_s"] >= INTERACTIVE_FPS else "partly holds"
+    frame_fps, wall_fps = _median(r["frames_per_s"]), _median(r["wall_frames_per_s"])
+    goal = float(r.get("goal_frames_per_s", TIMESERIES_GOAL_FPS))
+    verdict = (("holds" if frame_fps >= INTERACTIVE_FPS else "partly holds")
+               + f"; {goal:g} fps goal " + ("met" if wall_fps >= goal else "missed")
+               + " at the wall rate")  # fmt: skip
     return verdict, (
         f"{r['size']}^2, {r['particles']:,} particles a step: build "
-        f"{r['build_ms']:.1f} ms + render {r['render_ms']:.1f} ms = "
-        f"{r['frames_per_s']:.1f} fps (paper build: {r['paper_build_ms']} ms)"
+        f"{_median(r['build_ms']):.1f} ms + render {_median(r['render_ms']):.1f} ms = "
+        f"{frame_fps:.1f} fps (build + render); wall rate {wall_fps:.1f} fps (with waiting "
+        f"for the next step's data) against the {goal:g} fps goal; interactive threshold "
+        f"{INTERACTIVE_FPS:g} fps (paper build: {r['paper_build_ms']} ms)"
     )
 
 
@@ -309,6 +437,31 @@ CLAIMS: list[tuple[str, str, str, Callable[[], tuple[str, str]]]] = [
 ]  # fmt: skip
 
 
+def check_same_configuration() -> tuple[str, str]:
+    """Table I's 'fps (2x2 unrolled)' and Table X's 'CGT fps' are one configuration (Settings(),
+    all cores, the tables' camera): do their ranges overlap per dataset?"""
+    t1, t10 = load("table01"), load("table10")
+    a, b = t1.values("fps (2x2"), t10.values("CGT fps")
+    ra, rb = t1.ranges("fps (2x2"), t10.ranges("CGT fps")
+    common = [k for k in a if k in b]
+    if not common:
+        raise Missing("no dataset in both tables")
+    apart = [k for k in common if k in ra and k in rb
+             and not (ra[k][0] <= rb[k][1] and rb[k][0] <= ra[k][1])]  # fmt: skip
+    unknown = [k for k in common if k not in ra or k not in rb]
+    verdict = ("no ranges recorded" if len(unknown) == len(common) else
+               "consistent (ranges overlap)" if not apart else
+               f"differ beyond the noise on {len(apart)} of {len(common)} (machine drift "
+               "between the runs)")  # fmt: skip
+    return verdict, "; ".join(f"{k} {a[k]:.1f} vs {b[k]:.1f} fps" for k in common)
+
+
+CHECKS: list[tuple[str, str, Callable[[], tuple[str, str]]]] = [
+    ("The same configuration (Settings(), all cores) in Table I and Table X", "table01, table10",
+     check_same_configuration),
+]  # fmt: skip
+
+
 def verdict_rows() -> list[tuple[str, str, str, str, str]]:
     """(claim, where, verdict, evidence, source) for every claim."""
     out = []
@@ -333,31 +486,60 @@ def write_readme() -> None:
              "Generated by `experiments/run_all.py` from the JSON beside this file; do not "
              "edit. Each verdict is computed by a `claim_*` function there. 'holds': our "
              "numbers fall in the paper's range; 'holds qualitatively': the effect has the "
-             "paper's sign but another size; '[quick run]': measured on the scaled quick "
+             "paper's sign but another size; 'within noise': the measured range (min-max of "
+             "the timed frames, or of the per-round ratios of an interleaved loop) spans the "
+             "difference the claim rests on; '[quick run]': measured on the scaled quick "
              "datasets, not the paper's.", "",
              "| claim | paper | verdict | ours | table |", "|---|---|---|---|---|"]  # fmt: skip
     for text, where, verdict, evidence, source in verdict_rows():
         cells = (text, where, f"**{verdict}**", evidence, source)
         lines.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
+    lines += ["", "## Consistency between tables", "", "| check | tables | result | numbers |",
+              "|---|---|---|---|"]  # fmt: skip
+    for text, names, fn in CHECKS:
+        try:
+            verdict, evidence = fn()
+        except Missing as exc:
+            verdict, evidence = "not measured yet", str(exc)
+        except (KeyError, ValueError, TypeError, ZeroDivisionError) as exc:
+            verdict, evidence = "unreadable", f"{type(exc).__name__}: {exc}"
+        cells = (text, names, f"**{verdict}**", evidence)
+        lines.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
     (TABLES / "README.md").write_text("\n".join(lines) + "\n")
     print("wrote paper_tables/README.md")
 
 
-def scripts() -> list[Path]:
+def scripts(only: Sequence[str] = ()) -> list[Path]:
+    """The table scripts in order, then ablations.py; ``only`` picks some by table number
+    ("4", "04", "table04") or stem prefix ("ablations")."""
     found = sorted(HERE.glob("table[0-9][0-9]_*.py"))
     ablations = HERE / "ablations.py"
-    return found + ([ablations] if ablations.exists() else [])
+    every = found + ([ablations] if ablations.exists() else [])
+    if not only:
+        return every
+    wanted = []
+    for key in only:
+        stem = f"table{int(key):02d}" if key.isdigit() else key
+        match = [p for p in every if p.stem.startswith(stem)]
+        if not match:
+            raise SystemExit(f"--only {key}: no such script (have {[p.stem for p in every]})")
+        wanted += [p for p in match if p not in wanted]
+    return wanted
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small scales (a smoke test)")
     parser.add_argument("--readme-only", action="store_true", help="only rewrite README.md")
+    parser.add_argument("--only", nargs="+", default=(), metavar="TABLE",
+                        help="run only these scripts: table numbers (4 5 10) or stems")  # fmt: skip
+    parser.add_argument("--repeats", type=int, default=None, help="timed frames per figure")
     args = parser.parse_args()
     failed = []
     if not args.readme_only:
-        for script in scripts():
+        for script in scripts(args.only):
             command = [sys.executable, str(script)] + (["--quick"] if args.quick else [])
+            command += ["--repeats", str(args.repeats)] if args.repeats else []
             print(f"== {script.name}", flush=True)
             start = time.perf_counter()
             rc = subprocess.run(command, cwd=HERE.parent).returncode

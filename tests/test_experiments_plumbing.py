@@ -1,0 +1,112 @@
+"""The experiments' timing helpers and verdict logic (fast; no timing assertions)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+sys.path.insert(0, str(EXPERIMENTS))
+
+import common  # noqa: E402
+import run_all  # noqa: E402
+
+
+def test_01_spread_median_range_and_json_summary():
+    s = common.Spread([3.0, 1.0, 2.0, 5.0, 4.0], compile_ms=7.0)
+    assert float(s) == 3.0 and (s.lo, s.hi) == (1.0, 5.0)
+    summary = json.loads(json.dumps(common.plain({"t": s, "rows": [[s]]})))
+    assert summary["t"] == {"median": 3.0, "min": 1.0, "max": 5.0, "n": 5,
+                            "samples": [3.0, 1.0, 2.0, 5.0, 4.0], "compile_ms": 7.0}  # fmt: skip
+    assert common.markdown_table(["x"], [[s]]).splitlines()[-1] == "| 3.00 (1.00-5.00) |"
+
+
+def test_02_map_and_paired_ratio_keep_the_spread():
+    a = common.Spread([10.0, 20.0, 40.0])
+    fps = a.map(lambda ms: 1e3 / ms)
+    assert (fps.lo, float(fps), fps.hi) == (25.0, 50.0, 100.0)
+    b = common.Spread([5.0, 10.0, 10.0])
+    r = common.ratio(a, b)  # paired per round: 2, 2, 4
+    assert isinstance(r, common.Spread) and (r.lo, float(r), r.hi) == (2.0, 2.0, 4.0)
+    assert common.ratio(6.0, 3.0) == 2.0
+
+
+def test_03_within_noise_is_range_overlap():
+    assert common.within_noise(common.Spread([1.0, 3.0]), common.Spread([2.5, 4.0]))
+    assert not common.within_noise(common.Spread([1.0, 2.0]), common.Spread([2.5, 4.0]))
+    assert common.within_noise(common.Spread([0.9, 1.2]), 1.0)
+
+
+def test_04_interleave_runs_round_robin_after_warmup():
+    calls: list[str] = []
+
+    def run(name: str):
+        def once() -> float:
+            calls.append(name)
+            return float(len(calls))
+
+        return once
+
+    out = common.interleave({"a": run("a"), "b": run("b"), "c": run("c")}, repeats=3, warmup=1)
+    assert calls[:3] == ["a", "b", "c"]  # warm-up, untimed
+    assert calls[3:] == ["a", "b", "c", "b", "c", "a", "c", "a", "b"]  # rotating start
+    assert all(len(s.samples) == 3 and s.compile_ms is not None for s in out.values())
+
+
+def test_05_time_ms_evaluates_a_drjit_result():
+    import drjit as dr
+    from drjit.llvm import Float
+
+    t = common.time_ms(lambda: dr.arange(Float, 1000) * 2.0, repeats=7, warmup=2)
+    assert len(t.samples) == 7 and t.lo <= float(t) <= t.hi
+
+
+@pytest.fixture
+def tables_dir(tmp_path, monkeypatch):
+    monkeypatch.setattr(run_all, "TABLES", tmp_path)
+    return tmp_path
+
+
+def write(dir_: Path, name: str, payload: dict) -> None:
+    (dir_ / f"{name}.json").write_text(json.dumps(payload))
+
+
+def test_06_verdict_says_within_noise_when_every_range_spans_one(tables_dir):
+    write(tables_dir, "table04", {"header": ["dataset", "source", "speed-up"],
+                                  "rows": [["A", "ours", 1.6], ["A", "paper", 1.75]],
+                                  "ranges": [[None, None, [0.9, 2.0]], None]})  # fmt: skip
+    verdict, evidence = run_all.claim_build()
+    assert verdict == "within noise" and "A" in evidence
+    write(tables_dir, "table04", {"header": ["dataset", "source", "speed-up"],
+                                  "rows": [["A", "ours", 1.6]],
+                                  "ranges": [[None, None, [1.5, 1.7]]]})  # fmt: skip
+    assert run_all.claim_build()[0] == "holds"
+
+
+def test_07_single_ray_verdict_counts_datasets_and_names_simd(tables_dir):
+    write(tables_dir, "table10", {"header": ["dataset", "CGT / best single-ray"],
+                                  "rows": [["A", 2.0], ["B", 0.8]],
+                                  "ranges": [[None, [1.8, 2.2]], [None, [0.7, 0.9]]],
+                                  "machine": {"simd": "AVX2 (8 float lanes)"}})  # fmt: skip
+    verdict, evidence = run_all.claim_single_ray()
+    assert verdict == "partly holds"
+    assert "1 of 2 datasets" in evidence and "SIMD" in evidence and "scalar" in evidence
+
+
+def test_08_no_verdict_is_a_fixed_string(tables_dir):
+    """claim_gpu's verdict follows the numbers: more wins, another verdict."""
+    header = ["dataset", "CGT / Mitsuba traversal"]
+    write(tables_dir, "table10", {"header": header, "rows": [["A", 0.5]],
+                                  "ranges": [[None, [0.4, 0.6]]]})  # fmt: skip
+    low = run_all.claim_gpu()[0]
+    write(tables_dir, "table10", {"header": header, "rows": [["A", 2.0]],
+                                  "ranges": [[None, [1.9, 2.1]]]})  # fmt: skip
+    assert run_all.claim_gpu()[0] != low
+
+
+def test_09_only_picks_scripts_by_number_or_stem():
+    names = [p.stem for p in run_all.scripts(["4", "05", "table10", "ablations"])]
+    assert names == ["table04_build", "table05_grids", "table10_comparison", "ablations"]
