@@ -61,10 +61,8 @@ def test_02_resolution_rejects_bad_lambda():
 # -- 2. sphere-center grid ----------------------------------------------------
 
 
-@pytest.mark.parametrize("name", list(SCENES))
-def test_10_each_particle_in_the_cell_of_its_centre(name):
-    ps = SCENES[name]()
-    grid = SphereCenterGrid.build(ps)
+def check_cells_of_centres(ps: ParticleSet, grid) -> int:
+    """Each particle stored in its centre's cell; returns how many cells float32 moved."""
     ids = grid.ids.numpy().astype(np.int64)
     assert np.array_equal(np.sort(ids), np.arange(ps.n)), "ids must be a permutation"
     cells = sorted_cells(grid)
@@ -75,14 +73,41 @@ def test_10_each_particle_in_the_cell_of_its_centre(name):
         cell_coords_numpy(ps.positions[ids], grid.layout, np.float32), grid.layout
     )
     assert np.array_equal(cells, expect32)
-    # ... which differs from exact float64 arithmetic only next to a cell boundary.
+    # ... which differs from exact float64 arithmetic only next to a cell boundary: within
+    # 2 float32 ulps of the largest cell coordinate (measured 0.18 ulps, test_10b).
     c64 = cell_coords_numpy(ps.positions[ids], grid.layout, np.float64)
     c32 = cell_coords_numpy(ps.positions[ids], grid.layout, np.float32)
     off = np.any(c64 != c32, axis=1)
     if off.any():
-        f = (ps.positions[ids][off] - np.asarray(grid.layout.lo)) / grid.layout.h
+        f = (ps.positions[ids].astype(np.float64) - np.asarray(grid.layout.lo)) / grid.layout.h
+        ulp = float(np.finfo(np.float32).eps) * float(np.abs(f).max())
         assert np.all(np.abs(c64[off] - c32[off]) <= 1)
-        assert np.all(np.min(np.abs(f - np.round(f)), axis=1) < 1e-4)
+        assert np.all(np.min(np.abs(f[off] - np.round(f[off])), axis=1) <= 2 * ulp)
+    return int(off.sum())
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_10_each_particle_in_the_cell_of_its_centre(name):
+    ps = SCENES[name]()
+    check_cells_of_centres(ps, SphereCenterGrid.build(ps))
+
+
+def test_10b_centres_a_hair_from_cell_walls():
+    """2000 of 5000 centres moved to within 3e-7 (relative) of a cell wall of the same
+    layout: float32 puts some in the neighbouring cell (measured 629), only there."""
+    base = random_scene(5000)
+    layout = SphereCenterGrid.build(base).layout
+    rng = np.random.default_rng(5)
+    pos = base.positions.astype(np.float64)
+    lo_b, hi_b = pos.min(0), pos.max(0)
+    inner = np.flatnonzero(np.all((pos > lo_b + 1) & (pos < hi_b - 1), axis=1))[:2000]
+    walls = np.asarray(layout.lo) + rng.integers(1, np.asarray(layout.dims) - 1,
+                                                 (len(inner), 3)) * layout.h  # fmt: skip
+    pos[inner] = walls * (1 + rng.uniform(-3e-7, 3e-7, walls.shape))
+    ps = ParticleSet(pos, base.radii, {n: base.attribute(n) for n in base.attribute_names})
+    grid = SphereCenterGrid.build(ps)
+    assert grid.layout == layout  # same bounds and count: the walls are the same
+    assert check_cells_of_centres(ps, grid) > 100
 
 
 @pytest.mark.parametrize("name", list(SCENES))
