@@ -62,4 +62,7 @@ def test_methods_agree_on_ids(name, ps):
             ta = sphere_roots(o[both] - pos[ia], d[both], ps.radii[ia])
             tb = sphere_roots(o[both] - pos[ib], d[both], ps.radii[ib])
             assert np.all(np.abs(ta - tb) <= TIE_REL * np.minimum(ta, tb)), f"{a} vs {b}"
-        assert both.sum() <= 0.01 * n, f"{a} vs {b}: {both.sum()} ties"
+        # Measured: no differing pixel at all between any two methods (both scenes).
+        assert both.sum() <= 0.001 * n, f"{a} vs {b}: {both.sum()} ties"
+    # The view must see particles (measured 705 and 409 hit pixels of 3072).
+    assert all((v != 0xFFFFFFFF).sum() > 300 for v in ids.values())
