@@ -2,14 +2,17 @@
 
 SCENE is a file (.npz, LAMMPS dump, XYZ/extended XYZ) or a built-in dataset
 name (cylinder, jp8, bullet, thunder, foam, bullettorso; ``--scale``,
-``--seed``). Bad input ends with a one-line message and exit code 2 (a
-traceback only with ``--debug``).
+``--seed``). Bad input (an option's value, a file, a camera or light JSON, a
+step, an attribute) ends with a one-line message naming the problem and exit
+code 2, like argparse's own errors (a traceback only with ``--debug``). Any
+other exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -17,10 +20,27 @@ from pathlib import Path
 from typing import Any
 
 EXIT_BAD_INPUT = 2
+MAX_IMAGE_SIDE = 16384  # pixels, --width / --height / a camera file's size
+MAX_SHADOW_SAMPLES = 64  # --shadows N: at most 64 x 64 shadow rays a hit
+MAX_RAYS = 1 << 31  # primary or shadow rays of one frame (32-bit ray indices)
+MAX_LAMBDA = 1000.0  # cells per particle
+IMAGE_SUFFIXES = (".png", ".exr")
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+class UsageError(ValueError):
+    """An input the user must fix (an option's value, a file's content): one line, exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors raised as UsageError: one line, not usage + message."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise UsageError(f"{message} (see {self.prog} --help)")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="cgt-render",
         description="Ray trace particles with coherent grid traversal (Dr.Jit LLVM backend).",
     )
@@ -72,6 +92,81 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise UsageError(message)
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse option values that cannot work, before anything is loaded (one line each)."""
+    _require(
+        math.isfinite(args.scale) and args.scale > 0,
+        f"--scale must be a finite number > 0, got {args.scale}",
+    )
+    _require(args.seed >= 0, f"--seed must be >= 0, got {args.seed}")
+    _require(
+        all(map(math.isfinite, args.view)) and -90.0 < args.view[1] < 90.0,
+        f"--view {args.view[0]} {args.view[1]}: expected a finite azimuth and an "
+        "elevation in (-90, 90) degrees",
+    )
+    for name in ("width", "height"):
+        size = getattr(args, name)
+        _require(
+            1 <= size <= MAX_IMAGE_SIDE, f"--{name} must be in 1..{MAX_IMAGE_SIDE}, got {size}"
+        )
+    _require(0.0 < args.fov < 180.0, f"--fov must be in (0, 180) degrees, got {args.fov}")
+    _require(1 <= args.packet <= 64, f"--packet must be in 1..64, got {args.packet}")
+    _require(
+        args.unroll is None or args.unroll in (1, 2, 4),
+        f"--unroll must be 1, 2 or 4, got {args.unroll}",
+    )
+    if args.value_range is not None:
+        _require(
+            all(map(math.isfinite, args.value_range)),
+            f"--range must be two finite numbers, got {list(args.value_range)}",
+        )
+    _require(0.0 <= args.ambient <= 1.0, f"--ambient must be in 0..1, got {args.ambient}")
+    _require(
+        all(math.isfinite(c) and c >= 0 for c in args.background),
+        f"--background must be three finite numbers >= 0, got {list(args.background)}",
+    )
+    _require(
+        0 <= args.shadows <= MAX_SHADOW_SAMPLES,
+        f"--shadows must be in 0..{MAX_SHADOW_SAMPLES}, got {args.shadows}",
+    )
+    _require(
+        math.isfinite(args.lambda_) and 0 < args.lambda_ <= MAX_LAMBDA,
+        f"--lambda must be in (0, {MAX_LAMBDA:g}], got {args.lambda_}",
+    )
+    _require(args.macrocell >= 1, f"--macrocell must be >= 1, got {args.macrocell}")
+    _require(args.repeat >= 1, f"--repeat must be >= 1, got {args.repeat}")
+    for text in args.cull:
+        parse_cull(text)
+    for option in ("scene", "camera", "light", "out", "video"):
+        value = getattr(args, option)
+        _require(value is None or "\x00" not in str(value),
+                 f"{option if option == 'scene' else '--' + option}: a path cannot hold a NUL "
+                 "character")  # fmt: skip
+    series = bool(args.frames or args.video)
+    if args.out is not None:
+        suffix = Path(str(args.out)).suffix.lower()
+        _require(
+            suffix in IMAGE_SUFFIXES, f"--out {args.out}: unknown image extension; use .png or .exr"
+        )
+        if not series:
+            parent = args.out.parent
+            _require(parent.is_dir(), f"--out {args.out}: the folder {parent} does not exist")
+    if args.video is not None:
+        _require(
+            args.video.suffix.lower() in VIDEO_SUFFIXES,
+            f"--video {args.video}: unknown video extension; use .mp4 or .gif",
+        )
+        _require(
+            args.video.parent.is_dir(),
+            f"--video {args.video}: the folder {args.video.parent} does not exist",
+        )
+
+
 def load_particles(args: argparse.Namespace):
     """A ParticleSet from a file or a built-in dataset name."""
     from .datasets import DATASETS, make_dataset
@@ -79,12 +174,15 @@ def load_particles(args: argparse.Namespace):
 
     path = Path(args.scene)
     if path.exists():
-        return load_scene(path, step=args.step)
+        try:
+            return load_scene(path, step=args.step)
+        except IndexError as exc:  # the step is out of range; the message names the file
+            raise UsageError(f"--step {args.step}: {exc}") from exc
     if args.scene.lower() in DATASETS:
-        if not args.scale > 0:
-            raise ValueError(f"--scale must be > 0, got {args.scale}")
+        if args.step not in (None, 0, -1):
+            raise UsageError(f"--step {args.step}: the built-in dataset {args.scene} has one step")
         return make_dataset(args.scene, scale=args.scale, seed=args.seed)
-    raise ValueError(
+    raise UsageError(
         f"{args.scene}: no such file, and not a built-in dataset ({', '.join(DATASETS)})"
     )
 
@@ -98,12 +196,28 @@ def make_camera(args: argparse.Namespace, particles):
     else:
         camera = Camera.auto_frame(lo, hi, args.width, args.height, fov=args.fov,
                                    azimuth=args.view[0], elevation=args.view[1])  # fmt: skip
-    camera.check_sees(lo, hi)
-    if camera.inside(lo, hi):
+    try:
+        camera.check_sees(lo, hi)
+    except ValueError as exc:  # the camera looks away from the data
+        raise UsageError(str(exc)) from exc
+    side = max(camera.width, camera.height)
+    if side > MAX_IMAGE_SIDE:
+        raise UsageError(f"{camera.source}: an image side of {side} pixels; at most "
+                         f"{MAX_IMAGE_SIDE}")  # fmt: skip
+    per_hit = args.shadows**2 if args.shadows else 1
+    if camera.width * camera.height * (-(-per_hit // 4) * 4) > MAX_RAYS:
+        raise UsageError(f"{camera.width} x {camera.height} pixels with --shadows {args.shadows} "
+                         f"are more than {MAX_RAYS} rays")  # fmt: skip
+    return camera
+
+
+def note_camera_inside(camera, particles) -> None:
+    """A one-line note (not an error) when the eye lies inside the data's bounding box;
+    printed once the input is known to be good, so that an error stays the only line."""
+    if camera.inside(*particles.bounds):
         print(
             f"cgt-render: note: the camera at {camera.origin} is inside the data", file=sys.stderr
         )
-    return camera
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -113,10 +227,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from .progress import progress
     from .render import Settings, grid_for_method, render
 
-    if args.repeat < 1:
-        raise ValueError(f"--repeat must be >= 1, got {args.repeat}")
-    if args.out is not None and args.out.suffix.lower() not in (".png", ".exr"):
-        raise ValueError(f"{args.out}: unknown image extension; use .png or .exr")
     with progress(f"cgt-render: loading {args.scene}"):
         t0 = time.perf_counter()
         particles = load_particles(args)
@@ -126,6 +236,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     unroll = settings.unroll
 
     grid_type = grid_for_method(args.method)
+    check_grid(grid_type, particles, args)
+    note_camera_inside(camera, particles)
     # The first build compiles the build kernels (compile time read off the kernel history);
     # the grid that is used is built a second time, so build_ms is run time only.
     dr.set_flag(dr.JitFlag.KernelHistory, True)
@@ -185,16 +297,51 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def check_grid(grid_type, particles, args: argparse.Namespace) -> None:
+    """Refuse a --lambda / --macrocell that gives no valid grid for these particles."""
+    from .grid.layout import resolution
+
+    lo, hi = grid_type.domain(particles)
+    try:
+        resolution(lo, hi, particles.n, args.lambda_, args.macrocell, particles.r_max)
+    except ValueError as exc:  # too many cells
+        raise UsageError(f"--lambda {args.lambda_}, --macrocell {args.macrocell}: {exc}") from exc
+
+
+def check_attributes(args: argparse.Namespace, particles) -> None:
+    """--attr and --cull must name attributes of the data (each --cull one at most once)."""
+    names = list(particles.attribute_names)
+    if args.attr is not None and args.attr not in names:
+        raise UsageError(f"--attr {args.attr!r}: no such attribute; the data has {names}")
+    culled = [parse_cull(text)[0] for text in args.cull]
+    for name in culled:
+        if name not in names:
+            raise UsageError(f"--cull {name!r}: no such attribute; the data has {names}")
+        if culled.count(name) > 1:
+            raise UsageError(f"--cull {name!r} given twice")
+    if culled and args.method == "single":
+        raise UsageError("--cull (range culling) is not available with --method single")
+
+
 def make_settings(args: argparse.Namespace, particles, camera):
     """The render Settings the flags describe (the light may be placed from the data)."""
-    from .render import Settings
     from .shading import auto_rectangle_light, load_light
 
+    check_attributes(args, particles)
     unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
     if args.light == "auto":
         light = auto_rectangle_light(*particles.bounds, camera.origin, camera.up)
     else:
         light = load_light(args.light) if args.light is not None else None
+    try:
+        return _settings(args, unroll, light)
+    except ValueError as exc:  # Settings checks the combination (unroll vs packet, ...)
+        raise UsageError(str(exc).removeprefix("settings: ")) from exc
+
+
+def _settings(args: argparse.Namespace, unroll: int, light):
+    from .render import Settings
+
     return Settings(method=args.method, packet=args.packet, unroll=unroll,
                     culling=not args.no_culling, flat=args.flat_loop,
                     cull=tuple(parse_cull(text) for text in args.cull),
@@ -213,40 +360,50 @@ def load_series(args: argparse.Namespace):
     if path.exists():
         return load_series_file(path)
     if args.scene.lower() == "jp8":
-        if not args.scale > 0:
-            raise ValueError(f"--scale must be > 0, got {args.scale}")
         return jp8_series(scale=args.scale, seed=args.seed)
     if args.scene.lower() in DATASETS:
-        raise ValueError(f"{args.scene}: a single step; of the built-in datasets only jp8 is a "
+        raise UsageError(f"{args.scene}: a single step; of the built-in datasets only jp8 is a "
                          "time series")  # fmt: skip
-    raise ValueError(f"{args.scene}: no such file or folder, and not the built-in series jp8")
+    raise UsageError(f"{args.scene}: no such file or folder, and not the built-in series jp8")
 
 
 def run_series(args: argparse.Namespace) -> dict[str, Any]:
     """Play --frames of a time series: rebuild, render and write every step."""
+    from .grid import SphereCenterGrid
     from .image_io import write_exr, write_png
     from .playback import parse_frames, play
     from .progress import progress
 
     if args.method != "cgt":
-        raise ValueError("time series render with --method cgt (the grid is rebuilt per step)")
+        raise UsageError("time series render with --method cgt (the grid is rebuilt per step)")
     pattern = str(args.out) if args.out is not None else None
     if pattern is not None:
-        if "%" not in pattern:
-            raise ValueError(f"--out {pattern!r}: a series needs a pattern such as frames/%04d.png")
-        if Path(pattern).suffix.lower() not in (".png", ".exr"):
-            raise ValueError(f"--out {pattern!r}: unknown image extension; use .png or .exr")
-        Path(pattern % 0).parent.mkdir(parents=True, exist_ok=True)
-    writer = _video_writer(args.video) if args.video is not None else None
+        try:
+            first_name = pattern % 0
+        except (TypeError, ValueError) as exc:  # not exactly one integer field
+            raise UsageError(f"--out {pattern!r}: a series needs a pattern with one integer "
+                             f"field such as frames/%04d.png ({exc})") from exc  # fmt: skip
+        if "\x00" in first_name:  # %c
+            raise UsageError(f"--out {pattern!r}: the pattern makes file names with a NUL")
+        Path(first_name).parent.mkdir(parents=True, exist_ok=True)
     series = load_series(args)
-    steps = parse_frames(args.frames or ":", len(series))
+    try:
+        steps = parse_frames(args.frames or ":", len(series))
+    except ValueError as exc:  # the message names --frames
+        raise UsageError(str(exc)) from exc
     first = series[steps[0]]
     camera = make_camera(args, first)
     settings = make_settings(args, first, camera)
 
-    def per_frame_camera(particles):
-        return make_camera(args, particles)
+    check_grid(SphereCenterGrid, first, args)
+    note_camera_inside(camera, first)
 
+    def per_frame_camera(particles):
+        camera = make_camera(args, particles)
+        note_camera_inside(camera, particles)
+        return camera
+
+    writer = _video_writer(args.video) if args.video is not None else None
     frames, wall = [], []
     try:
         with progress(f"cgt-render: {len(steps)} frames of {args.scene}", len(steps)) as bar:
@@ -297,17 +454,17 @@ def run_series(args: argparse.Namespace) -> dict[str, Any]:
 def _video_writer(path: Path):
     """An imageio writer for .mp4 (imageio-ffmpeg) or .gif, or a clear error."""
     suffix = path.suffix.lower()
-    if suffix not in (".mp4", ".gif"):
-        raise ValueError(f"--video {path}: unknown video extension; use .mp4 or .gif")
+    if suffix not in VIDEO_SUFFIXES:
+        raise UsageError(f"--video {path}: unknown video extension; use .mp4 or .gif")
     try:
         import imageio.v2 as imageio
     except ImportError:
-        raise ValueError("--video needs imageio: pip install 'cgt_drjit[video]'") from None
+        raise UsageError("--video needs imageio: pip install 'cgt_drjit[video]'") from None
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
-            raise ValueError("--video .mp4 needs imageio-ffmpeg: pip install 'cgt_drjit[video]' "
+            raise UsageError("--video .mp4 needs imageio-ffmpeg: pip install 'cgt_drjit[video]' "
                              "(or write a .gif)") from None  # fmt: skip
         return imageio.get_writer(str(path), fps=24, macro_block_size=1)
     return imageio.get_writer(str(path), duration=1 / 12, loop=0)
@@ -320,11 +477,14 @@ def parse_cull(text: str) -> tuple[str, float, float]:
     try:
         if not (sep and sep2 and name):
             raise ValueError
-        return name, float(lo), float(rest)
+        bounds = float(lo), float(rest)
     except ValueError:
-        raise ValueError(
+        raise UsageError(
             f"--cull {text!r}: expected NAME:LO:HI, e.g. temperature:300:900"
         ) from None
+    if any(math.isnan(b) for b in bounds) or bounds[0] > bounds[1]:
+        raise UsageError(f"--cull {text!r}: expected numbers LO <= HI")
+    return name, *bounds
 
 
 def _compile_ms(history: list[dict]) -> float:
@@ -332,14 +492,42 @@ def _compile_ms(history: list[dict]) -> float:
     return sum(k.get("codegen_time", 0.0) + k.get("backend_time", 0.0) for k in history)
 
 
+def user_errors() -> tuple[type[Exception], ...]:
+    """The exceptions that report bad input, not a bug: each names the file or the field."""
+    from .camera import CameraError
+    from .image_io import ImageWriteError
+    from .io.errors import FormatError
+    from .particles import ParticleDataError
+    from .shading import LightError
+
+    return UsageError, CameraError, LightError, FormatError, ParticleDataError, ImageWriteError
+
+
+def _error_line(exc: BaseException) -> str:
+    """One line naming the problem (an OSError as 'file: reason')."""
+    if isinstance(exc, OSError) and exc.strerror:
+        names = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+        text = f"{names}: {exc.strerror}" if names else exc.strerror
+    else:
+        text = str(exc) or type(exc).__name__
+    return "cgt-render: error: " + " ".join(text.split())
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+        check_args(args)
+    except UsageError as exc:
+        print(_error_line(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except SystemExit as exc:  # --help
+        return exc.code if isinstance(exc.code, int) else 0
     try:
         report = run_series(args) if args.frames or args.video else run(args)
-    except (ValueError, KeyError, OSError, TypeError) as exc:
+    except (*user_errors(), OSError) as exc:  # files that cannot be read or written
         if args.debug:
             raise
-        print(f"cgt-render: error: {exc}", file=sys.stderr)
+        print(_error_line(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
     if args.timing_json:
         print(json.dumps(report))
