@@ -320,3 +320,13 @@ def test_11_property_random_tiny_scenes(
     # every ray is ill-conditioned (raw median measured up to 1.1e-4 over 1400 draws): the
     # per-ray models bound these; max relative t measured <= 1.7e-4 (bound 1e-3, ~6x).
     check(ps, grid, cam, packet, unroll=min(unroll, packet), median_rel=None, max_rel=1e-3)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+def test_12_scene_far_from_the_origin(grid_kind):
+    """The uniform scene moved 1e3 away from the origin, the eye with it: the same bounds
+    as at the origin (measured median 5.3e-8, max 3.3e-7 relative, model 0.40)."""
+    base = scene("uniform")
+    ps = ParticleSet(base.positions + 1e3, base.radii)
+    grid = GRIDS[grid_kind].build(ps)
+    check(ps, grid, framing(ps, azimuth=30, elevation=25), 4)

@@ -335,3 +335,12 @@ def test_11_property_random_tiny_scenes(
     # is ill-conditioned (raw median measured up to 2.2e-5 over 1400 draws): the per-ray
     # models bound these; max relative t measured <= 1.7e-4 (bound 1e-3, ~6x).
     check(ps, grid, cam, median_rel=None, max_rel=1e-3)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+def test_12_scene_far_from_the_origin(grid_kind):
+    """The uniform scene moved 1e3 away from the origin, the eye with it: the same bounds
+    as at the origin (measured median 5.5e-8, max 3.2e-7 relative, model 0.47)."""
+    base = scene("uniform")
+    ps = ParticleSet(base.positions + 1e3, base.radii)
+    check(ps, GRIDS[grid_kind].build(ps), framing(ps, azimuth=30, elevation=25))
