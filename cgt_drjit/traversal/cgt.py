@@ -17,7 +17,9 @@ Per packet, in the paper's order:
 
 1. set-up: major axis K, frustum slopes, slab of slices (``frustum.py``);
    the sphere-center grid enlarges the frustum by r_max, since spheres are
-   filed by centre only; the standard grid needs no enlargement;
+   filed by centre only; the standard grid needs no enlargement; both add
+   the float32 slack of the cell and eye coordinates (``rounding_margin``,
+   ``eye_margin``), without which a far-off scene loses cells to rounding;
 2. slice loop along K, with early termination shifted by the enlargement,
    skipping whole slabs of M slices whose macrocells in the frustum are empty;
 3. cell loop over the slice's [a0,a1] x [b0,b1] range as runs of cells along
@@ -42,9 +44,11 @@ from .frustum import (
     PacketFrustum,
     axis_component,
     cross_axes,
+    eye_margin,
     grid_upper,
     major_axis,
     ray_box_interval,
+    rounding_margin,
     setup_packets,
 )
 from .hits import NO_HIT, Hits, finish_hits
@@ -107,7 +111,10 @@ def trace_cgt(
         raise ValueError(f"cgt: {n_rays} rays are not whole packets of {packet_rays}")
     g = grid.layout.kernel_params()
     standard = isinstance(grid, StandardGrid)
-    enlarge = dr.opaque(Float, 0.0 if standard else grid.r_max)
+    # The frustum's shift: r_max on the sphere-center grid (spheres are filed by centre),
+    # plus on either grid the float32 slack of the cell coordinates and of the eye's.
+    shift = (0.0 if standard else grid.r_max) + rounding_margin(grid.layout, grid.r_max)
+    enlarge = dr.opaque(Float, shift) + eye_margin(o)
     lane = dr.arange(UInt32, n_rays // unroll)
     if packet_lanes > 1:
         frustum = setup_packets(o, d, active, packet_rays, g, enlarge)
@@ -116,6 +123,7 @@ def trace_cgt(
     else:  # a lane is a whole packet: its own-ray frustum (computed in the kernel) is exact
         pf = _no_packet_frustum()
     first_ray = lane * dr.opaque(UInt32, unroll)
+    lane_enlarge = dr.gather(Float, enlarge, first_ray)  # the rays of a lane share an origin
     rays = [first_ray + q for q in range(unroll)]
     lane_d = tuple(dr.gather(Array3f, d, r) for r in rays)
     lane_active = tuple(dr.gather(Bool, active, r) for r in rays)
@@ -127,7 +135,8 @@ def trace_cgt(
     t_q, record_q, counters, handled = _traverse(
         dr.gather(Array3f, o, first_ray), lane_d, lane_active, packet_frustum,
         g, grid.records, grid.cell_start, grid.refs if standard else None,
-        _skip_test(grid, ranges, range_macrocells), enlarge, dr.opaque(Bool, culling), stats, flat,
+        _skip_test(grid, ranges, range_macrocells), lane_enlarge, dr.opaque(Bool, culling), stats,
+        flat,
         lane_t_max, lane_ignore, any_hit, mailbox if standard else 0,
     )  # fmt: skip
     # One kernel for the traversal loop and all its outputs, then rays back in their order.

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import drjit as dr
 from drjit.llvm import Array3f, Bool, Float, UInt32
 
-from ..grid.layout import GridParams
+from ..grid.layout import GridLayout, GridParams
 
 
 def axis_component(v: Array3f, axis: UInt32) -> Float:
@@ -66,6 +66,21 @@ def ray_box_interval(o: Array3f, d: Array3f, lo: Array3f, hi: Array3f) -> tuple[
     near = dr.select(parallel, dr.select(within, -dr.inf, dr.inf), dr.minimum(t0, t1))
     far = dr.select(parallel, dr.select(within, dr.inf, -dr.inf), dr.maximum(t0, t1))
     return dr.max(near), dr.min(far)
+
+
+def rounding_margin(layout: GridLayout, r_max: float) -> float:
+    """Slack added to r_max so float32 rounding (cell filing, walls) never loses a sphere.
+
+    About 8 float32 ulps of the largest coordinate, plus 1e-5 of a cell and of r_max.
+    The traversals add as much of the eye's largest coordinate per ray (``eye_margin``).
+    """
+    scale = max(max(abs(v) for v in layout.lo), max(abs(v) for v in layout.hi))
+    return 1e-6 * scale + 1e-5 * (layout.h + r_max)
+
+
+def eye_margin(o: Array3f) -> Float:
+    """Per-ray slack for the rounding of ``o - lo`` and of t far from the eye: 8 ulps of |o|."""
+    return 1e-6 * dr.max(dr.abs(o))
 
 
 def grid_upper(g: GridParams) -> Array3f:

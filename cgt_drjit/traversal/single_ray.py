@@ -56,29 +56,14 @@ from __future__ import annotations
 import drjit as dr
 from drjit.llvm import Array3b, Array3f, Array3i, Array4f, Bool, Float, Int32, UInt32
 
-from ..grid.layout import GridLayout, GridParams
+from ..grid.layout import GridParams
 from ..grid.sphere_center import SphereCenterGrid
 from ..grid.standard import StandardGrid
-from .frustum import grid_upper, ray_box_interval
+from .frustum import eye_margin, grid_upper, ray_box_interval, rounding_margin
 from .hits import NO_HIT, Hits, finish_hits
 from .intersect import MAILBOX_SLOTS, Mailbox, keep_nearest
 
 STAT_NAMES = ("dda_cells", "rows", "cells", "ray_sphere_tests", "mailbox_skips")
-
-
-def rounding_margin(layout: GridLayout, r_max: float) -> float:
-    """Slack added to r_max so float32 rounding (cell filing, walls) never loses a sphere.
-
-    About 8 float32 ulps of the largest coordinate, plus 1e-5 of a cell and of r_max.
-    The traversal adds as much of the eye's largest coordinate per ray (``eye_margin``).
-    """
-    scale = max(max(abs(v) for v in layout.lo), max(abs(v) for v in layout.hi))
-    return 1e-6 * scale + 1e-5 * (layout.h + r_max)
-
-
-def eye_margin(o: Array3f) -> Float:
-    """Per-ray slack for the rounding of ``o - lo`` and of t far from the eye: 8 ulps of |o|."""
-    return 1e-6 * dr.max(dr.abs(o))
 
 
 def trace_single_ray(
