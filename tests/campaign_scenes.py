@@ -300,54 +300,20 @@ def draw_case(seed: int) -> Case:
 
 @dataclass
 class Outcome:
-    """A case's agreement with the oracle (see hit_checks.Agreement).
-
-    ``occluder_grazes``: rays whose ids differ (not a tie) because one of the two spheres
-    only grazes the ray (hit_checks' graze test: within ``GRAZE_REL |o - c|`` of its
-    radius), e.g. the oracle's nearest sphere grazed and missed in float32, our ray going
-    on to the sphere behind it. hit_checks classifies a graze only where one answer misses
-    altogether; this is the same float32 limit with something behind the grazed sphere.
-    """
+    """A case's agreement with the oracle (see hit_checks.Agreement: ties, grazes and
+    occluder grazes are classified there; everything else is an error)."""
 
     case: Case
     agreement: object  # hit_checks.Agreement
     seconds: float
-    occluder_grazes: int = 0
+
+    @property
+    def occluder_grazes(self) -> int:
+        return self.agreement.occluder_grazes
 
     @property
     def errors(self) -> int:
-        return self.agreement.errors - self.occluder_grazes
-
-
-GRAZE_REL = 1e-5  # hit_checks.compare_with_reference's default
-
-
-def _grazes(o: np.ndarray, d: np.ndarray, c: np.ndarray, r: np.ndarray) -> np.ndarray:
-    f = o - c
-    b = np.einsum("ij,ij->i", f, d)
-    perp = np.linalg.norm(f - b[:, None] * d, axis=1)
-    return np.abs(perp - r) <= GRAZE_REL * np.linalg.norm(f, axis=1) + 1e-6 * r
-
-
-def occluder_grazes(ids, o, d, positions, radii) -> int:
-    """Id differences (both hit, not a tie) where either sphere merely grazes the ray."""
-    from cgt_drjit.reference import sphere_roots, trace_reference
-
-    o = np.asarray(o, np.float64)
-    d = np.asarray(d, np.float64)
-    d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    radii = np.broadcast_to(np.asarray(radii, np.float64), (len(positions),))
-    ref = trace_reference(o, d, (positions, radii))
-    ours = np.where(ids == 0xFFFFFFFF, -1, ids.astype(np.int64))
-    diff = (ours >= 0) & (ref.ids >= 0) & (ours != ref.ids)
-    if not diff.any():
-        return 0
-    k, kr = ours[diff], ref.ids[diff]
-    t_ours = sphere_roots(o[diff] - positions[k], d[diff], radii[k])
-    tie = np.abs(t_ours - ref.t[diff]) <= 1e-4 * ref.t[diff]  # hit_checks' tie_rel
-    graze = _grazes(o[diff], d[diff], positions[k], radii[k])
-    graze |= _grazes(o[diff], d[diff], positions[kr], radii[kr])
-    return int((graze & ~tie).sum())
+        return self.agreement.errors
 
 
 _GRIDS: dict[str, type] = {}
@@ -393,8 +359,7 @@ def run_case(case: Case) -> Outcome:
     ps = case.particles
     pos = ps.positions.astype(np.float64)
     agreement = compare_with_reference(ids, t, o, d, pos, ps.radii)
-    extra = occluder_grazes(ids, o, d, pos, ps.radii) if agreement.errors else 0
-    return Outcome(case, agreement, time.perf_counter() - start, extra)
+    return Outcome(case, agreement, time.perf_counter() - start)
 
 
 def main(argv: list[str]) -> int:

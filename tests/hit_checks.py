@@ -8,7 +8,10 @@ classified, not ignored:
   (relative) of the float64 t of the reference's sphere;
 * a *graze*: one answer misses, and the sphere the other hit passes the ray line within
   ``graze_rel * |o - c|`` of its radius (the float32 discriminant ``r^2 - |perp|^2``
-  carries an error of that order).
+  carries an error of that order);
+* an *occluder graze*: both hit different spheres (not a tie), and one of the two only
+  grazes the ray as above (e.g. the nearest sphere grazed and missed in float32, the ray
+  going on to the sphere behind it): the same float32 limit with something behind.
 
 Every other difference is a real error.
 
@@ -62,11 +65,14 @@ class Agreement:
     median_t_model: float  # the median of the same
     max_normal: float = 0.0  # max |n - n_ref| (Euclidean) where normals were given
     max_n_model: float = 0.0  # max |n - n_ref| / (eps32 (|f| + t + s) / r)
+    occluder_grazes: int = 0  # id differences (not ties) where one sphere only grazes
 
     @property
     def errors(self) -> int:
         """Differences that are neither ties nor grazes."""
-        return (self.mismatched_hit_mask - self.grazes) + (self.mismatched_ids - self.ties)
+        return (self.mismatched_hit_mask - self.grazes) + (
+            self.mismatched_ids - self.ties - self.occluder_grazes
+        )
 
 
 def _graze(o, d, c, r, graze_rel):
@@ -131,12 +137,17 @@ def classify(
             grazes += int(_graze(o[sel], d[sel], positions[k], radii[k], graze_rel).sum())
     both = ours_hit & ref_hit
     id_diff = both & (ids != ref_ids)
-    ties = 0
+    ties = occluder_grazes = 0
     if id_diff.any():
         k, kr = ids[id_diff], ref_ids[id_diff]
-        t_ours = sphere_roots(o[id_diff] - positions[k], d[id_diff], radii[k])
-        t_ref = sphere_roots(o[id_diff] - positions[kr], d[id_diff], radii[kr])
-        ties = int((np.abs(t_ours - t_ref) <= tie_rel * t_ref).sum())
+        od, dd = o[id_diff], d[id_diff]
+        t_ours = sphere_roots(od - positions[k], dd, radii[k])
+        t_ref = sphere_roots(od - positions[kr], dd, radii[kr])
+        tie = np.abs(t_ours - t_ref) <= tie_rel * t_ref
+        graze = _graze(od, dd, positions[k], radii[k], graze_rel)
+        graze |= _graze(od, dd, positions[kr], radii[kr], graze_rel)
+        ties = int(tie.sum())
+        occluder_grazes = int((graze & ~tie).sum())
     same = both & ~id_diff
     err = np.abs(t[same] - ref_t[same])
     rel = err / np.maximum(ref_t[same], 1e-30)
@@ -165,6 +176,7 @@ def classify(
         median_t_model=float(np.median(model)) if err.size else 0.0,
         max_normal=max_normal,
         max_n_model=max_n_model,
+        occluder_grazes=occluder_grazes,
     )
 
 

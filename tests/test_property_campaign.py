@@ -176,8 +176,7 @@ def _write_table(suite: str, seeds: range, wall: float) -> None:
                   f"{t.depth_over} |")  # fmt: skip
     md += ["", "'occluder grazes': rays whose ids differ (not a tie) because one of the two "
            "spheres only grazes the ray (the graze test above), e.g. the nearest sphere grazed "
-           "and missed, the ray going on to the sphere behind it; hit_checks counts a graze "
-           "only where one answer misses altogether, so the campaign classifies these itself.",
+           "and missed, the ray going on to the sphere behind it (classified by hit_checks).",
            "", "'depth > 1e-3': scenes whose largest relative t error (rays that hit the same "
            "sphere as the oracle) exceeds 1e-3; recorded, not asserted.", ""]  # fmt: skip
     fails = _FAILURES[suite]
