@@ -505,8 +505,34 @@ def write_readme() -> None:
             verdict, evidence = "unreadable", f"{type(exc).__name__}: {exc}"
         cells = (text, names, f"**{verdict}**", evidence)
         lines.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
+    lines += machine_section()
     (TABLES / "README.md").write_text("\n".join(lines) + "\n")
     print("wrote paper_tables/README.md")
+
+
+def machine_section() -> list[str]:
+    """Where and when each table was measured: machines differ between sessions, and only
+    ratios measured in one run compare, so a page mixing machines says so."""
+    rows = []
+    for path in sorted(TABLES.glob("*.json")):
+        machine = json.loads(path.read_text()).get("machine")
+        if isinstance(machine, dict):
+            where = f"{machine.get('cpu', '?')}, {machine.get('simd', '?')}"
+            rows.append((path.stem, where, str(machine.get("date", "?"))))
+    if not rows:
+        return []
+    kinds = sorted({where for _, where, _ in rows})
+    note = (
+        "All tables were measured on one kind of machine."
+        if len(kinds) == 1
+        else f"The tables come from {len(kinds)} kinds of machine (below): a verdict that "
+        "combines two tables compares numbers from different machines only through ratios "
+        "each table measured in one run."
+    )
+    out = ["", "## Where each table was measured", "", note, "",
+           "| table | machine | measured |", "|---|---|---|"]  # fmt: skip
+    out += [f"| {name} | {where} | {date} |" for name, where, date in rows]
+    return out
 
 
 def scripts(only: Sequence[str] = ()) -> list[Path]:
