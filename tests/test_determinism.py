@@ -8,6 +8,10 @@ thread count and runs with 1, 2 and all cores (``dr.set_thread_count``; restored
 afterwards), for every method, with a headlight and with soft shadows (rectangle light,
 2 x 2 shadow rays per hit).
 
+A scene of duplicated particles puts an exact tie on every hit: the sphere reported
+then depends on the order the traversal meets them, i.e. on the grid's cell order, which
+the build makes independent of the thread schedule (``grid/counting_sort.py``).
+
 Sizes: Dr.Jit's LLVM backend splits a kernel into blocks of 16,384 lanes that threads
 share, so the scene (27,000 and 30,000 particles) and the image (144 x 121 = 17,424 rays,
 odd height: a partial row of tiles) are large enough for every build and traversal
@@ -47,6 +51,9 @@ def scene(kind: str) -> ParticleSet:
         g = np.arange(30) * 0.4
         pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
         return ParticleSet(pos, 0.2, {"a": rng.random(len(pos))})
+    if kind == "duplicates":  # every particle twice: exact ties on every hit
+        pos = rng.random((15_000, 3)) * 12
+        return ParticleSet(np.concatenate([pos, pos[::-1]]), 0.2, {"a": rng.random(30_000)})
     # Polydisperse (radii vary 10x) and coloured by an attribute.
     n = 30_000
     return ParticleSet(rng.random((n, 3)) * 12, rng.uniform(0.03, 0.3, n), {"a": rng.random(n)})
@@ -78,7 +85,7 @@ def restore_threads():
     dr.set_thread_count(before)
 
 
-@pytest.mark.parametrize("kind", ["polydisperse", "lattice"])
+@pytest.mark.parametrize("kind", ["polydisperse", "lattice", "duplicates"])
 @pytest.mark.parametrize("shadows", [0, 2], ids=["headlight", "soft-shadows"])
 @pytest.mark.parametrize(("method", "packet", "unroll", "flat"), METHODS)
 def test_01_frame_is_bit_identical_across_runs_and_thread_counts(
@@ -104,3 +111,24 @@ def test_02_thread_count_is_restored(restore_threads):
     assert dr.thread_count() == 1
     dr.set_thread_count(before)
     assert dr.thread_count() == before
+
+
+@pytest.mark.parametrize("grid_kind", ["sphere-center", "standard"])
+def test_03_grid_order_is_the_same_for_every_thread_count(restore_threads, grid_kind):
+    """The counting sort's atomic slots follow the thread schedule; the cell order of the
+    particles (sphere-center) or references (standard) must not. Also: a cell lists its
+    particles by input index."""
+    ps = scene("polydisperse")
+    method = "cgt" if grid_kind == "sphere-center" else "standard"
+    order = []
+    for n in THREADS + THREADS:
+        dr.set_thread_count(n)
+        grid = grid_for_method(method).build(ps)
+        listed = grid.ids if grid_kind == "sphere-center" else grid.refs
+        order.append((listed.numpy(), grid.cell_start.numpy()))
+    for listed, starts in order[1:]:
+        np.testing.assert_array_equal(listed, order[0][0])
+        np.testing.assert_array_equal(starts, order[0][1])
+    listed, starts = order[0]
+    for c in np.flatnonzero(np.diff(starts) > 1)[:500]:
+        assert np.all(np.diff(listed[starts[c] : starts[c + 1]].astype(np.int64)) > 0)

@@ -22,6 +22,7 @@ from drjit.llvm import Float, UInt32
 
 from ..particles import ParticleSet
 from .base import GridBase
+from .counting_sort import ordered_destination
 from .layout import (
     GridLayout,
     cell_coords,
@@ -90,9 +91,10 @@ class SphereCenterGrid(GridBase):
         slot = dr.scatter_inc(counts, cell)
         timer.stop("insert", counts, slot, cell)
 
-        # Merge: CSR cell starts, then records and ids scattered into cell order.
+        # Merge: CSR cell starts, then records and ids scattered into cell order, each
+        # cell's particles by input index (the atomic slots follow the thread schedule).
         cell_start = dr.prefix_sum(counts)
-        dest = dr.gather(UInt32, cell_start, cell) + slot
+        dest = ordered_destination(index, cell, slot, counts, cell_start)
         sorted_records = dr.empty(Float, RECORD_FLOATS * n)
         dr.scatter(sorted_records, record, dest)
         ids = dr.empty(UInt32, n)

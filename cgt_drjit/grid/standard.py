@@ -24,6 +24,7 @@ from drjit.llvm import Array3f, Array3u, Float, UInt32
 
 from ..particles import ParticleSet
 from .base import GridBase
+from .counting_sort import ordered_destination
 from .layout import (
     GridLayout,
     GridParams,
@@ -112,9 +113,10 @@ class StandardGrid(GridBase):
         )
         timer.stop("insert", counts, ref_cell, ref_slot, ref_owner)
 
-        # Merge: CSR cell starts, then each reference scattered into cell order.
+        # Merge: CSR cell starts, then each reference scattered into cell order (a cell's
+        # references by particle index, whatever order the atomic slots came in).
         cell_start = dr.prefix_sum(counts)
-        dest = dr.gather(UInt32, cell_start, ref_cell) + ref_slot
+        dest = ordered_destination(ref_owner, ref_cell, ref_slot, counts, cell_start)
         refs = dr.empty(UInt32, n_refs)
         dr.scatter(refs, ref_owner, dest)
         timer.stop("merge", cell_start, refs)
