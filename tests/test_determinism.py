@@ -10,7 +10,8 @@ afterwards), for every method, with a headlight and with soft shadows (rectangle
 
 A scene of duplicated particles puts an exact tie on every hit: the sphere reported
 then depends on the order the traversal meets them, i.e. on the grid's cell order, which
-the build makes independent of the thread schedule (``grid/counting_sort.py``).
+the sphere-center build makes independent of the thread schedule (``grid/counting_sort.py``);
+on the standard grid the traversals give an exact tie to the lower record (input index).
 
 Sizes: Dr.Jit's LLVM backend splits a kernel into blocks of 16,384 lanes that threads
 share, so the scene (27,000 and 30,000 particles) and the image (144 x 121 = 17,424 rays,
@@ -113,22 +114,22 @@ def test_02_thread_count_is_restored(restore_threads):
     assert dr.thread_count() == before
 
 
-@pytest.mark.parametrize("grid_kind", ["sphere-center", "standard"])
-def test_03_grid_order_is_the_same_for_every_thread_count(restore_threads, grid_kind):
+def test_03_sphere_center_order_is_the_same_for_every_thread_count(restore_threads):
     """The counting sort's atomic slots follow the thread schedule; the cell order of the
-    particles (sphere-center) or references (standard) must not. Also: a cell lists its
-    particles by input index."""
+    sphere-center grid's particles must not: each cell lists them by input index. (The
+    standard grid's references keep the atomic order; its traversals break exact ties
+    by record, which test_01's duplicated particles check.)"""
     ps = scene("polydisperse")
-    method = "cgt" if grid_kind == "sphere-center" else "standard"
     order = []
     for n in THREADS + THREADS:
         dr.set_thread_count(n)
-        grid = grid_for_method(method).build(ps)
-        listed = grid.ids if grid_kind == "sphere-center" else grid.refs
-        order.append((listed.numpy(), grid.cell_start.numpy()))
+        grid = grid_for_method("cgt").build(ps)
+        order.append((grid.ids.numpy(), grid.cell_start.numpy()))
     for listed, starts in order[1:]:
         np.testing.assert_array_equal(listed, order[0][0])
         np.testing.assert_array_equal(starts, order[0][1])
     listed, starts = order[0]
-    for c in np.flatnonzero(np.diff(starts) > 1)[:500]:
+    crowded = np.flatnonzero(np.diff(starts) > 1)
+    assert crowded.size > 100
+    for c in crowded[:500]:
         assert np.all(np.diff(listed[starts[c] : starts[c + 1]].astype(np.int64)) > 0)

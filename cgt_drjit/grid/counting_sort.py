@@ -1,4 +1,4 @@
-"""The counting sort's last step, shared by both grids: a deterministic place in cell order.
+"""The sphere-center counting sort's last step: a deterministic place in cell order.
 
 An atomic increment per cell (``dr.scatter_inc``) gives every item a unique slot in its
 cell, but in the order the threads happened to reach the cell, so for large inputs the
@@ -6,7 +6,9 @@ order inside a cell changes with the thread count and from run to run. A travers
 meets two spheres at exactly the same t (coincident duplicates) keeps the first it
 tests, so that order would reach the image. Instead each item takes its rank among its
 cell's items by key (the particle index): one short loop per item over its cell (a cell
-holds about 1 / lambda particles, or a few references on the standard grid).
+holds about 1 / lambda particles). The standard grid keeps its records in input order and
+breaks exact ties by record instead (``intersect.keep_nearest``), which costs its build
+nothing: ranking its references (several per particle) made it 30-50 % slower.
 """
 
 from __future__ import annotations

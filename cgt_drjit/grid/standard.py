@@ -24,7 +24,6 @@ from drjit.llvm import Array3f, Array3u, Float, UInt32
 
 from ..particles import ParticleSet
 from .base import GridBase
-from .counting_sort import ordered_destination
 from .layout import (
     GridLayout,
     GridParams,
@@ -113,10 +112,11 @@ class StandardGrid(GridBase):
         )
         timer.stop("insert", counts, ref_cell, ref_slot, ref_owner)
 
-        # Merge: CSR cell starts, then each reference scattered into cell order (a cell's
-        # references by particle index, whatever order the atomic slots came in).
+        # Merge: CSR cell starts, then each reference scattered into cell order. A cell
+        # lists its references in the order the atomic slots came in (it varies with the
+        # thread schedule); traversals break exact ties by record, i.e. input index.
         cell_start = dr.prefix_sum(counts)
-        dest = ordered_destination(ref_owner, ref_cell, ref_slot, counts, cell_start)
+        dest = dr.gather(UInt32, cell_start, ref_cell) + ref_slot
         refs = dr.empty(UInt32, n_refs)
         dr.scatter(refs, ref_owner, dest)
         timer.stop("merge", cell_start, refs)

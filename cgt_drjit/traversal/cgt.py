@@ -565,7 +565,9 @@ def _traverse(
             )
             test = pending & keep
             while test:  # runs at most once: a real branch, skipped if no lane tests
-                t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best, ignore)
+                t_best, best = _intersect_rays(
+                    o, ds, center, r, rec, t_best, best, ignore, refs is not None
+                )
                 test = Bool(False)
             box = Mailbox.push(box, rec, pending & ~seen)
             if stats:
@@ -634,7 +636,9 @@ def _traverse(
                     # rejects the sphere for every lane of a vector, no lane tests it.
                     test = Bool(keep)
                     while test:
-                        t_best, best = _intersect_rays(o, ds, center, r, rec, t_best, best, ignore)
+                        t_best, best = _intersect_rays(
+                            o, ds, center, r, rec, t_best, best, ignore, refs is not None
+                        )
                         test = Bool(False)
                     box = Mailbox.push(box, rec, ~seen)
                     if stats:
@@ -689,10 +693,11 @@ def _intersect_rays(
     t_best: tuple,
     best: tuple,
     ignore: tuple,
+    lower_on_tie: bool = False,
 ) -> tuple[tuple, tuple]:
     """Test one sphere against each of the lane's rays; keep every ray's nearest hit."""
     nearest = [
-        keep_nearest(o, dq, center, r, rec, tq, bq, iq)
+        keep_nearest(o, dq, center, r, rec, tq, bq, iq, lower_on_tie=lower_on_tie)
         for dq, tq, bq, iq in zip(ds, t_best, best, ignore, strict=True)
     ]
     return tuple(t for t, _ in nearest), tuple(b for _, b in nearest)

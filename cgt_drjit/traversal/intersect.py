@@ -55,14 +55,20 @@ def keep_nearest(
     best: UInt32,
     ignore: UInt32 | None = None,
     active: Bool | None = None,
+    lower_on_tie: bool = False,
 ) -> tuple[Float, UInt32]:
     """Test sphere ``rec`` against a ray; keep it if it is hit before ``t_best``.
 
     ``ignore`` names a record never to report (the sphere a shadow ray leaves);
-    ``active`` (if given) masks the lanes whose test counts.
+    ``active`` (if given) masks the lanes whose test counts. ``lower_on_tie``: an exact
+    tie in t goes to the lower record, whatever order the spheres are met in (the
+    standard grid, whose records are in input order but whose cells list them in the
+    order the build's atomic slots came in).
     """
     hit, t = intersect_sphere(o, d, center, r)
     closer = hit & (t < t_best)
+    if lower_on_tie:
+        closer |= hit & (t == t_best) & (rec < best)
     if ignore is not None:
         closer &= rec != ignore
     if active is not None:

@@ -268,7 +268,9 @@ def _test_reference(
     fresh = ~Mailbox.holds(box, rec)
     sphere = dr.gather(Array4f, records, rec * 2, fresh)
     center = Array3f(sphere.x, sphere.y, sphere.z)
-    t_best, best = keep_nearest(o, d, center, sphere.w, rec, t_best, best, None, fresh)
+    t_best, best = keep_nearest(
+        o, d, center, sphere.w, rec, t_best, best, None, fresh, lower_on_tie=True
+    )
     if stats:
         n_tests += UInt32(fresh)
         n_mailbox += UInt32(~fresh)
