@@ -272,8 +272,9 @@ def series() -> TimeSeries:
     return jp8_series(SERIES_SCALE, seed=3)
 
 
-def test_series_is_lazy_and_builds_the_intact_state_once(monkeypatch: pytest.MonkeyPatch) -> None:
-    calls = []
+def count_state_builds(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """Record the particle count of every build of the JP8 series' intact state."""
+    calls: list[int] = []
     real = ds._jp8_state
 
     def counting(count: int, seed: int):
@@ -281,6 +282,11 @@ def test_series_is_lazy_and_builds_the_intact_state_once(monkeypatch: pytest.Mon
         return real(count, seed)
 
     monkeypatch.setattr(ds, "_jp8_state", counting)
+    return calls
+
+
+def test_series_is_lazy_and_builds_the_intact_state_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = count_state_builds(monkeypatch)
     s = jp8_series(0.005)
     assert len(s) == JP8_STEPS and not calls
     s[3], s[170]
@@ -350,14 +356,7 @@ def test_series_steps_at_scale_one_keep_the_count_and_reuse_the_state(
 ) -> None:
     """The paper's 815,345 particles in every step, from one build of the intact state
     (each step is derived from it, never rebuilt). Speed belongs to the benchmarks."""
-    calls = []
-    real = ds._jp8_state
-
-    def counting(count: int, seed: int):
-        calls.append(count)
-        return real(count, seed)
-
-    monkeypatch.setattr(ds, "_jp8_state", counting)
+    calls = count_state_builds(monkeypatch)
     s = jp8_series()
     for k in (0, 50, 100, 172):
         assert len(s[k]) == 815_345
