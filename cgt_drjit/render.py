@@ -165,8 +165,9 @@ def trace(
         return trace_single_ray(grid, o, d, active, stats=settings.stats)
     lanes = (settings.packet // settings.unroll) ** 2
     rays_per_lane = settings.unroll * settings.unroll
-    return trace_cgt(grid, o, d, active, lanes, settings.culling, settings.stats, rays_per_lane,
-                     settings.flat, ranges, range_macrocells=settings.range_macrocells)  # fmt: skip
+    return trace_cgt(grid, o, d, active, packet_lanes=lanes, rays_per_lane=rays_per_lane,
+                     culling=settings.culling, stats=settings.stats, flat=settings.flat,
+                     ranges=ranges, range_macrocells=settings.range_macrocells)  # fmt: skip
 
 
 def attribute_ranges(grid, cull) -> dict[int, tuple[float, float]]:

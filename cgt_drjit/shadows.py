@@ -86,8 +86,8 @@ def shadow_visibility(
     s = samples_per_hit(light, n)
     if s == 0:
         return Float(1.0)
-    unroll = 4 if s >= 4 and rays_per_lane == 4 else 1
-    stride_n = -(-s // unroll) * unroll
+    lane_rays = 4 if s >= 4 and rays_per_lane == 4 else 1
+    stride_n = -(-s // lane_rays) * lane_rays
     count = dr.width(hits.t)
     ray = dr.arange(UInt32, count * stride_n)
     per_hit, stride = dr.opaque(UInt32, s), dr.opaque(UInt32, stride_n)
@@ -137,9 +137,9 @@ def shadow_visibility(
 
     # Four shadow rays per lane, each lane its own frustum (faster here than lanes sharing
     # the hit point's whole n x n frustum: 4x4 samples cost 7x an unshadowed frame, not 13x).
-    shadow = trace_cgt(grid, p, to_light, active, 1, culling, False, unroll,
-                       ranges=ranges, t_max=reach, ignore=record, any_hit=True,
-                       range_macrocells=range_macrocells)  # fmt: skip
+    shadow = trace_cgt(grid, p, to_light, active, rays_per_lane=lane_rays, culling=culling,
+                       ranges=ranges, range_macrocells=range_macrocells, t_max=reach,
+                       ignore=record, any_hit=True)  # fmt: skip
     weight = dr.select(active, weight, 0.0)
     lit = dr.select(shadow.ids == NO_HIT, weight, 0.0)
     total, reached = _sum_per_hit(weight, lit, count, per_hit, stride)

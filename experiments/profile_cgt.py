@@ -62,7 +62,7 @@ def frame_run(grid, o, d, v, lanes, rays_per_lane, flat):
     """One traced frame, its outputs returned (so ``timed`` evaluates and syncs them)."""
 
     def frame():
-        h = trace_cgt(grid, o, d, v, lanes, unroll=rays_per_lane, flat=flat)
+        h = trace_cgt(grid, o, d, v, packet_lanes=lanes, rays_per_lane=rays_per_lane, flat=flat)
         return h.t, h.ids, h.normal
 
     return frame
@@ -73,7 +73,9 @@ def frame_ms(grid, o, d, v, lanes, rays_per_lane, flat, repeats) -> Spread:
 
 
 def lane_iterations(grid, o, d, v, lanes, rays_per_lane, flat) -> tuple[int, dict]:
-    s = trace_cgt(grid, o, d, v, lanes, stats=True, unroll=rays_per_lane, flat=flat).stats
+    s = trace_cgt(
+        grid, o, d, v, packet_lanes=lanes, stats=True, rays_per_lane=rays_per_lane, flat=flat
+    ).stats
     return s["sphere_visits"] + s["cells"] + s["slices"] + s["slab_skips"], s
 
 
@@ -92,7 +94,7 @@ def kernel_breakdown(grid, o, d, v, lanes, rays_per_lane, flat) -> list[list]:
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     try:
         dr.kernel_history()
-        h = trace_cgt(grid, o, d, v, lanes, unroll=rays_per_lane, flat=flat)
+        h = trace_cgt(grid, o, d, v, packet_lanes=lanes, rays_per_lane=rays_per_lane, flat=flat)
         dr.eval(h.t, h.ids, h.normal)
         dr.sync_thread()
         history = dr.kernel_history()

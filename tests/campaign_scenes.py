@@ -336,8 +336,9 @@ def trace_case(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     if cfg.cgt:
         rays = case.camera.generate_rays("tile", cfg.packet, cfg.unroll)
         lanes = (cfg.packet // cfg.unroll) ** 2
-        hits = trace_cgt(grid, rays.o, rays.d, rays.valid, lanes, cfg.culling, False,
-                         cfg.unroll * cfg.unroll, cfg.flat)  # fmt: skip
+        hits = trace_cgt(grid, rays.o, rays.d, rays.valid, packet_lanes=lanes,
+                         rays_per_lane=cfg.unroll * cfg.unroll, culling=cfg.culling,
+                         flat=cfg.flat)  # fmt: skip
     else:
         rays = case.camera.generate_rays()
         hits = trace_single_ray(grid, rays.o, rays.d, rays.valid)

@@ -32,7 +32,17 @@ def trace(
     """CGT with P x P packets; ``unroll`` U > 1 traces U x U rays in each lane."""
     rays = camera.generate_rays("tile", packet, unroll)
     lanes = (packet // unroll) ** 2
-    hits = trace_cgt(grid, rays.o, rays.d, rays.valid, lanes, culling, stats, unroll * unroll, flat)
+    hits = trace_cgt(
+        grid,
+        rays.o,
+        rays.d,
+        rays.valid,
+        packet_lanes=lanes,
+        rays_per_lane=unroll * unroll,
+        culling=culling,
+        stats=stats,
+        flat=flat,
+    )
     valid = rays.valid.numpy()
     o = np.stack([rays.o[i].numpy() for i in range(3)], 1)[valid]
     d = np.stack([rays.d[i].numpy() for i in range(3)], 1)[valid]

@@ -64,7 +64,9 @@ def trace(method: str, grid, camera: Camera, packet: int, unroll: int, flat: boo
     else:
         rays = camera.generate_rays("tile", packet, unroll)
         lanes = (packet // unroll) ** 2
-        hits = trace_cgt(grid, rays.o, rays.d, rays.valid, lanes, unroll=unroll**2, flat=flat)
+        hits = trace_cgt(
+            grid, rays.o, rays.d, rays.valid, packet_lanes=lanes, rays_per_lane=unroll**2, flat=flat
+        )
     h = hits.numpy()
     valid = rays.valid.numpy()
     o, d = host(rays.o)[valid], host(rays.d)[valid]

@@ -51,8 +51,8 @@ def trace(grid, camera: Camera, method, mailbox: int, stats: bool = True):
         packet, unroll, flat = method
         rays = camera.generate_rays("tile", packet, unroll)
         lanes = (packet // unroll) ** 2
-        hits = trace_cgt(grid, rays.o, rays.d, rays.valid, lanes, stats=stats,
-                         unroll=unroll**2, flat=flat, mailbox=mailbox)  # fmt: skip
+        hits = trace_cgt(grid, rays.o, rays.d, rays.valid, packet_lanes=lanes, stats=stats,
+                         rays_per_lane=unroll**2, flat=flat, mailbox=mailbox)  # fmt: skip
     valid = rays.valid.numpy()
     h = {k: v[valid] for k, v in hits.numpy().items()}
     h["o"] = np.stack([rays.o[i].numpy() for i in range(3)], 1)[valid]

@@ -213,7 +213,7 @@ def test_07_agrees_with_cgt(grid_kind, kind):
     grid = GRIDS[grid_kind].build(ps)
     rays = framing(ps, azimuth=120, elevation=-20).generate_rays("tile", 4)
     single = trace_single_ray(grid, rays.o, rays.d, rays.valid).numpy()
-    cgt = trace_cgt(grid, rays.o, rays.d, rays.valid, 16).numpy()
+    cgt = trace_cgt(grid, rays.o, rays.d, rays.valid, packet_lanes=16).numpy()
     valid = rays.valid.numpy()
     cgt_ids = np.where(cgt["ids"] == NO_HIT, -1, cgt["ids"].astype(np.int64))[valid]
     a = classify(

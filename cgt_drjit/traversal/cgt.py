@@ -3,36 +3,38 @@
 Mappings onto Dr.Jit (one Dr.Jit lane is one SIMD lane; the choice is an ablation,
 measured in experiments/bench_traversal.py and experiments/profile_cgt.py):
 
-* ray lanes (``unroll=1``): one lane per ray, lanes ordered packet by packet, so the
-  lanes of a P x P packet read one frustum and walk its slices and cells together;
-* unrolled lanes (``unroll=4``): a 2 x 2 block of rays per lane, each sphere fetched
-  once for its four rays; ``packet_lanes`` such lanes share a frustum (1: a lane is a
-  2 x 2 packet, the fastest here).
+* ray lanes (``rays_per_lane=1``): one lane per ray, lanes ordered packet by packet, so
+  the lanes of a P x P packet read one frustum and walk its slices and cells together;
+* unrolled lanes (``rays_per_lane=4``): a 2 x 2 block of rays per lane, each sphere
+  fetched once for its four rays; ``packet_lanes`` such lanes share a frustum (1: a lane
+  is a 2 x 2 packet, the fastest here).
 
 Every lane keeps its own rays' nearest hits and stops as soon as no later slice can
 beat them. The loops are nested as in the paper, or (``flat=True``) folded into one
-loop in which a lane either tests its next sphere or moves on to its next run.
+loop in which a lane either tests its next sphere or moves on to its next run; both
+forms only arrange the same named steps.
 
 Per packet, in the paper's order:
 
-1. set-up: major axis K, frustum slopes, slab of slices (``frustum.py``);
-   the sphere-center grid enlarges the frustum by r_max, since spheres are
-   filed by centre only; the standard grid needs no enlargement; both add
+1. set-up (``_lane_setup``): major axis K, frustum slopes, slab of slices
+   (``frustum.py``); the sphere-center grid enlarges the frustum by r_max, since
+   spheres are filed by centre only; the standard grid needs no enlargement; both add
    the float32 slack of the cell and eye coordinates (``rounding_margin``,
    ``eye_margin``), without which a far-off scene loses cells to rounding;
-2. slice loop along K, with early termination shifted by the enlargement,
-   skipping whole slabs of M slices whose macrocells in the frustum are empty;
-3. cell loop over the slice's [a0,a1] x [b0,b1] range as runs of cells along
-   A (one contiguous particle range each), cut at macrocell bounds so that
-   empty macrocells are skipped;
-4. cull mask: a sphere whose centre lies farther than its radius outside
-   one of the four frustum planes is not tested;
-5. ray/sphere intersection (``intersect.py``), nearest t wins.
+2. slice loop along K (``_enter_slice``), with early termination shifted by the
+   enlargement, skipping whole slabs of M slices whose macrocells in the frustum are
+   empty;
+3. cell loop (``_next_run``) over the slice's [a0,a1] x [b0,b1] range as runs of cells
+   along A (one contiguous particle range each), cut at macrocell bounds so that empty
+   macrocells are skipped;
+4. cull mask (``_fetch_and_cull``): a sphere whose centre lies farther than its radius
+   outside one of the four frustum planes is not tested;
+5. ray/sphere intersection (``_visit_sphere``, ``intersect.py``), nearest t wins.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import drjit as dr
 from drjit.llvm import Array3f, Array4f, Bool, Float, Int32, UInt32
@@ -64,6 +66,7 @@ STAT_NAMES = (
     "ray_sphere_tests",
     "mailbox_skips",
 )
+WORK = "work"  # per lane: slices entered + cell runs + sphere visits (its loop iterations)
 
 
 def trace_cgt(
@@ -71,24 +74,26 @@ def trace_cgt(
     o: Array3f,
     d: Array3f,
     active: Bool,
-    packet_lanes: int,
+    *,
+    packet_lanes: int = 1,
+    rays_per_lane: int = 1,
     culling: bool = True,
     stats: bool = False,
-    unroll: int = 1,
     flat: bool = False,
     ranges: dict[int, tuple[float, float]] | None = None,
+    range_macrocells: bool = True,
     t_max: Float | None = None,
     ignore: UInt32 | None = None,
     any_hit: bool = False,
-    range_macrocells: bool = True,
     mailbox: int = MAILBOX_SLOTS,
+    lane_work: bool = False,
 ) -> Hits:
-    """Nearest hit of each ray; rays packet-major, ``packet_lanes * unroll`` rays a packet.
+    """Nearest hit of each ray; rays packet-major, ``packet_lanes * rays_per_lane`` a packet.
 
-    Mapping: each lane traces ``unroll`` consecutive rays (1 = one lane per ray; 4 = a
-    2 x 2 sub-packet unrolled in the lane, each sphere fetched once for its four rays), and
-    ``packet_lanes`` consecutive lanes share one packet frustum. ``flat`` selects the
-    single-loop form of the traversal instead of the nested loops (see ``_traverse``).
+    Mapping: each lane traces ``rays_per_lane`` consecutive rays (1 = one lane per ray;
+    4 = a 2 x 2 sub-packet unrolled in the lane, each sphere fetched once for its four
+    rays), and ``packet_lanes`` consecutive lanes share one packet frustum. ``flat``
+    selects the single-loop form of the traversal instead of the nested loops.
     ``active`` marks real rays (padding of border tiles is False). ``ranges`` maps
     attribute slots (0..3) to a valid [lo, hi]: run-time parameter range culling, applied
     to whole macrocells through their min/max and then to each particle, with no rebuild.
@@ -96,17 +101,18 @@ def trace_cgt(
     (empty macrocells are still skipped): the paper's "without macrocells" ablation.
     Other ranges compile nothing; with no range at all the kernel carries no range code,
     so culling off costs nothing (the kernel with range code is compiled once, on first
-    use). Statistics (``stats=True``) compile
-    a separate kernel; off, they cost nothing.
+    use). Statistics (``stats=True``) compile a separate kernel; off, they cost nothing.
     ``mailbox`` (standard grid): how many records each lane remembers, so that a sphere
     met again in the next cells is passed over (0: none; ``mailbox_skips`` counts them).
+    ``lane_work=True`` also returns each lane's loop iterations (``Hits.lane_work``), by
+    which a later frame can order its lanes (``work_order.py``).
 
     Shadow rays: ``t_max`` (per ray) keeps only hits closer than the light, ``ignore``
     (per ray) names a record never to report (the sphere the ray leaves), and
     ``any_hit`` stops a lane as soon as each of its rays has found a hit.
     """
     n_rays = dr.width(d)
-    packet_rays = packet_lanes * unroll
+    packet_rays = packet_lanes * rays_per_lane
     if n_rays % packet_rays:
         raise ValueError(f"cgt: {n_rays} rays are not whole packets of {packet_rays}")
     g = grid.layout.kernel_params()
@@ -115,61 +121,137 @@ def trace_cgt(
     # plus on either grid the float32 slack of the cell coordinates and of the eye's.
     shift = (0.0 if standard else grid.r_max) + rounding_margin(grid.layout, grid.r_max)
     enlarge = dr.opaque(Float, shift) + eye_margin(o)
-    lane = dr.arange(UInt32, n_rays // unroll)
+    lane = dr.arange(UInt32, n_rays // rays_per_lane)
     if packet_lanes > 1:
         frustum = setup_packets(o, d, active, packet_rays, g, enlarge)
         dr.eval(frustum)
-        pf = dr.gather(type(frustum), frustum, lane // dr.opaque(UInt32, packet_lanes))
+        packet = dr.gather(type(frustum), frustum, lane // dr.opaque(UInt32, packet_lanes))
     else:  # a lane is a whole packet: its own-ray frustum (computed in the kernel) is exact
-        pf = _no_packet_frustum()
-    first_ray = lane * dr.opaque(UInt32, unroll)
-    lane_enlarge = dr.gather(Float, enlarge, first_ray)  # the rays of a lane share an origin
-    rays = [first_ray + q for q in range(unroll)]
-    lane_d = tuple(dr.gather(Array3f, d, r) for r in rays)
-    lane_active = tuple(dr.gather(Bool, active, r) for r in rays)
-    lane_t_max = tuple(Float(dr.inf) if t_max is None else dr.gather(Float, t_max, r) for r in rays)
-    lane_ignore = tuple(None if ignore is None else dr.gather(UInt32, ignore, r) for r in rays)
-
-    packet_frustum = (pf.axis, pf.sign, pf.coherent, pf.s_u_min, pf.s_u_max, pf.s_v_min,
-                      pf.s_v_max, pf.tk_start, pf.tk_end)  # fmt: skip
-    t_q, record_q, counters, handled = _traverse(
-        dr.gather(Array3f, o, first_ray), lane_d, lane_active, packet_frustum,
-        g, grid.records, grid.cell_start, grid.refs if standard else None,
-        _skip_test(grid, ranges, range_macrocells), lane_enlarge, dr.opaque(Bool, culling), stats,
-        flat,
-        lane_t_max, lane_ignore, any_hit, mailbox if standard else 0,
+        packet = _no_packet_frustum()
+    first_ray = lane * dr.opaque(UInt32, rays_per_lane)
+    ray_of = [first_ray + q for q in range(rays_per_lane)]
+    rays = _LaneRays(
+        o=dr.gather(Array3f, o, first_ray),  # the rays of a lane share an origin
+        d=tuple(dr.gather(Array3f, d, r) for r in ray_of),
+        active=tuple(dr.gather(Bool, active, r) for r in ray_of),
+        t_max=tuple(Float(dr.inf) if t_max is None else dr.gather(Float, t_max, r)
+                    for r in ray_of),
+        ignore=tuple(None if ignore is None else dr.gather(UInt32, ignore, r) for r in ray_of),
+        enlarge=dr.gather(Float, enlarge, first_ray),
     )  # fmt: skip
+    scene = _Scene(
+        g=g, records=grid.records, cell_start=grid.cell_start,
+        refs=grid.refs if standard else None, skip=_skip_test(grid, ranges, range_macrocells),
+        culling=dr.opaque(Bool, culling), mailbox=mailbox if standard else 0,
+    )  # fmt: skip
+    nearest, counters, handled = _traverse(
+        rays, packet, scene, flat=flat, any_hit=any_hit, stats=stats, lane_work=lane_work
+    )
     # One kernel for the traversal loop and all its outputs, then rays back in their order.
-    dr.eval(t_q, record_q, handled, counters)
-    t, record, retry = t_q[0], record_q[0], ~handled & lane_active[0]
-    if unroll > 1:
+    dr.eval(nearest, handled, counters)
+    t, record, retry = nearest.t[0], nearest.record[0], ~handled & rays.active[0]
+    if rays_per_lane > 1:
         ray = dr.arange(UInt32, n_rays)
-        lane_of_ray = ray // dr.opaque(UInt32, unroll)
-        q_of_ray = ray - lane_of_ray * dr.opaque(UInt32, unroll)
-        t = dr.gather(Float, t_q[0], lane_of_ray)
-        record = dr.gather(UInt32, record_q[0], lane_of_ray)
-        for q in range(1, unroll):
-            t = dr.select(q_of_ray == q, dr.gather(Float, t_q[q], lane_of_ray), t)
-            record = dr.select(q_of_ray == q, dr.gather(UInt32, record_q[q], lane_of_ray), record)
+        lane_of_ray = ray // dr.opaque(UInt32, rays_per_lane)
+        q_of_ray = ray - lane_of_ray * dr.opaque(UInt32, rays_per_lane)
+        t = dr.gather(Float, nearest.t[0], lane_of_ray)
+        record = dr.gather(UInt32, nearest.record[0], lane_of_ray)
+        for q in range(1, rays_per_lane):
+            t = dr.select(q_of_ray == q, dr.gather(Float, nearest.t[q], lane_of_ray), t)
+            record = dr.select(
+                q_of_ray == q, dr.gather(UInt32, nearest.record[q], lane_of_ray), record
+            )
         retry = dr.gather(Bool, ~handled, lane_of_ray) & active
         dr.eval(t, record, retry)
-    if unroll > 1 and dr.any(retry)[0]:
+    if rays_per_lane > 1 and dr.any(retry)[0]:
         # Lanes whose own rays disagree in sign on the major axis: one lane per ray instead.
-        again = trace_cgt(grid, o, d, retry, 1, culling, False, 1, flat, ranges, t_max, ignore,
-                          any_hit, range_macrocells, mailbox)  # fmt: skip
+        again = trace_cgt(grid, o, d, retry, culling=culling, flat=flat, ranges=ranges,
+                          range_macrocells=range_macrocells, t_max=t_max, ignore=ignore,
+                          any_hit=any_hit, mailbox=mailbox)  # fmt: skip
         t = dr.select(retry, again.t, t)
         record = dr.select(retry, again.record, record)
     t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
     hits = Hits(t=t, ids=ids, normal=normal, record=record)
+    if lane_work:
+        hits.lane_work = counters[WORK]
     if stats:
         dr.eval(t, ids, normal, counters)
-        hits.stats = {name: int(dr.sum(c)[0]) for name, c in zip(STAT_NAMES, counters, strict=True)}
-        visits = dr.block_reduce(dr.ReduceOp.Max, counters[4], packet_lanes)
-        culled = dr.block_reduce(dr.ReduceOp.Max, counters[5], packet_lanes)
+        hits.stats = {name: int(dr.sum(counters[name])[0]) for name in STAT_NAMES}
+        visits = dr.block_reduce(dr.ReduceOp.Max, counters["sphere_visits"], packet_lanes)
+        culled = dr.block_reduce(dr.ReduceOp.Max, counters["culled"], packet_lanes)
         hits.stats["packet_sphere_tests"] = int(dr.sum(visits)[0])
         hits.stats["packet_culled"] = int(dr.sum(culled)[0])
         hits.stats["packets"] = n_rays // packet_rays
     return hits
+
+
+@dataclass
+class _LaneRays:
+    """The rays one lane traces: a shared origin, and per ray its direction, whether it is
+    real, how far it may go (``t_max``) and which record it must not report (``ignore``)."""
+
+    o: Array3f
+    d: tuple
+    active: tuple
+    t_max: tuple
+    ignore: tuple
+    enlarge: Float  # the frustum's shift for this lane (r_max + float32 slack)
+
+
+@dataclass
+class _Scene:
+    """What every lane reads: grid parameters, records, CSR cell starts, the standard
+    grid's references, the macrocell skip test, the cull switch and the mailbox size."""
+
+    g: GridParams
+    records: Float
+    cell_start: UInt32
+    refs: UInt32 | None
+    skip: _Skip
+    culling: Bool
+    mailbox: int
+
+
+@dataclass
+class _Nearest:
+    """Each of a lane's rays' nearest hit so far: its t and its record (NO_HIT: none)."""
+
+    t: tuple
+    record: tuple
+
+
+@dataclass
+class _SliceWalk:
+    """A lane's place along K: the next slice to enter and where the next slab starts."""
+
+    i: Int32  # next slice to enter, counted along the direction of travel
+    slab_next: Int32  # slice at which the next macrocell slab starts
+
+
+@dataclass
+class _SliceCells:
+    """The current slice: its grid index j along K, its macrocell layer and the cell range
+    [ca0, ca1] x [.., cb1] that the frustum covers in it (read-only in the cell loop)."""
+
+    j: Int32
+    mk: Int32
+    ca0: Int32
+    ca1: Int32
+    cb1: Int32
+
+
+def _counters(stats: bool, lane_work: bool) -> dict[str, UInt32]:
+    """Statistics counters by name; empty (so compiled to nothing) when nothing is counted."""
+    names = (STAT_NAMES if stats else ()) + ((WORK,) if lane_work else ())
+    return {name: UInt32(0) for name in names}
+
+
+def _count(counters: dict[str, UInt32], **increments: Bool | UInt32) -> dict[str, UInt32]:
+    """The counters with ``increments`` added (those not counted are dropped)."""
+    return {
+        name: c + UInt32(increments[name]) if name in increments else c
+        for name, c in counters.items()
+    }
 
 
 def _skip_test(
@@ -199,6 +281,47 @@ def _no_packet_frustum() -> PacketFrustum:
     """Placeholder frustum marked incoherent, so that every lane uses its own rays'."""
     zero = Float(0.0)
     return PacketFrustum(UInt32(0), zero, Bool(False), zero, zero, zero, zero, zero, zero)
+
+
+def _lane_frustum(rays: _LaneRays, g: GridParams) -> PacketFrustum:
+    """Frustum of one lane's own rays (the fallback of an incoherent packet)."""
+    o, enlarge = rays.o, rays.enlarge
+    mean = rays.d[0]
+    for dq in rays.d[1:]:
+        mean = mean + dq
+    k = major_axis(mean)
+    sgn = dr.select(axis_component(mean, k) >= 0, Float(1.0), Float(-1.0))
+    ka, kb = cross_axes(k)
+    coherent = Bool(True)
+    big = Float(dr.inf)
+    sa0, sa1, sb0, sb1 = Float(big), Float(-big), Float(big), Float(-big)
+    tk0, tk1 = Float(big), Float(-big)
+    for dq, aq in zip(rays.d, rays.active, strict=True):
+        d_k = axis_component(dq, k) * sgn
+        coherent &= (d_k > 0) | ~aq
+        inv = dr.rcp(dr.maximum(d_k, 1e-30))
+        s_a, s_b = axis_component(dq, ka) * inv, axis_component(dq, kb) * inv
+        sa0, sa1 = (
+            dr.select(aq, dr.minimum(sa0, s_a), sa0),
+            dr.select(aq, dr.maximum(sa1, s_a), sa1),
+        )
+        sb0, sb1 = (
+            dr.select(aq, dr.minimum(sb0, s_b), sb0),
+            dr.select(aq, dr.maximum(sb1, s_b), sb1),
+        )
+        t_in, t_out = ray_box_interval(o, dq, g.lo - enlarge, grid_upper(g) + enlarge)
+        t_in = dr.maximum(t_in, 0.0)
+        meets = aq & (t_in <= t_out)
+        tk0 = dr.select(meets, dr.minimum(tk0, t_in * d_k - enlarge), tk0)
+        tk1 = dr.select(meets, dr.maximum(tk1, t_out * d_k + enlarge), tk1)
+    return PacketFrustum(k, sgn, coherent, sa0, sa1, sb0, sb1, tk0, tk1)
+
+
+def _choose(mask: Bool, a: PacketFrustum, b: PacketFrustum) -> PacketFrustum:
+    """Frustum ``a`` where ``mask``, else ``b`` (field by field)."""
+    return PacketFrustum(
+        *(dr.select(mask, getattr(a, f.name), getattr(b, f.name)) for f in fields(a))
+    )
 
 
 def _macro_of(c: Int32, inv_m: Float) -> Int32:
@@ -252,39 +375,6 @@ def _cell_range(
     c0 = Int32(dr.clip(dr.floor((u_lo - lo_axis) * inv_h), -1.0, n_axis))
     c1 = Int32(dr.clip(dr.floor((u_hi - lo_axis) * inv_h), -1.0, n_axis))
     return dr.maximum(c0, 0), dr.minimum(c1, Int32(n_axis) - 1)
-
-
-def _lane_frustum(o: Array3f, ds: tuple, actives: tuple, g: GridParams, enlarge: Float):
-    """Frustum of one lane's own rays (the fallback of an incoherent packet)."""
-    mean = ds[0]
-    for dq in ds[1:]:
-        mean = mean + dq
-    k = major_axis(mean)
-    sgn = dr.select(axis_component(mean, k) >= 0, Float(1.0), Float(-1.0))
-    ka, kb = cross_axes(k)
-    coherent = Bool(True)
-    big = Float(dr.inf)
-    sa0, sa1, sb0, sb1 = Float(big), Float(-big), Float(big), Float(-big)
-    tk0, tk1 = Float(big), Float(-big)
-    for dq, aq in zip(ds, actives, strict=True):
-        d_k = axis_component(dq, k) * sgn
-        coherent &= (d_k > 0) | ~aq
-        inv = dr.rcp(dr.maximum(d_k, 1e-30))
-        s_a, s_b = axis_component(dq, ka) * inv, axis_component(dq, kb) * inv
-        sa0, sa1 = (
-            dr.select(aq, dr.minimum(sa0, s_a), sa0),
-            dr.select(aq, dr.maximum(sa1, s_a), sa1),
-        )
-        sb0, sb1 = (
-            dr.select(aq, dr.minimum(sb0, s_b), sb0),
-            dr.select(aq, dr.maximum(sb1, s_b), sb1),
-        )
-        t_in, t_out = ray_box_interval(o, dq, g.lo - enlarge, grid_upper(g) + enlarge)
-        t_in = dr.maximum(t_in, 0.0)
-        meets = aq & (t_in <= t_out)
-        tk0 = dr.select(meets, dr.minimum(tk0, t_in * d_k - enlarge), tk0)
-        tk1 = dr.select(meets, dr.maximum(tk1, t_out * d_k + enlarge), tk1)
-    return k, sgn, coherent, sa0, sa1, sb0, sb1, tk0, tk1
 
 
 @dataclass
@@ -370,29 +460,24 @@ class _Lane:
     inv_h: Float
 
 
-def _lane_setup(o, ds, actives, pf: tuple, g: GridParams, enlarge: Float):
+def _lane_setup(rays: _LaneRays, packet: PacketFrustum, g: GridParams):
     """Per-lane packet set-up: an incoherent packet falls back to the lane's own rays.
 
     Returns the lane frame, the travel speed of each ray, the slice count and whether
     the lane can trace its rays (not if its own rays disagree in sign on its axis).
     """
-    axis, sign, coherent, s_a_min, s_a_max, s_b_min, s_b_max, tk_start, tk_end = pf
-    own = _lane_frustum(o, ds, actives, g, enlarge)
-    active = _any(actives)
-    coherent = coherent & active
-    handled = coherent | own[2]
+    own = _lane_frustum(rays, g)
+    active = _any(rays.active)
+    coherent = packet.coherent & active
+    handled = coherent | own.coherent
     active &= handled
-    k = dr.select(coherent, axis, own[0])
-    sgn = dr.select(coherent, sign, own[1])
-    sa0 = dr.select(coherent, s_a_min, own[3])
-    sa1 = dr.select(coherent, s_a_max, own[4])
-    sb0 = dr.select(coherent, s_b_min, own[5])
-    sb1 = dr.select(coherent, s_b_max, own[6])
-    tk_start = dr.select(coherent, tk_start, own[7])
-    tk_end = dr.select(coherent, tk_end, own[8])
+    f = _choose(coherent, packet, own)
+    k, sgn = f.axis, f.sign
+    sa0, sa1, sb0, sb1 = f.s_u_min, f.s_u_max, f.s_v_min, f.s_v_max
     ka, kb = cross_axes(k)
     # Travel speed along K of every ray (> 0); inactive rays never hold the lane back.
-    d_k = _travel_speeds(ds, actives, k, sgn)
+    d_k = _travel_speeds(rays.d, rays.active, k, sgn)
+    o = rays.o
     o_k, lo_k = axis_component(o, k), axis_component(g.lo, k)
     dims = Array3f(g.dims)
     n_k = axis_component(dims, k)
@@ -401,10 +486,10 @@ def _lane_setup(o, ds, actives, pf: tuple, g: GridParams, enlarge: Float):
     mstrides = Array3f(1.0, mdims.x, mdims.x * mdims.y)
     stride_a = Int32(axis_component(strides, ka))
     # Slices j_first .. j_last along K in the direction of travel.
-    j_first = Int32(dr.clip(dr.floor((o_k + sgn * tk_start - lo_k) * g.inv_h), 0.0, n_k - 1))
-    j_last = Int32(dr.clip(dr.floor((o_k + sgn * tk_end - lo_k) * g.inv_h), 0.0, n_k - 1))
+    j_first = Int32(dr.clip(dr.floor((o_k + sgn * f.tk_start - lo_k) * g.inv_h), 0.0, n_k - 1))
+    j_last = Int32(dr.clip(dr.floor((o_k + sgn * f.tk_end - lo_k) * g.inv_h), 0.0, n_k - 1))
     step = Int32(sgn)
-    n_slices = dr.select(active & (tk_start <= tk_end), (j_last - j_first) * step + 1, 0)
+    n_slices = dr.select(active & (f.tk_start <= f.tk_end), (j_last - j_first) * step + 1, 0)
     lane = _Lane(
         k=k, ka=ka, kb=kb, sgn=sgn,
         o_k=o_k, o_a=axis_component(o, ka), o_b=axis_component(o, kb),
@@ -422,7 +507,7 @@ def _lane_setup(o, ds, actives, pf: tuple, g: GridParams, enlarge: Float):
         contiguous=stride_a == 1,  # cells along A are consecutive: a run is one range
         j_first=j_first, j_last=j_last, step=step,
         m=Int32(g.macrocell), inv_m=dr.rcp(Float(g.macrocell)),
-        enlarge=enlarge, h=g.h, inv_h=g.inv_h,
+        enlarge=rays.enlarge, h=g.h, inv_h=g.inv_h,
     )  # fmt: skip
     return lane, d_k, n_slices, handled
 
@@ -484,6 +569,21 @@ def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1
     return p, p_end, next_ca, next_cb, cells, UInt32(macro_empty)
 
 
+def _next_run(
+    lane: _Lane,
+    cells: _SliceCells,
+    ca: Int32,
+    cb: Int32,
+    scene: _Scene,
+    counters: dict[str, UInt32],
+) -> tuple[UInt32, UInt32, Int32, Int32, dict[str, UInt32]]:
+    """The run of cells starting at (ca, cb): its spheres [p, p_end) and the next run's cell."""
+    p, p_end, ca, cb, n_cells, skipped = _run(lane, cells.j, cells.mk, ca, cb, cells.ca0,
+                                              cells.ca1, scene.skip, scene.cell_start)  # fmt: skip
+    counters = _count(counters, cells=n_cells, macrocell_skips=skipped, work=Bool(True))
+    return p, p_end, ca, cb, counters
+
+
 def _fetch_and_cull(
     lane: _Lane, p: UInt32, refs, records: Float, culling: Bool, skip: _Skip, active=True,
     box: tuple = (),
@@ -513,148 +613,139 @@ def _fetch_and_cull(
 
 @dr.syntax
 def _traverse(
-    o: Array3f,
-    ds: tuple,
-    actives: tuple,
-    pf: tuple,
-    g: GridParams,
-    records: Float,
-    cell_start: UInt32,
-    refs: UInt32 | None,
-    skip_test: _Skip,
-    enlarge: Float,
-    culling: Bool,
-    stats: bool,
+    rays: _LaneRays,
+    packet: PacketFrustum,
+    scene: _Scene,
+    *,
     flat: bool,
-    t_max: tuple,
-    ignore: tuple,
     any_hit: bool,
-    slots: int = 0,
-) -> tuple[tuple, tuple, list[UInt32], Bool]:
-    """Per-lane traversal of the lane's rays ``ds`` through its packet frustum.
+    stats: bool,
+    lane_work: bool,
+) -> tuple[_Nearest, dict[str, UInt32], Bool]:
+    """Per-lane traversal of the lane's rays through its packet frustum.
 
     ``flat=False``: nested slice / cell-run / sphere loops, as the paper writes them.
-    ``flat=True``: one loop in which every iteration either tests a lane's next sphere
+    ``flat=True``: one loop in which every iteration either visits a lane's next sphere
     or moves the lane on to its next run (and slice); lanes of a vector then stay busy
-    when their packets need different amounts of work.
+    when their packets need different amounts of work. Both only arrange the steps
+    ``_enter_slice``, ``_next_run`` and ``_visit_sphere``. Each loop carries only the
+    state it changes (the slice walk, the next run's cell (ca, cb), the run's spheres
+    [p, p_end), the nearest hits), which keeps the inner loops' registers few.
 
-    Returns per ray the nearest t and record, the statistics counters, and whether the
-    lane could trace its rays.
+    Returns per ray the nearest t and record, the counters by name, and whether the lane
+    could trace its rays.
     """
-    lane, d_k, n_slices, handled = _lane_setup(o, ds, actives, pf, g, enlarge)
-    t_best = tuple(Float(tq) for tq in t_max)
-    best = _fill(ds, UInt32(NO_HIT))
-    # Statistics counters (only incremented, and so only compiled, when stats=True).
-    n_slices_seen, n_cells_seen, n_macro_skips = UInt32(0), UInt32(0), UInt32(0)
-    n_slab_skips = UInt32(0)
-    n_visits, n_culled, n_tests, n_mailbox = UInt32(0), UInt32(0), UInt32(0), UInt32(0)
-    box = Mailbox.empty(slots)  # records the lane dealt with last (standard grid)
-    slab_next = Int32(0)  # slice index at which the next macrocell slab starts
+    lane, d_k, n_slices, handled = _lane_setup(rays, packet, scene.g)
+    nearest = _Nearest(t=tuple(Float(tq) for tq in rays.t_max),
+                       record=tuple(UInt32(NO_HIT) for _ in rays.d))  # fmt: skip
+    counters = _counters(stats, lane_work)
+    box = Mailbox.empty(scene.mailbox)  # records the lane dealt with last (standard grid)
+    walk = _SliceWalk(i=Int32(0), slab_next=Int32(0))
+    # No slice entered yet: an empty cell range, so the first step enters slice 0.
+    cells = _SliceCells(j=Int32(0), mk=Int32(0), ca0=Int32(0), ca1=Int32(-1), cb1=Int32(0))
+    ca, cb = Int32(0), Int32(1)
+    p, p_end = UInt32(0), UInt32(0)
 
     if dr.hint(flat, mode="scalar"):
-        i = Int32(-1)  # no slice yet: the first iteration moves to slice 0
-        j, mk = Int32(0), Int32(0)
-        ca, ca0, ca1, cb, cb1 = Int32(0), Int32(0), Int32(-1), Int32(1), Int32(0)
-        p, p_end = UInt32(0), UInt32(0)
         alive = n_slices > 0
         while alive:
             # -- sphere step: a lane with a sphere pending culls and tests it
             pending = p < p_end
-            rec, center, r, keep, seen = _fetch_and_cull(
-                lane, p, refs, records, culling, skip_test, pending, box
+            nearest, box, counters = _visit_sphere(
+                lane, rays, scene, p, nearest, box, counters, pending
             )
-            test = pending & keep
-            while test:  # runs at most once: a real branch, skipped if no lane tests
-                t_best, best = _intersect_rays(
-                    o, ds, center, r, rec, t_best, best, ignore, refs is not None
-                )
-                test = Bool(False)
-            box = Mailbox.push(box, rec, pending & ~seen)
-            if stats:
-                n_visits += UInt32(pending & ~seen)
-                n_culled += UInt32(pending & ~keep & ~seen)
-                n_tests += UInt32(pending & keep)
-                n_mailbox += UInt32(pending & seen)
             p = dr.select(pending, p + 1, p)
             # -- advance step: a lane with nothing pending moves to its next slice ...
-            next_slice = ~pending & (cb > cb1)
-            if next_slice:
-                i += 1
-                j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk = _slice(
-                    lane, i, skip_test, i >= slab_next
+            if ~pending & (cb > cells.cb1):
+                walk, cells, ca, cb, done, counters = _enter_slice(
+                    lane, walk, scene, nearest, d_k, n_slices, any_hit, counters
                 )
-                # Early termination: nothing filed in this or a later slice comes closer.
-                done = (i >= n_slices) | _all_done(
-                    t_best, d_k, ta - enlarge, best if any_hit else None
-                )
-                skip &= ~done
-                slab_next = dr.select(~done & (i >= slab_next), i + slab_slices, slab_next)
-                if stats:
-                    n_slices_seen += UInt32(~done & ~skip)
-                    n_slab_skips += UInt32(skip)
-                i = dr.select(skip, slab_next - 1, i)
-                ca = ca0
-                cb = dr.select(done | skip | (ca1 < ca0), cb1 + 1, cb0)
                 alive &= ~done
             # ... and then to its next run of cells
-            next_run = ~pending & alive & (cb <= cb1)
-            if next_run:
-                p, p_end, ca, cb, cells, skipped = _run(lane, j, mk, ca, cb, ca0, ca1,
-                                                        skip_test, cell_start)  # fmt: skip
-                if stats:
-                    n_cells_seen += cells
-                    n_macro_skips += skipped
+            if ~pending & alive & (cb <= cells.cb1):
+                p, p_end, ca, cb, counters = _next_run(lane, cells, ca, cb, scene, counters)
     else:
-        i = Int32(0)
         # -- slice loop
-        while i < n_slices:
-            j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk = _slice(
-                lane, i, skip_test, i >= slab_next
+        while walk.i < n_slices:
+            walk, cells, ca, cb, _, counters = _enter_slice(
+                lane, walk, scene, nearest, d_k, n_slices, any_hit, counters
             )
-            # Early termination: nothing filed in this or a later slice can come closer.
-            done = _all_done(t_best, d_k, ta - enlarge, best if any_hit else None)
-            skip &= ~done
-            slab_next = dr.select(~done & (i >= slab_next), i + slab_slices, slab_next)
-            if stats:
-                n_slices_seen += UInt32(~done & ~skip)
-                n_slab_skips += UInt32(skip)
-            ca = ca0
-            cb = dr.select(done | skip | (ca1 < ca0), cb1 + 1, cb0)
             # -- cell loop: rows along B, each a run of cells along A cut at macrocells
-            while cb <= cb1:
-                p, p_end, ca, cb, cells, skipped = _run(lane, j, mk, ca, cb, ca0, ca1,
-                                                        skip_test, cell_start)  # fmt: skip
-                if stats:
-                    n_cells_seen += cells
-                    n_macro_skips += skipped
+            while cb <= cells.cb1:
+                p, p_end, ca, cb, counters = _next_run(lane, cells, ca, cb, scene, counters)
                 # -- sphere loop: cull mask, then intersection
                 while p < p_end:
-                    rec, center, r, keep, seen = _fetch_and_cull(
-                        lane, p, refs, records, culling, skip_test, True, box
+                    nearest, box, counters = _visit_sphere(
+                        lane, rays, scene, p, nearest, box, counters, Bool(True)
                     )
-                    # A loop that runs at most once is a real branch: when the cull mask
-                    # rejects the sphere for every lane of a vector, no lane tests it.
-                    test = Bool(keep)
-                    while test:
-                        t_best, best = _intersect_rays(
-                            o, ds, center, r, rec, t_best, best, ignore, refs is not None
-                        )
-                        test = Bool(False)
-                    box = Mailbox.push(box, rec, ~seen)
-                    if stats:
-                        n_visits += UInt32(~seen)
-                        n_culled += UInt32(~keep & ~seen)
-                        n_tests += UInt32(keep)
-                        n_mailbox += UInt32(seen)
                     p += 1
-            i = dr.select(done, n_slices, dr.select(skip, slab_next, i + 1))
-    counters = [n_slices_seen, n_slab_skips, n_cells_seen, n_macro_skips, n_visits, n_culled]
-    counters += [n_tests, n_mailbox]
-    return t_best, best, counters, handled
+    return nearest, counters, handled
 
 
-def _fill(ds: tuple, value: object) -> tuple:
-    return tuple(type(value)(value) for _ in ds)
+def _enter_slice(
+    lane: _Lane,
+    walk: _SliceWalk,
+    scene: _Scene,
+    nearest: _Nearest,
+    d_k: tuple,
+    n_slices: Int32,
+    any_hit: bool,
+    counters: dict[str, UInt32],
+) -> tuple[_SliceWalk, _SliceCells, Int32, Int32, Bool, dict[str, UInt32]]:
+    """Move a lane into slice ``walk.i``: early termination, the slab skip, its cell range.
+
+    ``done``: past the last slice, or nothing filed in this or a later slice can come
+    closer than the hits found (any-hit rays: every ray has one). A skipped slab jumps to
+    the slab's end. Returns the walk at the next slice to enter, the slice's cells and
+    its first run's cell (ca, cb) (past the range if done or skipped).
+    """
+    i = walk.i
+    check_slab = i >= walk.slab_next
+    j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk = _slice(lane, i, scene.skip, check_slab)
+    done = (i >= n_slices) | _all_done(
+        nearest.t, d_k, ta - lane.enlarge, nearest.record if any_hit else None
+    )
+    skip &= ~done
+    slab_next = dr.select(~done & check_slab, i + slab_slices, walk.slab_next)
+    counters = _count(counters, slices=~done & ~skip, slab_skips=skip, work=~done)
+    walk = _SliceWalk(i=dr.select(done, n_slices, dr.select(skip, slab_next, i + 1)),
+                      slab_next=slab_next)  # fmt: skip
+    cells = _SliceCells(j=j, mk=mk, ca0=ca0, ca1=ca1, cb1=cb1)
+    cb = dr.select(done | skip | (ca1 < ca0), cb1 + 1, cb0)
+    return walk, cells, ca0, cb, done, counters
+
+
+@dr.syntax
+def _visit_sphere(
+    lane: _Lane,
+    rays: _LaneRays,
+    scene: _Scene,
+    p: UInt32,
+    nearest: _Nearest,
+    box: tuple,
+    counters: dict[str, UInt32],
+    pending: Bool,
+) -> tuple[_Nearest, tuple, dict[str, UInt32]]:
+    """Visit sphere ``p`` where ``pending``: cull it, else intersect it with the lane's rays."""
+    rec, center, r, keep, seen = _fetch_and_cull(
+        lane, p, scene.refs, scene.records, scene.culling, scene.skip, pending, box
+    )
+    # A loop that runs at most once is a real branch: when the cull mask rejects the
+    # sphere for every lane of a vector, no lane tests it.
+    test = pending & keep
+    while test:
+        nearest = _intersect_rays(rays, center, r, rec, nearest, scene.refs is not None)
+        test = Bool(False)
+    box = Mailbox.push(box, rec, pending & ~seen)
+    counters = _count(
+        counters,
+        sphere_visits=pending & ~seen,
+        culled=pending & ~keep & ~seen,
+        ray_sphere_tests=pending & keep,
+        mailbox_skips=pending & seen,
+        work=pending,
+    )
+    return nearest, box, counters
 
 
 def _any(masks: tuple) -> Bool:
@@ -685,19 +776,16 @@ def _all_done(t_best: tuple, d_k: tuple, t_next: Float, found: tuple | None = No
 
 
 def _intersect_rays(
-    o: Array3f,
-    ds: tuple,
+    rays: _LaneRays,
     center: Array3f,
     r: Float,
     rec: UInt32,
-    t_best: tuple,
-    best: tuple,
-    ignore: tuple,
+    nearest: _Nearest,
     lower_on_tie: bool = False,
-) -> tuple[tuple, tuple]:
+) -> _Nearest:
     """Test one sphere against each of the lane's rays; keep every ray's nearest hit."""
-    nearest = [
-        keep_nearest(o, dq, center, r, rec, tq, bq, iq, lower_on_tie=lower_on_tie)
-        for dq, tq, bq, iq in zip(ds, t_best, best, ignore, strict=True)
+    kept = [
+        keep_nearest(rays.o, dq, center, r, rec, tq, bq, iq, lower_on_tie=lower_on_tie)
+        for dq, tq, bq, iq in zip(rays.d, nearest.t, nearest.record, rays.ignore, strict=True)
     ]
-    return tuple(t for t, _ in nearest), tuple(b for _, b in nearest)
+    return _Nearest(t=tuple(t for t, _ in kept), record=tuple(b for _, b in kept))

@@ -27,6 +27,7 @@ class Hits:
     normal: Array3f
     stats: dict[str, int] = field(default_factory=dict)
     record: UInt32 | None = None  # index into the grid's records (before the id map)
+    lane_work: UInt32 | None = None  # per lane: its loop iterations (CGT, if asked for)
 
     @property
     def hit(self) -> Bool:
