@@ -71,12 +71,15 @@ def play(
     """Render ``steps`` of ``series`` one after another (a generator: one frame at a time).
 
     ``camera`` is fixed, or a function of the step's particles (per-frame framing).
+    Each frame is rendered with the one before as ``previous``, so that with
+    ``settings.lane_order == "work"`` a step's packets are ordered by the last step's work.
     """
     steps = list(range(len(series)) if steps is None else steps)
     if not steps:
         return
     pool = ThreadPoolExecutor(max_workers=1) if prefetch else None
     pending = pool.submit(series.__getitem__, steps[0]) if pool else None
+    frame = None
     try:
         for n, k in enumerate(steps):
             start = time.perf_counter()
@@ -88,7 +91,7 @@ def play(
                 settings = _fix_colour_range(settings, particles)
             cam = camera(particles) if callable(camera) else camera
             grid = SphereCenterGrid.build(particles, lambda_, macrocell)
-            frame = render(grid, cam, settings)
+            frame = render(grid, cam, settings, frame)
             yield PlaybackFrame(
                 step=k,
                 time=float(series.times[k]),

@@ -1,4 +1,4 @@
-"""The one entry point: ``render(grid, camera, settings) -> Frame``.
+"""The one entry point: ``render(grid, camera, settings[, previous]) -> Frame``.
 
 It ties a grid, a camera and a Settings together: primary rays in tile
 order, the chosen traversal, shading, and the scatter of every lane into the
@@ -16,6 +16,12 @@ unroll             int     2         kernel mapping: U x U rays unrolled in each
                                      unrolled in one lane, were fastest in the traversal
                                      benchmark (paper_tables/bench_traversal.md)
 flat               bool    False     one flat traversal loop instead of nested loops
+lane_order         str     "tile"    "tile": packets in screen-tile order; "work": packets
+                                     sorted by the work they took in the ``previous``
+                                     frame, within patches of the image, so that the
+                                     lanes of a SIMD vector finish together
+                                     (traversal/work_order.py; a frame without a
+                                     previous one of the same layout keeps tile order)
 cull               tuple   ()        run-time parameter range culling: (name, lo, hi) per
                                      attribute (at most 4); particles outside are not shown
 range_macrocells   bool    True      range culling also skips whole macrocells by their
@@ -58,8 +64,10 @@ from .grid import SphereCenterGrid, StandardGrid
 from .shading import Headlight, Light, shade
 from .shadows import shadow_visibility
 from .traversal import NO_HIT, Hits, trace_cgt
+from .traversal.work_order import PacketWork, packet_order, packet_work, permute_packets
 
 METHODS = ("cgt", "standard", "single")
+LANE_ORDERS = ("tile", "work")
 
 
 @dataclass
@@ -70,6 +78,7 @@ class Settings:
     packet: int = 2
     unroll: int = 2
     flat: bool = False
+    lane_order: str = "tile"
     cull: tuple[tuple[str, float, float], ...] = ()
     range_macrocells: bool = True
     culling: bool = True
@@ -93,6 +102,10 @@ class Settings:
             raise ValueError(
                 f"settings: unroll is {self.unroll!r}; expected 1, 2 or 4 dividing packet "
                 f"{self.packet}"
+            )
+        if self.lane_order not in LANE_ORDERS:
+            raise ValueError(
+                f"settings: lane_order is {self.lane_order!r}; expected one of {LANE_ORDERS}"
             )
         if len(self.cull) > 4:
             raise ValueError(f"settings: {len(self.cull)} attribute ranges; at most 4")
@@ -135,6 +148,7 @@ class Frame:
     ids: np.ndarray  # uint32 particle index (input order), NO_HIT where nothing is hit
     render_ms: float  # traversal + shading + image scatter, evaluated and synced
     stats: dict[str, int] = field(default_factory=dict)
+    packet_work: PacketWork | None = None  # with lane_order="work": for the next frame
 
     @property
     def hit(self) -> np.ndarray:
@@ -149,10 +163,17 @@ def grid_for_method(method: str) -> type[SphereCenterGrid] | type[StandardGrid]:
 
 
 def trace(
-    grid: SphereCenterGrid | StandardGrid, o: Array3f, d: Array3f, active, settings: Settings
+    grid: SphereCenterGrid | StandardGrid,
+    o: Array3f,
+    d: Array3f,
+    active,
+    settings: Settings,
+    lane_work: bool = False,
 ) -> Hits:
     """Nearest hits of rays ordered as ``camera.generate_rays("tile", tile, unroll)``, where
-    ``tile`` is ``packet`` or (when a lane is a whole packet) any multiple of it."""
+    ``tile`` is ``packet`` or (when a lane is a whole packet) any multiple of it, or of
+    whole packets of them in any order. ``lane_work``: also each lane's loop iterations
+    (CGT methods only)."""
     expected = grid_for_method(settings.method)
     if settings.method != "single" and not isinstance(grid, expected):
         raise TypeError(f"method {settings.method!r} needs a {expected.__name__}")
@@ -167,7 +188,8 @@ def trace(
     rays_per_lane = settings.unroll * settings.unroll
     return trace_cgt(grid, o, d, active, packet_lanes=lanes, rays_per_lane=rays_per_lane,
                      culling=settings.culling, stats=settings.stats, flat=settings.flat,
-                     ranges=ranges, range_macrocells=settings.range_macrocells)  # fmt: skip
+                     ranges=ranges, range_macrocells=settings.range_macrocells,
+                     lane_work=lane_work)  # fmt: skip
 
 
 def attribute_ranges(grid, cull) -> dict[int, tuple[float, float]]:
@@ -229,17 +251,37 @@ def shade_hits(
                  settings.ambient, settings.background, hits.hit, visibility)  # fmt: skip
 
 
-def render(grid: SphereCenterGrid | StandardGrid, camera: Camera, settings: Settings) -> Frame:
-    """Trace, shade and assemble one frame (timed after eval + sync)."""
+def render(
+    grid: SphereCenterGrid | StandardGrid,
+    camera: Camera,
+    settings: Settings,
+    previous: Frame | None = None,
+) -> Frame:
+    """Trace, shade and assemble one frame (timed after eval + sync).
+
+    ``previous``: the frame before (same image size and layout), whose packets' work
+    orders this frame's packets when ``settings.lane_order == "work"``.
+    """
     w, h = camera.width, camera.height
     rays = camera.generate_rays("tile", settings.ray_tile, settings.unroll)
     dr.eval(rays.o, rays.d, rays.valid, rays.pixel)
     dr.sync_thread()
     start = time.perf_counter()
-    hits = trace(grid, rays.o, rays.d, rays.valid, settings)
+    by_work = settings.lane_order == "work" and settings.method != "single"
+    layout = (w, h, settings.method, settings.ray_tile, settings.packet, settings.unroll)
+    order = None
+    if by_work and previous is not None and previous.packet_work is not None:
+        if previous.packet_work.key == layout:
+            order = packet_order(previous.packet_work.work)
+            rays = permute_packets(rays, order, settings.packet**2)
+    hits = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=by_work)
     rgb = shade_hits(grid, hits, rays.o, rays.d, settings)
     image = _scatter_image(rays.pixel, rays.valid, w * h, rgb, hits)
-    dr.eval(image)
+    work = None
+    if by_work:
+        lanes = (settings.packet // settings.unroll) ** 2
+        work = PacketWork(key=layout, work=packet_work(hits.lane_work, lanes, order))
+    dr.eval(image, work)
     dr.sync_thread()
     render_ms = (time.perf_counter() - start) * 1e3
     rgb_img, depth, normal, ids = image
@@ -250,6 +292,7 @@ def render(grid: SphereCenterGrid | StandardGrid, camera: Camera, settings: Sett
         ids=ids.numpy().reshape(h, w),
         render_ms=render_ms,
         stats=dict(hits.stats),
+        packet_work=work,
     )
 
 

@@ -38,6 +38,7 @@ from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.mitsuba_scene import build_scene, ensure_variant
 from cgt_drjit.render import Settings, trace
+from cgt_drjit.traversal.work_order import packet_order, packet_work, permute_packets
 
 # (label, method, packet P, unroll U, culling)
 CONFIGS = [
@@ -57,6 +58,11 @@ CONFIGS = [
     ("single ray, sphere-center grid", "single", 4, 1, True),
     ("single ray, standard grid", "single-standard", 4, 1, True),
 ]
+
+
+# Rows traced a second time with their packets ordered by the previous frame's work.
+WORK_ORDERED = ("CGT ray-lanes 4x4", "CGT unrolled-2x2 2x2 (a lane is a packet)",
+                "CGT unrolled-2x2 4x4")  # fmt: skip
 
 
 def uniform_scene() -> tuple[ParticleSet, Camera]:
@@ -85,6 +91,21 @@ def bench_config(grids, camera, label, method, packet, unroll, culling, order="t
     def frame():
         h = trace(grid, rays.o, rays.d, rays.valid, settings)
         return h.t, h.ids, h.normal
+
+    lanes = (packet // unroll) ** 2
+    last = {}  # ordered by work: the work of the frame before, per packet in tile order
+
+    def ordered_frame():  # the steady state of an animation: sort, permute, trace, work
+        by_work = packet_order(last["work"])
+        r = permute_packets(rays, by_work, packet * packet)
+        h = trace(grid, r.o, r.d, r.valid, settings, lane_work=True)
+        last["work"] = packet_work(h.lane_work, lanes, by_work)
+        return h.t, h.ids, h.normal, last["work"]
+
+    if order == "work":
+        first = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=True)
+        last["work"] = packet_work(first.lane_work, lanes, None)
+        frame = ordered_frame
 
     def describe(timing: Spread) -> dict:
         second_compile_ms, _ = compile_ms(frame)
@@ -157,7 +178,12 @@ def main() -> None:
         configs = {c[0]: bench_config(grids, camera, *c) for c in CONFIGS}
         for c in CONFIGS:  # the single-ray DDA accepts any lane order: scanline too
             if c[1].startswith("single"):
-                configs[c[0] + ", scanline"] = bench_config(grids, camera, *c, order="scanline")
+                label = c[0] + ", scanline"
+                configs[label] = bench_config(grids, camera, label, *c[1:], order="scanline")
+        for c in CONFIGS:  # packets ordered by the previous frame's work (work_order.py)
+            if c[0] in WORK_ORDERED:
+                label = c[0] + ", ordered by work"
+                configs[label] = bench_config(grids, camera, label, *c[1:], order="work")
         configs.update(bench_mitsuba(ps, camera))
         times = interleave({k: v["run"] for k, v in configs.items()}, args.repeats)
         rows = [configs[k]["describe"](times[k]) for k in configs]
