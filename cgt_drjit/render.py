@@ -16,6 +16,9 @@ unroll             int     2         kernel mapping: U x U rays unrolled in each
                                      unrolled in one lane, were fastest in the traversal
                                      benchmark (paper_tables/bench_traversal.md)
 flat               bool    False     one flat traversal loop instead of nested loops
+frozen             bool    True      replay the traversal's recorded kernels instead of
+                                     tracing its Python code every frame
+                                     (traversal/frozen.py; statistics are never frozen)
 lane_order         str     "tile"    "tile": packets in screen-tile order; "work": packets
                                      sorted by the work they took in the ``previous``
                                      frame, within patches of the image, so that the
@@ -63,7 +66,8 @@ from .colormaps import apply_colormap, colormap, colormap_names, lut_to_drjit
 from .grid import SphereCenterGrid, StandardGrid
 from .shading import Headlight, Light, shade
 from .shadows import shadow_visibility
-from .traversal import NO_HIT, Hits, trace_cgt
+from .traversal import NO_HIT, Hits, trace_cgt, trace_single_ray
+from .traversal.frozen import trace_cgt_frozen, trace_single_ray_frozen
 from .traversal.work_order import PacketWork, packet_order, packet_work, permute_packets
 
 METHODS = ("cgt", "standard", "single")
@@ -78,6 +82,7 @@ class Settings:
     packet: int = 2
     unroll: int = 2
     flat: bool = False
+    frozen: bool = True
     lane_order: str = "tile"
     cull: tuple[tuple[str, float, float], ...] = ()
     range_macrocells: bool = True
@@ -181,12 +186,12 @@ def trace(
     if settings.method == "single":
         if ranges:
             raise ValueError("range culling is not available with the single-ray method")
-        from .traversal.single_ray import trace_single_ray
-
-        return trace_single_ray(grid, o, d, active, stats=settings.stats)
+        single_ray = trace_single_ray_frozen if settings.frozen else trace_single_ray
+        return single_ray(grid, o, d, active, stats=settings.stats)
     lanes = (settings.packet // settings.unroll) ** 2
     rays_per_lane = settings.unroll * settings.unroll
-    return trace_cgt(grid, o, d, active, packet_lanes=lanes, rays_per_lane=rays_per_lane,
+    cgt = trace_cgt_frozen if settings.frozen else trace_cgt
+    return cgt(grid, o, d, active, packet_lanes=lanes, rays_per_lane=rays_per_lane,
                      culling=settings.culling, stats=settings.stats, flat=settings.flat,
                      ranges=ranges, range_macrocells=settings.range_macrocells,
                      lane_work=lane_work)  # fmt: skip
@@ -246,7 +251,8 @@ def shade_hits(
         visibility = shadow_visibility(grid, hits, o, d, settings.light, settings.shadows,
                                        settings.shadow_seed, settings.culling,
                                        attribute_ranges(grid, settings.cull),
-                                       settings.range_macrocells)  # fmt: skip
+                                       settings.range_macrocells,
+                                       frozen=settings.frozen)  # fmt: skip
     return shade(point, hits.normal, d, base_colors(grid, hits, settings), settings.light,
                  settings.ambient, settings.background, hits.hit, visibility)  # fmt: skip
 

@@ -65,6 +65,11 @@ WORK_ORDERED = ("CGT ray-lanes 4x4", "CGT unrolled-2x2 2x2 (a lane is a packet)"
                 "CGT unrolled-2x2 4x4")  # fmt: skip
 
 
+# Rows run a second time without dr.freeze: the traversal traced by Python every frame.
+TRACED = ("CGT unrolled-2x2 2x2 (a lane is a packet)", "single ray, sphere-center grid",
+          "single ray, standard grid")  # fmt: skip
+
+
 def uniform_scene() -> tuple[ParticleSet, Camera]:
     side = 100 * 5 ** (1 / 3)
     rng = np.random.default_rng(0)
@@ -79,11 +84,12 @@ def analog_scene(name: str, scale: float, size: int) -> tuple[ParticleSet, Camer
     return ps, Camera.auto_frame(*ps.bounds, size, size)
 
 
-def bench_config(grids, camera, label, method, packet, unroll, culling, order="tile") -> dict:
+def bench_config(grids, camera, label, method, packet, unroll, culling, order="tile",
+                 frozen=True) -> dict:  # fmt: skip
     """One configuration: its timed run (trace only, evaluated and synced) and what it hits."""
     grid = grids["standard" if method in ("standard", "single-standard") else "sc"]
     settings = Settings(method="single" if method.startswith("single") else method,
-                        packet=packet, unroll=unroll, culling=culling)  # fmt: skip
+                        packet=packet, unroll=unroll, culling=culling, frozen=frozen)  # fmt: skip
     rays = (camera.generate_rays("scanline") if order == "scanline"
             else camera.generate_rays("tile", settings.ray_tile, unroll))  # fmt: skip
     dr.eval(rays.o, rays.d, rays.valid)
@@ -180,6 +186,10 @@ def main() -> None:
             if c[1].startswith("single"):
                 label = c[0] + ", scanline"
                 configs[label] = bench_config(grids, camera, label, *c[1:], order="scanline")
+        for c in CONFIGS:  # Python traces the traversal every frame (traversal/frozen.py)
+            if c[0] in TRACED:
+                label = c[0] + ", traced every frame (not frozen)"
+                configs[label] = bench_config(grids, camera, label, *c[1:], frozen=False)
         for c in CONFIGS:  # packets ordered by the previous frame's work (work_order.py)
             if c[0] in WORK_ORDERED:
                 label = c[0] + ", ordered by work"

@@ -17,6 +17,7 @@ Writes paper_tables/profile_cgt.{json,md}.
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import drjit as dr
 import numpy as np
@@ -32,21 +33,27 @@ from common import (
     timed,
     write_json,
 )
-from drjit.llvm import Array3f, Bool, UInt32
+from drjit.llvm import Array3f, Array4f, Bool, Float, UInt32
 
 from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid
-from cgt_drjit.traversal import trace_cgt
+from cgt_drjit.render import Settings, render
+from cgt_drjit.traversal import NO_HIT, trace_cgt
+from cgt_drjit.traversal.intersect import keep_nearest
+from cgt_drjit.traversal.work_order import packet_order, packet_work, permute_packets
 
-MAPPINGS = [  # (label, packet P, unroll U, flat loop)
-    ("ray-lanes 4x4, nested", 4, 1, False),
-    ("ray-lanes 4x4, flat", 4, 1, True),
-    ("unrolled 2x2 (lane = packet), nested", 2, 2, False),
-    ("unrolled 2x2 (lane = packet), flat", 2, 2, True),
-    ("unrolled 2x2 in 4x4 packets, nested", 4, 2, False),
-    ("unrolled 2x2 in 4x4 packets, flat", 4, 2, True),
+MAPPINGS = [  # (label, packet P, unroll U, flat loop, packets ordered by work)
+    ("ray-lanes 4x4, nested", 4, 1, False, False),
+    ("ray-lanes 4x4, flat", 4, 1, True, False),
+    ("unrolled 2x2 (lane = packet), nested", 2, 2, False, False),
+    ("unrolled 2x2 (lane = packet), flat", 2, 2, True, False),
+    ("unrolled 2x2 in 4x4 packets, nested", 4, 2, False, False),
+    ("unrolled 2x2 in 4x4 packets, flat", 4, 2, True, False),
+    ("unrolled 2x2 (lane = packet), nested, ordered by work", 2, 2, False, True),
+    ("unrolled 2x2 (lane = packet), flat, ordered by work", 2, 2, True, True),
 ]
+SPHERES_IN_CACHE = 4096  # the intersection floor's spheres: 128 KiB of records, in L2
 
 
 def scene(n: int, size: int) -> tuple[SphereCenterGrid, Camera]:
@@ -90,6 +97,96 @@ def uniform_lanes(o, d, v, rays_per_lane):
     return out
 
 
+def ordered_by_work(grid, rays, lanes: int, rays_per_lane: int, flat: bool):
+    """The rays with their packets sorted (in blocks) by the work a first frame took."""
+    first = trace_cgt(grid, rays.o, rays.d, rays.valid, packet_lanes=lanes,
+                      rays_per_lane=rays_per_lane, flat=flat, lane_work=True)  # fmt: skip
+    order = packet_order(packet_work(first.lane_work, lanes, None))
+    out = permute_packets(rays, order, lanes * rays_per_lane)
+    dr.eval(out.o, out.d, out.valid)
+    return out
+
+
+@dr.syntax
+def _intersection_loop(o: Array3f, d: Array3f, records: Float, tests: int):
+    """``tests`` ray/sphere tests per lane with uniform control flow and cached records."""
+    lane = dr.arange(UInt32, dr.width(d))
+    t, best = dr.full(Float, dr.inf, dr.width(d)), dr.full(UInt32, NO_HIT, dr.width(d))
+    i = UInt32(0)
+    while i < dr.opaque(UInt32, tests):
+        rec = (lane + i * 7) % SPHERES_IN_CACHE
+        sphere = dr.gather(Array4f, records, rec * 2)
+        center = Array3f(sphere.x, sphere.y, sphere.z)
+        t, best = keep_nearest(o, d, center, sphere.w, rec, t, best, None)
+        i += 1
+    return t, best
+
+
+def intersection_floor_ns(grid, rays, repeats: int, tests: int = 32) -> Spread:
+    """ns of one ray/sphere test (record gather + robust float32 test + nearest kept) at
+    full SIMD occupancy, all cores: the cost the frame would have if it did nothing else."""
+    o, d = rays.o, rays.d
+    run = timed(lambda: _intersection_loop(o, d, grid.records, tests))
+    ms = time_ms(run, repeats)
+    return ms * (1e6 / (dr.width(d) * tests))
+
+
+def empty_and_full_frames(grid, cam, repeats: int) -> dict[str, Spread]:
+    """Wall ms of render() (ray generation, traversal, shading, image scatter, host copy):
+    the real frame, traced by Python or replayed (frozen), and the same camera turned away
+    from the data (no ray meets the grid), traced or replayed."""
+    away = replace(cam, target=tuple(2 * np.asarray(cam.origin) - np.asarray(cam.target)))
+    frozen, traced = Settings(), Settings(frozen=False)
+    return interleave({"empty": timed(lambda: render(grid, away, frozen).ids),
+                       "empty traced": timed(lambda: render(grid, away, traced).ids),
+                       "full": timed(lambda: render(grid, cam, frozen).ids),
+                       "full traced": timed(lambda: render(grid, cam, traced).ids)},
+                      repeats)  # fmt: skip
+
+
+def measure_floors(grid, cam, results: list[dict], repeats: int) -> dict:
+    """How far the default frame is from an empty scene's and from pure intersection work."""
+    default = Settings()
+    row = next(r for r in results if r["mapping"] == "unrolled 2x2 (lane = packet), nested")
+    rays = cam.generate_rays("scanline")
+    dr.eval(rays.o, rays.d)
+    ns = intersection_floor_ns(grid, rays, repeats)
+    n = cam.width * cam.height
+    ray_tests = row["per_ray"]["ray_sphere_tests"] * n * default.unroll**2
+    frames = empty_and_full_frames(grid, cam, repeats)
+    return {
+        "mapping": row["mapping"], "full_frame_ms": frames["full"],
+        "full_frame_traced_ms": frames["full traced"], "empty_frame_ms": frames["empty"],
+        "empty_frame_traced_ms": frames["empty traced"], "traversal_ms": row["frame_ms"],
+        "ns_per_ray_sphere_test": ns, "ray_sphere_tests": ray_tests,
+        "intersection_floor_ms": ns * ray_tests / 1e6,
+    }  # fmt: skip
+
+
+def floors_markdown(f: dict) -> str:
+    floor = f["intersection_floor_ms"]
+    rows = [
+        ["full frame (render(): rays, traversal, shading, image to host), frozen",
+         f["full_frame_ms"]],
+        ["full frame, traced by Python every frame", f["full_frame_traced_ms"]],
+        ["empty scene: the same camera turned away (no ray meets the grid), frozen",
+         f["empty_frame_ms"]],
+        ["empty scene, traced every frame", f["empty_frame_traced_ms"]],
+        [f"traversal alone, traced ({f['mapping']})", f["traversal_ms"]],
+        [f"intersection floor: {f['ray_sphere_tests']:,.0f} ray/sphere tests x "
+         f"{f['ns_per_ray_sphere_test']:.2f} ns at full SIMD occupancy", floor],
+    ]  # fmt: skip
+    text = markdown_table(["what", "ms"], rows)
+    above = f["full_frame_ms"] - f["empty_frame_ms"]
+    return (
+        text + "\n\n" + f"The frozen frame is {f['full_frame_ms'] / f['empty_frame_ms']:.1f}x "
+        f"the empty scene's ({above:.1f} ms above it) and {f['full_frame_ms'] / floor:.0f}x the "
+        "intersection floor: the rest is finding the spheres (slices, cell runs, culled "
+        "visits) and lanes that wait in their vector. Tracing the frame's Python code costs "
+        f"{f['full_frame_traced_ms'] - f['full_frame_ms']:.1f} ms a frame (traced minus frozen)."
+    )
+
+
 def kernel_breakdown(grid, o, d, v, lanes, rays_per_lane, flat) -> list[list]:
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     try:
@@ -118,10 +215,12 @@ def main() -> None:
     grid, cam = scene(n, size)
     small = [scene(n // 8, size), scene(n // 64, size)]
     results = []
-    for label, packet, unroll, flat in MAPPINGS:
-        rays = cam.generate_rays("tile", packet, unroll)
+    for label, packet, unroll, flat, by_work in MAPPINGS:
+        rays = cam.generate_rays("tile", Settings(packet=packet, unroll=unroll).ray_tile, unroll)
         dr.eval(rays.o, rays.d, rays.valid)
         lanes, rpl = (packet // unroll) ** 2, unroll * unroll
+        if by_work:
+            rays = ordered_by_work(grid, rays, lanes, rpl, flat)
         args_ = (rays.o, rays.d, rays.valid, lanes, rpl, flat)
         uo, ud, uv = uniform_lanes(rays.o, rays.d, rays.valid, rpl)
         # the real frame and its uniform-lanes twin, interleaved in one loop
@@ -149,9 +248,10 @@ def main() -> None:
             "kernels": kernel_breakdown(grid, *args_),
         })  # fmt: skip
         print(label, f"{ms:.1f} ms", flush=True)
+    floors = measure_floors(grid, cam, results, args.repeats)
     info = machine_info()
     write_json(TABLES / "profile_cgt.json", {"machine": info, "particles": n, "size": size,
-                                              "results": results})  # fmt: skip
+                                              "results": results, "floors": floors})  # fmt: skip
     md = ["# Where a CGT frame spends its time", "", machine_markdown(info), "",
           f"Scene (a): {n:,} uniform random spheres, r = 0.5, {size}x{size}, all cores. "
           "A lane-iteration is one pass of a lane through a loop body (a slice, a cell run or "
@@ -171,6 +271,7 @@ def main() -> None:
     md.append(markdown_table(["mapping", *keys],
                              [[r["mapping"], *[r["per_ray"].get(k, 0.0) for k in keys]]
                               for r in results]))  # fmt: skip
+    md += ["", "## Floors", "", floors_markdown(floors)]
     fastest = min(results, key=lambda r: r["frame_ms"])
     md += ["", f"Kernels of one frame ({fastest['mapping']}; execution ms as Dr.Jit reports "
            "them):", ""]  # fmt: skip

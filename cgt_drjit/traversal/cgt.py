@@ -34,7 +34,7 @@ Per packet, in the paper's order:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import drjit as dr
 from drjit.llvm import Array3f, Array4f, Bool, Float, Int32, UInt32
@@ -50,11 +50,11 @@ from .frustum import (
     grid_upper,
     major_axis,
     ray_box_interval,
-    rounding_margin,
     setup_packets,
 )
 from .hits import NO_HIT, Hits, finish_hits
 from .intersect import MAILBOX_SLOTS, Mailbox, keep_nearest
+from .kernel_grid import KernelGrid, kernel_grid
 
 STAT_NAMES = (
     "slices",
@@ -70,7 +70,7 @@ WORK = "work"  # per lane: slices entered + cell runs + sphere visits (its loop 
 
 
 def trace_cgt(
-    grid: SphereCenterGrid | StandardGrid,
+    grid: SphereCenterGrid | StandardGrid | KernelGrid,
     o: Array3f,
     d: Array3f,
     active: Bool,
@@ -111,16 +111,69 @@ def trace_cgt(
     (per ray) names a record never to report (the sphere the ray leaves), and
     ``any_hit`` stops a lane as soon as each of its rays has found a hit.
     """
+    options = CgtOptions.of(
+        packet_lanes=packet_lanes, rays_per_lane=rays_per_lane, culling=culling, stats=stats,
+        flat=flat, ranges=ranges, range_macrocells=range_macrocells, any_hit=any_hit,
+        mailbox=mailbox, lane_work=lane_work,
+    )  # fmt: skip
+    view = kernel_grid(grid)
+    first = first_pass(view, o, d, active, t_max, ignore, options)
+    return complete_hits(view, o, d, active, t_max, ignore, options, first)
+
+
+@dataclass(frozen=True)
+class CgtOptions:
+    """What shapes a CGT kernel (see ``trace_cgt``); ranges as (slot, lo, hi) triples."""
+
+    packet_lanes: int = 1
+    rays_per_lane: int = 1
+    culling: bool = True
+    stats: bool = False
+    flat: bool = False
+    ranges: tuple[tuple[int, float, float], ...] = ()
+    range_macrocells: bool = True
+    any_hit: bool = False
+    mailbox: int = MAILBOX_SLOTS
+    lane_work: bool = False
+
+    @classmethod
+    def of(cls, ranges: dict[int, tuple[float, float]] | None = None, **options) -> CgtOptions:
+        triples = tuple(
+            (slot, float(a), float(b)) for slot, (a, b) in sorted((ranges or {}).items())
+        )
+        return cls(ranges=triples, **options)
+
+
+@dataclass
+class FirstPass:
+    """Nearest t and record of every ray, and which rays must be traced again: those of
+    lanes whose own rays disagree in sign on their major axis (rare; one lane per ray)."""
+
+    t: Float
+    record: UInt32
+    retry: Bool
+    counters: dict[str, UInt32]
+
+
+def first_pass(
+    view: KernelGrid,
+    o: Array3f,
+    d: Array3f,
+    active: Bool,
+    t_max: Float | None,
+    ignore: UInt32 | None,
+    options: CgtOptions,
+) -> FirstPass:
+    """The traversal proper, which reads nothing back to the host (``frozen.py``)."""
     n_rays = dr.width(d)
+    packet_lanes, rays_per_lane = options.packet_lanes, options.rays_per_lane
     packet_rays = packet_lanes * rays_per_lane
     if n_rays % packet_rays:
         raise ValueError(f"cgt: {n_rays} rays are not whole packets of {packet_rays}")
-    g = grid.layout.kernel_params()
-    standard = isinstance(grid, StandardGrid)
+    g = view.params
     # The frustum's shift: r_max on the sphere-center grid (spheres are filed by centre),
     # plus on either grid the float32 slack of the cell coordinates and of the eye's.
-    shift = (0.0 if standard else grid.r_max) + rounding_margin(grid.layout, grid.r_max)
-    enlarge = dr.opaque(Float, shift) + eye_margin(o)
+    enlarge = view.frustum_shift + eye_margin(o)
     lane = dr.arange(UInt32, n_rays // rays_per_lane)
     if packet_lanes > 1:
         frustum = setup_packets(o, d, active, packet_rays, g, enlarge)
@@ -140,13 +193,15 @@ def trace_cgt(
         enlarge=dr.gather(Float, enlarge, first_ray),
     )  # fmt: skip
     scene = _Scene(
-        g=g, records=grid.records, cell_start=grid.cell_start,
-        refs=grid.refs if standard else None, skip=_skip_test(grid, ranges, range_macrocells),
-        culling=dr.opaque(Bool, culling), mailbox=mailbox if standard else 0,
+        g=g, records=view.records, cell_start=view.cell_start, refs=view.refs,
+        skip=_skip_test(view, options.ranges, options.range_macrocells),
+        culling=dr.opaque(Bool, options.culling),
+        mailbox=options.mailbox if view.standard else 0,
     )  # fmt: skip
     nearest, counters, handled = _traverse(
-        rays, packet, scene, flat=flat, any_hit=any_hit, stats=stats, lane_work=lane_work
-    )
+        rays, packet, scene, flat=options.flat, any_hit=options.any_hit, stats=options.stats,
+        lane_work=options.lane_work,
+    )  # fmt: skip
     # One kernel for the traversal loop and all its outputs, then rays back in their order.
     dr.eval(nearest, handled, counters)
     t, record, retry = nearest.t[0], nearest.record[0], ~handled & rays.active[0]
@@ -162,26 +217,44 @@ def trace_cgt(
                 q_of_ray == q, dr.gather(UInt32, nearest.record[q], lane_of_ray), record
             )
         retry = dr.gather(Bool, ~handled, lane_of_ray) & active
-        dr.eval(t, record, retry)
-    if rays_per_lane > 1 and dr.any(retry)[0]:
-        # Lanes whose own rays disagree in sign on the major axis: one lane per ray instead.
-        again = trace_cgt(grid, o, d, retry, culling=culling, flat=flat, ranges=ranges,
-                          range_macrocells=range_macrocells, t_max=t_max, ignore=ignore,
-                          any_hit=any_hit, mailbox=mailbox)  # fmt: skip
-        t = dr.select(retry, again.t, t)
-        record = dr.select(retry, again.record, record)
-    t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
+    else:
+        retry = Bool(False)  # a lane of one ray always agrees with itself
+    dr.eval(t, record, retry)
+    return FirstPass(t=t, record=record, retry=retry, counters=counters)
+
+
+def complete_hits(
+    view: KernelGrid,
+    o: Array3f,
+    d: Array3f,
+    active: Bool,
+    t_max: Float | None,
+    ignore: UInt32 | None,
+    options: CgtOptions,
+    first: FirstPass,
+) -> Hits:
+    """The hits of a first pass: its rays to retry traced one lane a ray (after one look
+    at the host: usually there are none), then ids, normals and statistics."""
+    t, record = first.t, first.record
+    if options.rays_per_lane > 1 and dr.any(first.retry)[0]:
+        again_options = replace(options, packet_lanes=1, rays_per_lane=1, stats=False,
+                                lane_work=False)  # fmt: skip
+        again = first_pass(view, o, d, first.retry, t_max, ignore, again_options)
+        t = dr.select(first.retry, again.t, t)
+        record = dr.select(first.retry, again.record, record)
+    t, ids, normal = finish_hits(o, d, t, record, view.records, view.ids)
     hits = Hits(t=t, ids=ids, normal=normal, record=record)
-    if lane_work:
+    counters = first.counters
+    if options.lane_work:
         hits.lane_work = counters[WORK]
-    if stats:
+    if options.stats:
         dr.eval(t, ids, normal, counters)
         hits.stats = {name: int(dr.sum(counters[name])[0]) for name in STAT_NAMES}
-        visits = dr.block_reduce(dr.ReduceOp.Max, counters["sphere_visits"], packet_lanes)
-        culled = dr.block_reduce(dr.ReduceOp.Max, counters["culled"], packet_lanes)
+        visits = dr.block_reduce(dr.ReduceOp.Max, counters["sphere_visits"], options.packet_lanes)
+        culled = dr.block_reduce(dr.ReduceOp.Max, counters["culled"], options.packet_lanes)
         hits.stats["packet_sphere_tests"] = int(dr.sum(visits)[0])
         hits.stats["packet_culled"] = int(dr.sum(culled)[0])
-        hits.stats["packets"] = n_rays // packet_rays
+        hits.stats["packets"] = dr.width(d) // (options.packet_lanes * options.rays_per_lane)
     return hits
 
 
@@ -255,20 +328,20 @@ def _count(counters: dict[str, UInt32], **increments: Bool | UInt32) -> dict[str
 
 
 def _skip_test(
-    grid: SphereCenterGrid | StandardGrid, ranges, range_macrocells: bool = True
+    view: KernelGrid, ranges: tuple[tuple[int, float, float], ...], range_macrocells: bool = True
 ) -> _Skip:
     """Macrocell skip inputs, with the attribute ranges as opaque kernel inputs
     (``range_macrocells=False``: the ranges reach the particles only, not the macrocells)."""
     lo, hi = [-dr.inf] * 4, [dr.inf] * 4
-    for slot, (a, b) in (ranges or {}).items():
+    for slot, a, b in ranges:
         if not 0 <= slot < 4:
             raise ValueError(f"range culling: attribute slot {slot} is not in 0..3")
         if not a <= b:
             raise ValueError(f"range culling: empty range [{a}, {b}] for attribute {slot}")
         lo[slot], hi[slot] = float(a), float(b)
     return _Skip(
-        count=grid.macrocells.count,
-        bounds=grid.macrocells.bounds,
+        count=view.macro_count,
+        bounds=view.macro_bounds,
         lo=dr.opaque(Array4f, lo),
         hi=dr.opaque(Array4f, hi),
         on=dr.opaque(Bool, bool(ranges)),

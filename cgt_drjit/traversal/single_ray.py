@@ -59,15 +59,16 @@ from drjit.llvm import Array3b, Array3f, Array3i, Array4f, Bool, Float, Int32, U
 from ..grid.layout import GridParams
 from ..grid.sphere_center import SphereCenterGrid
 from ..grid.standard import StandardGrid
-from .frustum import eye_margin, grid_upper, ray_box_interval, rounding_margin
+from .frustum import eye_margin, grid_upper, ray_box_interval
 from .hits import NO_HIT, Hits, finish_hits
 from .intersect import MAILBOX_SLOTS, Mailbox, keep_nearest
+from .kernel_grid import KernelGrid, kernel_grid
 
 STAT_NAMES = ("dda_cells", "rows", "cells", "ray_sphere_tests", "mailbox_skips")
 
 
 def trace_single_ray(
-    grid: StandardGrid | SphereCenterGrid,
+    grid: StandardGrid | SphereCenterGrid | KernelGrid,
     o: Array3f,
     d: Array3f,
     active: Bool,
@@ -90,11 +91,9 @@ def trace_single_ray(
     ``mailbox`` (standard grid): how many records each ray remembers (0: none); the
     sphere-center grid tests no sphere twice and has no mailbox.
     """
-    layout = grid.layout
-    g = layout.kernel_params()
-    standard = isinstance(grid, StandardGrid)
-    reach_host = grid.r_max + rounding_margin(layout, grid.r_max)
-    reach = dr.opaque(Float, reach_host) + eye_margin(o)
+    view = kernel_grid(grid)
+    g, standard = view.params, view.standard
+    reach = view.ray_reach + eye_margin(o)
 
     # Clip every ray to the enlarged box: [t_start, t_end] in the ray's own t. A -0.0
     # component becomes +0.0, so that a ray lying in a slab plane counts as inside it.
@@ -113,9 +112,9 @@ def trace_single_ray(
             t_start,
             t_end,
             g,
-            grid.records,
-            grid.cell_start,
-            grid.refs,
+            view.records,
+            view.cell_start,
+            view.refs,
             stats,
             mailbox,
         )
@@ -123,9 +122,9 @@ def trace_single_ray(
         # Cells a sphere filed by its centre may be away from a cell the ray meets.
         w = dr.maximum(Int32(dr.ceil(reach * g.inv_h)), 1)
         t, record, counters = _traverse_sphere_center(
-            o, d, alive, t_start, t_end, g, grid.records, grid.cell_start, reach, w, stats
+            o, d, alive, t_start, t_end, g, view.records, view.cell_start, reach, w, stats
         )
-    t, ids, normal = finish_hits(o, d, t, record, grid.records, None if standard else grid.ids)
+    t, ids, normal = finish_hits(o, d, t, record, view.records, view.ids)
     hits = Hits(t=t, ids=ids, normal=normal, record=record)
     if stats:
         dr.eval(hits.t, ids, normal, record, counters)
