@@ -251,8 +251,7 @@ def shade_hits(
         visibility = shadow_visibility(grid, hits, o, d, settings.light, settings.shadows,
                                        settings.shadow_seed, settings.culling,
                                        attribute_ranges(grid, settings.cull),
-                                       settings.range_macrocells,
-                                       frozen=settings.frozen)  # fmt: skip
+                                       settings.range_macrocells)  # fmt: skip
     return shade(point, hits.normal, d, base_colors(grid, hits, settings), settings.light,
                  settings.ambient, settings.background, hits.hit, visibility)  # fmt: skip
 

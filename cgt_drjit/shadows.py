@@ -19,7 +19,6 @@ from drjit.llvm import Array3f, Bool, Float, UInt32
 from .grid import SphereCenterGrid, StandardGrid
 from .shading import DirectionalLight, Headlight, Light, PointLight, RectangleLight
 from .traversal import NO_HIT, Hits, trace_cgt
-from .traversal.frozen import trace_cgt_frozen
 
 
 def samples_per_hit(light: Light, n: int) -> int:
@@ -70,7 +69,6 @@ def shadow_visibility(
     ranges: dict[int, tuple[float, float]] | None = None,
     range_macrocells: bool = True,
     rays_per_lane: int = 4,
-    frozen: bool = True,
 ) -> Float:
     """Fraction of the light that reaches each primary hit (1 where nothing is hit).
 
@@ -139,8 +137,7 @@ def shadow_visibility(
 
     # Four shadow rays per lane, each lane its own frustum (faster here than lanes sharing
     # the hit point's whole n x n frustum: 4x4 samples cost 7x an unshadowed frame, not 13x).
-    cgt = trace_cgt_frozen if frozen else trace_cgt  # frozen: replayed (traversal/frozen.py)
-    shadow = cgt(grid, p, to_light, active, rays_per_lane=lane_rays, culling=culling,
+    shadow = trace_cgt(grid, p, to_light, active, rays_per_lane=lane_rays, culling=culling,
                        ranges=ranges, range_macrocells=range_macrocells, t_max=reach,
                        ignore=record, any_hit=True)  # fmt: skip
     weight = dr.select(active, weight, 0.0)

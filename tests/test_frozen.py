@@ -82,11 +82,11 @@ def test_a_new_grid_and_camera_replay_without_recording_or_compiling() -> None:
 
     def warmup() -> None:  # (Dr.Jit's flags are part of a recording's key: record here)
         render(grid_a, cam_a, settings)
-        recordings.append(frozen._frozen_first_pass.n_recordings)
+        recordings.append(frozen.recordings())
 
     history, compiled = compiled_kernels(warmup, lambda: render(grid_b, cam_b, settings))
     assert history and not compiled
-    assert frozen._frozen_first_pass.n_recordings == recordings[-1], "a new grid recorded anew"
+    assert frozen.recordings() == recordings[-1], "a new grid recorded anew"
 
 
 def test_lanes_whose_rays_disagree_are_retried_after_a_replay() -> None:
@@ -118,3 +118,21 @@ def test_statistics_are_traced_not_frozen() -> None:
     b = render(grid, cam, Settings(stats=True, frozen=False))
     assert a.stats == b.stats and a.stats["ray_sphere_tests"] > 0
     dr.sync_thread()
+
+
+@pytest.mark.parametrize("option", ["any_hit", "flat", "lane_work", "culling"])
+def test_each_option_gets_its_own_recording(option: str) -> None:
+    """Options change the kernel; a replay must never run another option's recording (a
+    bool option that Dr.Jit's own key missed returned the other recording's outputs)."""
+    ps, view = SCENES[0]
+    grid = SphereCenterGrid.build(ps)
+    rays = Camera.auto_frame(*ps.bounds, **view).generate_rays("tile", 8, 2)
+    for value in (False, True, False, True):
+        options = {"rays_per_lane": 4, option: value}
+        traced = trace_cgt(grid, rays.o, rays.d, rays.valid, **options)
+        replayed = trace_cgt_frozen(grid, rays.o, rays.d, rays.valid, **options)
+        for name in ("t", "ids"):
+            assert np.array_equal(replayed.numpy()[name], traced.numpy()[name]), (option, value)
+        assert (replayed.lane_work is None) == (traced.lane_work is None)
+        if traced.lane_work is not None:
+            assert np.array_equal(replayed.lane_work.numpy(), traced.lane_work.numpy())

@@ -94,8 +94,9 @@ def test_second_frame_ordered_by_work_compiles_nothing() -> None:
     settings = Settings(lane_order="work")
     frames = [render(grid, cam, settings)]
 
-    def warmup() -> None:
-        frames.append(render(grid, cam, settings, frames[-1]))
+    def warmup() -> None:  # the first ordered frame, and the first replay of its traversal
+        for _ in range(2):
+            frames.append(render(grid, cam, settings, frames[-1]))
 
     def again() -> None:
         frames.append(render(grid, _turned(ps, 60.0), settings, frames[-1]))

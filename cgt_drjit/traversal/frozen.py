@@ -10,13 +10,21 @@ every later call whose inputs have the same structure, without running Python.
 The inputs are the rays and the grid's kernel view (``kernel_grid.py``: arrays only),
 so a new camera or a new grid of any layout replays the recording. The options that
 shape the kernel (packet mapping, culling, ranges, any-hit, mailbox, ...) are plain
-Python values among the arguments, so a change of one of them records anew (the last
-``RECORDINGS`` recordings are kept). The number of rays is part of the key too, since
-sizes derived from it are baked into a recording. Statistics read counters back to
-the host, so a traversal with ``stats=True`` is traced as before.
+host values: each combination of them, and of the number of rays (sizes derived from
+it are baked into a recording), has a frozen function of its own (the last
+``RECORDINGS`` are kept), so a change of one of them records anew. Statistics read
+counters back to the host, so a traversal with ``stats=True`` is traced as before.
+
+Kernels that read a frozen call's outputs differ slightly between the recording call and
+replays, so the first replay of a configuration may compile a kernel or two of its own;
+from then on nothing compiles. (Shadow rays stay traced: frozen, they made a second frame
+with another light compile such kernels.)
 """
 
 from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Callable
 
 import drjit as dr
 from drjit.llvm import Array3f, Bool, Float, UInt32
@@ -29,23 +37,28 @@ from .intersect import MAILBOX_SLOTS
 from .kernel_grid import KernelGrid, kernel_grid
 from .single_ray import trace_single_ray
 
-RECORDINGS = 32  # recordings kept per traversal (least recently used dropped first)
+RECORDINGS = 32  # frozen traversals kept (the least recently used is dropped first)
 
 
-def _ray_count(view, o, d, *args) -> int:
-    """The part of a frozen traversal's key that its PyTree inputs do not carry."""
-    return dr.width(d)
+_recorded: OrderedDict[tuple, Callable] = OrderedDict()
 
 
-def _single_ray_arrays(view, o, d, active, mailbox: int) -> tuple:
-    hits = trace_single_ray(view, o, d, active, mailbox=mailbox)
-    return hits.t, hits.ids, hits.normal, hits.record
+def _frozen(key: tuple, traversal: Callable) -> Callable:
+    """The frozen form of ``traversal`` for one ``key`` of host values (kernel options,
+    ray count): one frozen function per key, so no host value ever reaches Dr.Jit's
+    own comparison of Python values (which missed some bool options)."""
+    frozen = _recorded.get(key)
+    if frozen is None:
+        frozen = _recorded[key] = dr.freeze(traversal)
+        if len(_recorded) > RECORDINGS:
+            _recorded.popitem(last=False)
+    _recorded.move_to_end(key)
+    return frozen
 
 
-_frozen_first_pass = dr.freeze(first_pass, state_fn=_ray_count, limit=RECORDINGS,
-                               warn_after=RECORDINGS)  # fmt: skip
-_frozen_single_ray = dr.freeze(_single_ray_arrays, state_fn=_ray_count, limit=RECORDINGS,
-                               warn_after=RECORDINGS)  # fmt: skip
+def recordings() -> int:
+    """Recordings made so far by the traversals' frozen functions (kept ones only)."""
+    return sum(f.n_recordings for f in _recorded.values())
 
 
 def trace_cgt_frozen(
@@ -65,7 +78,9 @@ def trace_cgt_frozen(
     if cgt.stats:
         return trace_cgt(grid, o, d, active, t_max=t_max, ignore=ignore, ranges=ranges, **options)
     view = kernel_grid(grid)
-    first = _frozen_first_pass(view, o, d, active, t_max, ignore, cgt)
+    key = ("cgt", cgt, view.standard, dr.width(d), t_max is None, ignore is None)
+    traversal = _frozen(key, lambda *inputs: first_pass(*inputs, cgt))
+    first = traversal(view, o, d, active, t_max, ignore)
     return complete_hits(view, o, d, active, t_max, ignore, cgt, first)
 
 
@@ -75,12 +90,17 @@ def trace_single_ray_frozen(
     d: Array3f,
     active: Bool,
     stats: bool = False,
-    **options,
+    mailbox: int = MAILBOX_SLOTS,
 ) -> Hits:
     """``trace_single_ray`` with the same arguments, replayed after the first call."""
     if stats:
-        return trace_single_ray(grid, o, d, active, stats=True, **options)
-    t, ids, normal, record = _frozen_single_ray(
-        kernel_grid(grid), o, d, active, options.get("mailbox", MAILBOX_SLOTS)
-    )
+        return trace_single_ray(grid, o, d, active, stats=True, mailbox=mailbox)
+    view = kernel_grid(grid)
+
+    def traversal(view, o, d, active):
+        hits = trace_single_ray(view, o, d, active, mailbox=mailbox)
+        return hits.t, hits.ids, hits.normal, hits.record
+
+    key = ("single ray", mailbox, view.standard, dr.width(d))
+    t, ids, normal, record = _frozen(key, traversal)(view, o, d, active)
     return Hits(t=t, ids=ids, normal=normal, record=record)
