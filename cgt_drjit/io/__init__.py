@@ -8,8 +8,8 @@
 Formats: ``.npz`` (the native format, see :mod:`.npz`); LAMMPS text dumps
 (``.lammpstrj``, ``.dump``, ``.lammps``, or any file starting with ``ITEM:``,
 see :mod:`.lammps`); XYZ and extended XYZ (``.xyz``, ``.extxyz``, see
-:mod:`.xyz`). Readers raise FormatError (a ValueError) naming the file, the
-line and the problem.
+:mod:`.xyz`), each also gzip-compressed (``.gz``, read transparently). Readers
+raise FormatError (a ValueError) naming the file, the line and the problem.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from functools import partial
 from pathlib import Path
 
 from ..particles import ParticleSet, TimeSeries
+from ._text import gunzipped, is_gzip
 from .errors import FormatError
 from .lammps import open_lammps_series, read_lammps_dump, scan_lammps_dump, write_lammps_dump
 from .npz import read_npz, write_npz
@@ -47,7 +48,10 @@ __all__ = [
 
 LAMMPS_SUFFIXES = (".lammpstrj", ".dump", ".lammps")
 XYZ_SUFFIXES = (".xyz", ".extxyz")
-_SUPPORTED = "supported: .npz, LAMMPS dumps (.lammpstrj, .dump, .lammps), XYZ (.xyz, .extxyz)"
+_SUPPORTED = (
+    "supported: .npz, LAMMPS dumps (.lammpstrj, .dump, .lammps), XYZ (.xyz, .extxyz), "
+    "the text formats also as .gz"
+)
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -57,16 +61,20 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         raise FileNotFoundError(errno.ENOENT, "no such scene file or folder", os.fspath(path))
     if p.is_dir():
         return "folder"
-    suffix = p.suffix.lower()
-    if suffix == ".npz":
+    compressed = is_gzip(p)
+    suffix = (p.with_suffix("") if compressed else p).suffix.lower()
+    if suffix == ".npz" and not compressed:
         return "npz"
     if suffix in LAMMPS_SUFFIXES:
         return "lammps"
     if suffix in XYZ_SUFFIXES:
         return "xyz"
-    with open(p, "rb") as f:
-        head = f.read(512)
-    if head.startswith(b"PK\x03\x04"):
+    if compressed:
+        head = gunzipped(os.fspath(p))[:512]
+    else:
+        with open(p, "rb") as f:
+            head = f.read(512)
+    if head.startswith(b"PK\x03\x04") and not compressed:
         return "npz"
     if head.lstrip().startswith(b"ITEM:"):
         return "lammps"

@@ -1,17 +1,23 @@
 """Shared machinery of the text readers: line-exact scanning and fast column parsing.
 
 Text dumps of a million atoms per step must be scanned without parsing every
-atom (a series is indexed once, then loaded step by step) and parsed with
-numpy's C tokenizer rather than a Python loop. Python loops run only on the
+atom (a series is indexed once, then loaded step by step) and parsed with a C
+tokenizer rather than a Python loop: pandas' C ``read_csv``, with numpy's
+``loadtxt`` as the second opinion whose errors decide what is wrong. Python loops run only on the
 error path, to find the line to blame.
+
+Files ending in ``.gz`` are read transparently: the whole file is decompressed
+once into memory (the last one is kept, so a series' steps slice the same copy).
 """
 
 from __future__ import annotations
 
+import gzip
 import io
 import mmap
 import os
 import warnings
+import zlib
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
@@ -24,9 +30,39 @@ _CHUNK_MIN = 1 << 16
 _CHUNK_MAX = 1 << 25
 
 
+_gz_cache: dict[str, tuple[tuple[int, int], bytes]] = {}
+
+
+def is_gzip(path: str | os.PathLike[str]) -> bool:
+    """Whether a path names a gzip-compressed file (by its ``.gz`` suffix)."""
+    return os.fspath(path).lower().endswith(".gz")
+
+
+def gunzipped(path: str) -> bytes:
+    """The decompressed bytes of a ``.gz`` file (the last file asked for stays cached)."""
+    stamp = file_stamp(path)
+    cached = _gz_cache.get(path)
+    if cached is not None and cached[0] == stamp:
+        return cached[1]
+    try:
+        with gzip.open(path, "rb") as f:
+            data = f.read()
+    except (OSError, EOFError, zlib.error) as exc:
+        if isinstance(exc, FileNotFoundError | PermissionError):
+            raise
+        raise FormatError(path, f"cannot decompress: {exc}") from None
+    _gz_cache.clear()
+    _gz_cache[path] = (stamp, data)
+    return data
+
+
 @contextmanager
 def mapped(path: str) -> Iterator[bytes | mmap.mmap]:
-    """The file's bytes as a read-only memory map (an empty bytes object for an empty file)."""
+    """The file's bytes as a read-only memory map (an empty bytes object for an empty file);
+    a ``.gz`` file's decompressed bytes."""
+    if is_gzip(path):
+        yield gunzipped(path)
+        return
     with open(path, "rb") as f:
         if os.fstat(f.fileno()).st_size == 0:
             yield b""
@@ -147,6 +183,9 @@ def parse_columns(
     usecols = list(usecols)
     if nrows == 0:
         return np.zeros((0, len(usecols)), dtype=np.float64)
+    table = _read_csv(data, usecols)
+    if table is not None and table.shape == (nrows, len(usecols)):
+        return table
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -158,6 +197,34 @@ def parse_columns(
     if table is not None and table.shape == (nrows, len(usecols)):
         return table
     raise locate_bad_row(path, data, first_line, nrows, columns, usecols, exact_fields)
+
+
+def _read_csv(data: bytes, usecols: list[int]) -> np.ndarray | None:
+    """The columns ``usecols`` through pandas' C tokenizer, or None to let numpy decide.
+
+    Fields are split at any run of blanks (leading and trailing blanks, tabs and
+    aligned columns all read alike). A missing field (NaN) or any parser complaint
+    returns None: the caller then reparses with numpy, whose verdict (and the slow
+    row-by-row search for the line to blame) decides the error message.
+    """
+    try:
+        import pandas as pd
+    except ImportError:  # pragma: no cover - pandas is a dependency
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            frame = pd.read_csv(
+                io.BytesIO(data), sep=r"\s+", header=None, usecols=usecols, engine="c",
+                na_filter=False, dtype=dict.fromkeys(usecols, np.float64), comment=None,
+                skip_blank_lines=False,
+            )  # fmt: skip
+    except (ValueError, IndexError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        return None
+    table = frame.to_numpy(dtype=np.float64)
+    if np.isnan(table).any():
+        return None
+    return table
 
 
 def locate_bad_row(
@@ -237,6 +304,8 @@ def read_span(path: str, start: int, end: int, stamp: tuple[int, int]) -> bytes:
     """The bytes ``start:end`` of a file indexed earlier; FormatError if it changed since."""
     if file_stamp(path) != stamp:
         raise FormatError(path, "the file changed after it was indexed; open it again")
+    if is_gzip(path):
+        return gunzipped(path)[start:end]
     with open(path, "rb") as f:
         f.seek(start)
         return f.read(end - start)

@@ -28,7 +28,8 @@ How columns become a ParticleSet:
   ``id``, coordinates, ``radius`` and ``diameter``, in file order
   (e.g. ``type vx vy vz``).
 
-Not supported: gzip-compressed and binary dumps, ``dump local``/``dump grid``.
+A ``.gz`` dump is read transparently (decompressed in memory). Not supported: binary
+dumps, ``dump local``/``dump grid``.
 Every malformed input raises FormatError naming the file, the line and the problem.
 """
 
@@ -398,6 +399,9 @@ def _id_order(path: str, step: DumpStep, ids: np.ndarray) -> np.ndarray | None:
     steps = np.diff(ids)
     if np.all(steps > 0):
         return None
+    order = _permutation_order(ids)
+    if order is not None:
+        return order
     order = np.argsort(ids, kind="stable")
     same = np.flatnonzero(ids[order][1:] == ids[order][:-1])
     if same.size:
@@ -408,6 +412,17 @@ def _id_order(path: str, step: DumpStep, ids: np.ndarray) -> np.ndarray | None:
             step.atoms_line + b,
         )
     return order
+
+
+def _permutation_order(ids: np.ndarray) -> np.ndarray | None:
+    """The sorting permutation in O(N) when the ids are a shuffled run of consecutive
+    integers (what LAMMPS writes without ``dump_modify sort``); else None (argsort)."""
+    lo, hi = ids.min(), ids.max()
+    if hi - lo != ids.size - 1 or not np.array_equal(ids, np.floor(ids)):
+        return None
+    order = np.full(ids.size, -1, dtype=np.int64)
+    order[(ids - lo).astype(np.int64)] = np.arange(ids.size)
+    return order if (order >= 0).all() else None  # every slot filled: no duplicate ids
 
 
 def _find_step(path: str, step: int) -> DumpStep:
