@@ -8,7 +8,9 @@ Colour spaces: matplotlib's values are sRGB-encoded (what a screen shows), while
 shades in linear RGB and its PNG writer encodes linear to sRGB. So :func:`colormap` gives the
 table decoded to linear RGB (the renderer's albedo: an unshaded pixel shows matplotlib's
 colour), and :func:`colormap_srgb` gives matplotlib's values (for colour bars drawn by
-matplotlib). :func:`apply_colormap` interpolates whatever table it gets, linear in its values.
+matplotlib). Qualitative palettes (tab10, tab20, for particle types) are kept apart, as
+their listed colours (:func:`palette_srgb`). :func:`apply_colormap` interpolates whatever
+table it gets, linear in its values.
 
 Mapping a value v with a range [lo, hi]: ``x = (v - lo) / (hi - lo)`` is clamped to [0, 1]
 and the table is interpolated linearly between its entries at ``x (K - 1)``. Like
@@ -27,6 +29,7 @@ import numpy as np
 from drjit.llvm import Array3f, Float, UInt32
 
 _ARCHIVE = "colormaps.npz"
+_PALETTES = "palettes.npz"
 
 
 @cache
@@ -37,6 +40,30 @@ def _tables() -> dict[str, np.ndarray]:
     for table in tables.values():
         table.setflags(write=False)
     return tables
+
+
+@cache
+def _palettes() -> dict[str, np.ndarray]:
+    source = resources.files(__package__).joinpath("data", _PALETTES)
+    with source.open("rb") as handle, np.load(handle, allow_pickle=False) as archive:
+        tables = {name: archive[name] for name in archive.files if not name.startswith("_")}
+    for table in tables.values():
+        table.setflags(write=False)
+    return tables
+
+
+def palette_names() -> tuple[str, ...]:
+    """The qualitative palettes (one colour per category), sorted."""
+    return tuple(sorted(_palettes()))
+
+
+def palette_srgb(name: str) -> np.ndarray:
+    """Matplotlib's listed colours of a qualitative palette (tab10, tab20), sRGB-encoded:
+    a fresh (K, 3) float32 array."""
+    tables = _palettes()
+    if not isinstance(name, str) or name.lower() not in tables:
+        raise ValueError(f"unknown palette {name!r}; expected one of {list(palette_names())}")
+    return tables[name.lower()].copy()
 
 
 def colormap_names() -> tuple[str, ...]:

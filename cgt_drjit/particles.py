@@ -79,6 +79,8 @@ class ParticleSet:
     attributes       float32 (N, k), k<=4   scalar attributes (colour maps, culling)
     attribute_names  tuple of k str         names of the attribute columns
     source           str                    where the data came from (for errors)
+    labels           dict name -> tuple     categorical attributes: value i means
+                                            labels[name][i] (e.g. element symbols)
     ===============  =====================  =======================================
 
     Example::
@@ -91,6 +93,7 @@ class ParticleSet:
     attributes: np.ndarray | dict[str, np.ndarray] | None = None
     attribute_names: Sequence[str] | None = None
     source: str = "<memory>"
+    labels: dict[str, tuple[str, ...]] | None = None
     _radius_scalar: float | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
@@ -130,6 +133,14 @@ class ParticleSet:
                 )
 
         names, attributes = self._validated_attributes(n)
+        labels = {str(k): tuple(str(x) for x in v) for k, v in (self.labels or {}).items()}
+        for name in labels:
+            if name not in names:
+                raise ParticleDataError(
+                    f"{_where(src, 'labels')} names {name!r}, not one of the attributes "
+                    f"{list(names)}"
+                )
+        object.__setattr__(self, "labels", labels)
         object.__setattr__(self, "positions", positions)
         object.__setattr__(self, "radii", radii)
         object.__setattr__(self, "attributes", attributes)
@@ -240,7 +251,20 @@ class ParticleSet:
             self.attributes[keep],
             self.attribute_names,
             source=f"{self.source}[subset]",
+            labels=self.labels,
         )
+
+    def replace(self, **changes) -> ParticleSet:
+        """A copy with some fields changed (radii, attributes as a dict, source, labels)."""
+        fields = {
+            "positions": self.positions,
+            "radii": self._radius_scalar if self._radius_scalar is not None else self.radii,
+            "attributes": {n: self.attribute(n) for n in self.attribute_names},
+            "source": self.source,
+            "labels": self.labels,
+        }
+        fields.update(changes)
+        return ParticleSet(**fields)
 
     def __repr__(self) -> str:
         lo, hi = self.bounds

@@ -35,6 +35,8 @@ base_color         RGB     0.8 grey  colour of every particle (without ``attribu
 attribute          str     None      colour particles by this attribute ...
 colormap           str     viridis   ... through this colour map (cgt_drjit.colormaps) ...
 value_range        (lo,hi) None      ... over this range (default: the attribute's min/max)
+palette            tuple   None      categorical colours (linear RGB) instead of the map:
+                                     value v gets entry (v - lo) mod K (cgt_drjit.categories)
 light              Light   None      headlight (None), or a point / directional / rectangle
                                      light (cgt_drjit.shading; JSON as in the contract)
 shadows            int     0         0: none; n >= 1: shadow rays per hit, n x n stratified
@@ -59,7 +61,7 @@ from dataclasses import dataclass, field
 
 import drjit as dr
 import numpy as np
-from drjit.llvm import Array3f, Float, UInt32
+from drjit.llvm import Array3f, Float, Int32, UInt32
 
 from .camera import Camera
 from .colormaps import apply_colormap, colormap, colormap_names, lut_to_drjit
@@ -92,6 +94,7 @@ class Settings:
     attribute: str | None = None
     colormap: str = "viridis"
     value_range: tuple[float, float] | None = None
+    palette: tuple[tuple[float, float, float], ...] | None = None
     light: Light | None = None
     shadows: int = 0
     shadow_seed: int = 0
@@ -220,7 +223,7 @@ def attribute_range(grid: SphereCenterGrid | StandardGrid, slot: int) -> tuple[f
     return float(lo[filled].min()), float(hi[filled].max())
 
 
-_luts: dict[str, Float] = {}
+_luts: dict[object, Float] = {}
 
 
 def base_colors(grid: SphereCenterGrid | StandardGrid, hits: Hits, settings: Settings) -> Array3f:
@@ -234,9 +237,19 @@ def base_colors(grid: SphereCenterGrid | StandardGrid, hits: Hits, settings: Set
         )
     slot = grid.attribute_names.index(settings.attribute)
     lo, hi = settings.value_range or attribute_range(grid, slot)
+    offset = dr.opaque(UInt32, 4 + slot)
+    if settings.palette is not None:  # one colour per type: entry (v - lo) mod K
+        key = ("palette", settings.palette)
+        if key not in _luts:
+            _luts[key] = lut_to_drjit(np.asarray(settings.palette, np.float32).reshape(-1, 3))
+        value = dr.gather(Float, grid.records, hits.record * 8 + offset, hits.hit)
+        k = dr.opaque(Int32, len(settings.palette))
+        index = Int32(dr.round(value)) - dr.opaque(Int32, int(round(lo)))
+        index = index - (index // k) * k
+        index = dr.select(index < 0, index + k, index)
+        return dr.gather(Array3f, _luts[key], UInt32(index))
     if settings.colormap not in _luts:
         _luts[settings.colormap] = lut_to_drjit(colormap(settings.colormap))
-    offset = dr.opaque(UInt32, 4 + slot)
     value = dr.gather(Float, grid.records, hits.record * 8 + offset, hits.hit)
     return apply_colormap(value, lo, hi, _luts[settings.colormap])
 

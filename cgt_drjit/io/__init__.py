@@ -4,6 +4,8 @@
 * ``load_series(path)``: a lazy TimeSeries (a folder of ``.npz`` files in
   natural name order, a multi-step LAMMPS dump, a multi-frame XYZ file).
 * ``save_scene(path, particles)``: write by extension.
+* ``scene_columns(path)``: what a file holds (its first step), as (name, role) pairs;
+  every ``attribute`` may be loaded with ``load_scene(path, attributes=[...])``.
 
 Formats: ``.npz`` (the native format, see :mod:`.npz`); LAMMPS text dumps
 (``.lammpstrj``, ``.dump``, ``.lammps``, or any file starting with ``ITEM:``,
@@ -39,6 +41,7 @@ __all__ = [
     "read_npz",
     "read_xyz",
     "save_scene",
+    "scene_columns",
     "scan_lammps_dump",
     "scan_xyz",
     "write_lammps_dump",
@@ -99,9 +102,14 @@ def _npz_folder(path: str | os.PathLike[str]) -> TimeSeries:
 def _select(ps: ParticleSet, attributes: Sequence[str] | None) -> ParticleSet:
     if attributes is None:
         return ps
-    radii = ps.radius_scalar if ps.radius_scalar is not None else ps.radii
+    missing = [name for name in attributes if name not in ps.attribute_names]
+    if missing:
+        raise FormatError(
+            ps.source, f"no attribute {missing[0]!r}; available: {list(ps.attribute_names)}"
+        )
     columns = {name: ps.attribute(name) for name in attributes}
-    return ParticleSet(ps.positions, radii, columns, source=ps.source)
+    labels = {k: v for k, v in ps.labels.items() if k in columns}
+    return ps.replace(attributes=columns, labels=labels)
 
 
 def _selected_step(series: TimeSeries, k: int, attributes: Sequence[str]) -> ParticleSet:
@@ -149,6 +157,62 @@ def load_series(
         return series
     loaders = [partial(_selected_step, series, k, attributes) for k in range(len(series))]
     return TimeSeries(loaders, series.times, source=series.source)
+
+
+def scene_columns(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
+    """The columns of a scene's first step as (name, role), in file order.
+
+    Roles: ``position``, ``radius``, ``id``, ``attribute`` (numeric: may be loaded to
+    colour or cull by), ``text`` or ``vector`` (not loadable as an attribute). Reads the
+    headers (and one atom line) only.
+    """
+    from .lammps import COORDINATE_COLUMNS, _find_step, _is_number
+    from .xyz import SPECIES_ID, _find_frame, _radius_property
+
+    kind = detect_format(path)
+    name = os.fspath(path)
+    if kind == "lammps":
+        step = _find_step(name, 0)
+        coords = next((t for t in COORDINATE_COLUMNS if set(t) <= set(step.columns)), ())
+        radius = next((c for c in ("radius", "diameter") if c in step.columns), None)
+        fields = step.first_row.split()
+        out = []
+        for i, c in enumerate(step.columns):
+            if c in coords:
+                role = "position"
+            elif c == radius:
+                role = "radius"
+            elif c == "id":
+                role = "id"
+            elif i < len(fields) and not _is_number(fields[i]):
+                role = "text"
+            else:
+                role = "attribute"
+            out.append((c, role))
+        return out
+    if kind == "xyz":
+        frame = _find_frame(name, 0)
+        radius = _radius_property(frame)
+        out = []
+        for p in frame.properties:
+            if p.name == "pos":
+                out.append((p.name, "position"))
+            elif p is radius:
+                out.append((p.name, "radius"))
+            elif p.width > 1:
+                out.append((p.name, "vector"))
+            elif p.kind == "S":
+                out.append((p.name, "text"))
+                if p.name == "species":
+                    out.append((SPECIES_ID, "attribute"))
+            else:
+                out.append((p.name, "attribute"))
+        return out
+    ps = load_scene(path)
+    radius = "radius" if ps.radius_scalar is not None else "radii"
+    return [("positions", "position"), (radius, "radius")] + [
+        (n, "attribute") for n in ps.attribute_names
+    ]
 
 
 def save_scene(

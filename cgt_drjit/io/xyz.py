@@ -18,7 +18,7 @@ How a frame becomes a ParticleSet:
   are not used. The ``species`` strings are available on request as
   ``"species_id"``: the index of each species in the sorted list of the
   frame's distinct species (so "C", "H", "O" give 0, 1, 2; consistent across
-  frames that hold the same species).
+  frames that hold the same species); the ParticleSet's ``labels`` keep the names.
 * times of a series: the frame indices 0, 1, 2, ...
 
 Every malformed input raises FormatError naming the file, the line and the problem.
@@ -289,6 +289,7 @@ def _load_frame(
     positions = table[:, [where[pos.start + j] for j in range(3)]]
     radii: np.ndarray | float = default_radius if radius is None else table[:, where[radius.start]]
     values: dict[str, np.ndarray] = {}
+    labels: dict[str, tuple[str, ...]] = {}
     for name in chosen:
         p = frame.property(name)
         if p is not None and p.kind in "RI":
@@ -299,8 +300,12 @@ def _load_frame(
             species = frame.property("species")
             assert species is not None
             names = _strings(path, data, frame, species.start)
-            values[name] = np.unique(names, return_inverse=True)[1].reshape(-1)
-    return ParticleSet(positions, radii, values, source=f"{path} (frame {frame.index})")
+            kinds, index = np.unique(names, return_inverse=True)
+            values[name] = index.reshape(-1)
+            labels[name] = tuple(str(k) for k in kinds)
+    return ParticleSet(
+        positions, radii, values, source=f"{path} (frame {frame.index})", labels=labels
+    )
 
 
 def _logical(path: str, frame: XyzFrame, tokens: np.ndarray, name: str) -> np.ndarray:
