@@ -1,4 +1,4 @@
-"""Pinhole camera with Mitsuba 3 ``perspective`` conventions, and its primary rays.
+"""Pinhole and orthographic cameras with Mitsuba 3's conventions, and their primary rays.
 
 Conventions (they are Mitsuba's, so that both renderers trace the same rays):
 
@@ -12,6 +12,12 @@ Conventions (they are Mitsuba's, so that both renderers trace the same rays):
   ``"diagonal"``, ``"smaller"`` or ``"larger"`` (the smaller/larger image side).
 * Our rays start at the eye. Mitsuba's sensor starts the same ray at its near plane, i.e. at
   ``t = near_clip / dot(d, forward)`` (near_clip = 0.01 by default); everything else is equal.
+* Orthographic (``projection="orthographic"``, JSON ``"type": "orthographic"``): Mitsuba's
+  ``orthographic`` sensor. Every ray has the direction ``forward`` and starts on the plane
+  through ``origin`` normal to it, at ``origin + left * hx * (1 - 2 (x + .5) / W) + up' *
+  hy * (1 - 2 (y + .5) / H)`` with ``hy = view_height / 2`` (world units) and
+  ``hx = hy * W / H``; ``fov`` is not used. ``to_mitsuba`` scales the sensor's
+  ``[-1, 1]`` film by ``hx`` (Mitsuba spans x by 2 and y by 2 / aspect).
 
 Ray generation runs in Dr.Jit (float32) or in numpy (float64). In Dr.Jit every camera parameter
 enters the kernel as an opaque variable, so a second camera (another origin, fov, resolution or
@@ -35,8 +41,10 @@ from .jsonfile import read_json, write_json
 
 FOV_AXES = ("x", "y", "diagonal", "smaller", "larger")
 ORDERS = ("scanline", "tile")
-_FIELDS = ("origin", "target", "up", "fov", "fov_axis", "width", "height")
-_REQUIRED = ("origin", "target", "up", "fov", "width", "height")
+PROJECTIONS = ("perspective", "orthographic")
+DEFAULT_SIZE = 1024  # pixels a side when neither the JSON nor the caller gives a size
+_FIELDS = ("type", "origin", "target", "up", "fov", "fov_axis", "view_height", "width", "height")
+_REQUIRED = ("origin", "target", "up")
 _MAX_SIZE = 2**24
 _PARALLEL_EPS = 1e-6  # |sin(angle)| between up and the view direction below which we refuse
 
@@ -84,7 +92,9 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Camera:
-    """A pinhole camera (Mitsuba 3 ``perspective``); validated on construction.
+    """A pinhole camera (Mitsuba 3 ``perspective``), or an orthographic one
+    (``projection="orthographic"`` with ``view_height`` in world units); validated on
+    construction.
 
     Example::
 
@@ -101,6 +111,8 @@ class Camera:
     width: int = 512
     height: int = 512
     source: str = field(default="<memory>", compare=False, repr=False)
+    projection: str = "perspective"
+    view_height: float | None = None
 
     def __post_init__(self) -> None:
         src = self.source
@@ -112,6 +124,21 @@ class Camera:
         fov = float(self.fov)
         if not (0.0 < fov < 180.0):  # also rejects NaN
             raise CameraError(f"{src}: field 'fov' is {self.fov!r}; expected degrees in (0, 180)")
+        if self.projection not in PROJECTIONS:
+            raise CameraError(
+                f"{src}: field 'type' is {self.projection!r}; expected one of {list(PROJECTIONS)}"
+            )
+        view_height = self.view_height
+        if self.projection == "orthographic":
+            ok = isinstance(view_height, int | float | np.number) and not isinstance(
+                view_height, bool
+            )
+            if not ok or not (math.isfinite(float(view_height)) and float(view_height) > 0):
+                raise CameraError(
+                    f"{src}: field 'view_height' is {view_height!r}; an orthographic camera "
+                    "needs its view height in world units (a number > 0)"
+                )
+            view_height = float(view_height)
         if not isinstance(self.fov_axis, str) or self.fov_axis.lower() not in FOV_AXES:
             raise CameraError(
                 f"{src}: field 'fov_axis' is {self.fov_axis!r}; expected one of {list(FOV_AXES)}"
@@ -144,10 +171,30 @@ class Camera:
             ("fov_axis", self.fov_axis.lower()),
             ("width", width),
             ("height", height),
+            ("view_height", view_height),
         ):
             object.__setattr__(self, name, value)
 
     # -- geometry ---------------------------------------------------------------
+    @property
+    def orthographic(self) -> bool:
+        """Whether rays are parallel (orthographic) rather than from one eye."""
+        return self.projection == "orthographic"
+
+    def half_extent(self) -> tuple[float, float]:
+        """(hx, hy): half width and height of an orthographic view, in world units."""
+        if self.view_height is None:
+            raise ValueError(f"{self.source}: a perspective camera has no view extent")
+        hy = 0.5 * self.view_height
+        return hy * self.aspect, hy
+
+    def with_size(self, width: int | None = None, height: int | None = None) -> Camera:
+        """The same camera with another image size (``None`` keeps a side)."""
+        from dataclasses import replace
+
+        return replace(self, width=self.width if width is None else width,
+                       height=self.height if height is None else height)  # fmt: skip
+
     @property
     def aspect(self) -> float:
         """Width over height."""
@@ -211,7 +258,7 @@ class Camera:
         u = _subtile(p, subtile)
         n = tiles_x * tiles_y * p * p
         left, up, forward = self.basis()
-        tan_x, tan_y = self.tan_half_fov()
+        tan_x, tan_y = self.half_extent() if self.orthographic else self.tan_half_fov()
         w = dr.opaque(UInt32, self.width)
         h = dr.opaque(UInt32, self.height)
         size = dr.opaque(UInt32, p)
@@ -244,8 +291,12 @@ class Camera:
         # (W - 2x - 1) is an exact integer in float32 (W < 2^24): one rounding per axis.
         cx = (Float(w) - 2.0 * Float(x) - 1.0) * scale_x
         cy = (Float(h) - 2.0 * Float(y) - 1.0) * scale_y
-        d = dr.normalize(e_left * cx + e_up * cy + e_fwd)
-        o = eye + dr.zeros(Array3f, n)
+        if self.orthographic:  # parallel rays from the image plane through the eye
+            o = e_left * cx + e_up * cy + eye
+            d = e_fwd + dr.zeros(Array3f, n)
+        else:
+            d = dr.normalize(e_left * cx + e_up * cy + e_fwd)
+            o = eye + dr.zeros(Array3f, n)
         pixel = y * w + x
         return Rays(o, d, pixel, valid, width=self.width, height=self.height, tile=p)
 
@@ -265,9 +316,13 @@ class Camera:
         valid = (x < self.width) & (y < self.height)
         x, y = np.minimum(x, self.width - 1), np.minimum(y, self.height - 1)
         left, up, forward = self.basis()
-        tan_x, tan_y = self.tan_half_fov()
+        tan_x, tan_y = self.half_extent() if self.orthographic else self.tan_half_fov()
         cx = (self.width - 2.0 * x - 1.0) * (tan_x / self.width)
         cy = (self.height - 2.0 * y - 1.0) * (tan_y / self.height)
+        if self.orthographic:
+            o = np.asarray(self.origin) + cx[:, None] * left + cy[:, None] * up
+            d = np.broadcast_to(forward, o.shape).copy()
+            return o, d, y * self.width + x, valid
         d = cx[:, None] * left + cy[:, None] * up + forward
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         o = np.broadcast_to(np.asarray(self.origin), d.shape).copy()
@@ -301,8 +356,8 @@ class Camera:
             _, _, forward = self.basis()
             raise ValueError(
                 f"{self.source}: the data bounds {np.asarray(bounds_lo).tolist()}.."
-                f"{np.asarray(bounds_hi).tolist()} lie {reason} of the camera at "
-                f"{list(self.origin)} looking along {forward.round(6).tolist()}; "
+                f"{np.asarray(bounds_hi).tolist()} lie {reason} (camera at "
+                f"{list(self.origin)} looking along {forward.round(6).tolist()}); "
                 "nothing would be visible (check origin/target, or use Camera.auto_frame)"
             )
 
@@ -311,12 +366,17 @@ class Camera:
         if self.inside(lo, hi):
             return None
         left, up, forward = self.basis()
-        tan_x, tan_y = self.tan_half_fov()
         v = _corners(lo, hi) - self.origin
         x, y, z = v @ left, v @ up, v @ forward
         if np.all(z <= 0):
-            return "entirely behind"
-        for outside in (x > tan_x * z, -x > tan_x * z, y > tan_y * z, -y > tan_y * z):
+            return "entirely behind the camera"
+        if self.orthographic:
+            hx, hy = self.half_extent()
+            tests = (x > hx, -x > hx, y > hy, -y > hy)
+        else:
+            tan_x, tan_y = self.tan_half_fov()
+            tests = (x > tan_x * z, -x > tan_x * z, y > tan_y * z, -y > tan_y * z)
+        for outside in tests:
             if np.all(outside):
                 return "entirely outside the field of view"
         return None
@@ -334,6 +394,7 @@ class Camera:
         elevation: float = 30.0,
         up: Sequence[float] = (0.0, 0.0, 1.0),
         margin: float = 1.05,
+        projection: str = "perspective",
     ) -> Camera:
         """A camera looking at the box centre that sees the box's whole bounding sphere.
 
@@ -342,16 +403,18 @@ class Camera:
         outside the box. Angles in degrees: ``elevation`` above the plane normal to ``up``;
         ``azimuth`` turns counter-clockwise about ``up`` from the world x axis projected onto
         that plane (world y if up is parallel to x). With up = +z: azimuth 0 looks from +x,
-        azimuth 90 from +y.
+        azimuth 90 from +y. ``elevation`` may be +-90 (straight down or up): the image's up
+        is then the limit of what it is just below 90 degrees, the direction away from the
+        azimuth (so azimuth -90, elevation 90 shows x to the right and y up); from 89
+        degrees on that vector is given explicitly as ``up``, the same frame look_at makes.
+        ``projection="orthographic"`` frames the bounding sphere with ``view_height``
+        instead (the eye in front of the data at the same distance rule).
         """
         lo, hi = _box(bounds_lo, bounds_hi)
         if not (0.0 < float(fov) < 180.0):
             raise ValueError(f"auto_frame: fov is {fov!r}; expected degrees in (0, 180)")
-        if not (-90.0 < float(elevation) < 90.0):
-            raise ValueError(
-                f"auto_frame: elevation is {elevation!r}; expected (-90, 90) degrees "
-                "(at +-90 the view direction is parallel to up)"
-            )
+        if not (-90.0 <= float(elevation) <= 90.0):
+            raise ValueError(f"auto_frame: elevation is {elevation!r}; expected [-90, 90] degrees")
         if not (math.isfinite(float(azimuth)) and float(margin) >= 1.0):
             raise ValueError(f"auto_frame: azimuth {azimuth!r} must be finite, margin >= 1")
         e_up = np.asarray(_vec3(up, "auto_frame", "up"))
@@ -364,26 +427,51 @@ class Camera:
         e1 = _unit(ref - (ref @ e_up) * e_up)
         e2 = np.cross(e_up, e1)
         az, el = math.radians(azimuth), math.radians(elevation)
-        towards_eye = math.cos(el) * (math.cos(az) * e1 + math.sin(az) * e2) + math.sin(el) * e_up
+        across = math.cos(az) * e1 + math.sin(az) * e2
+        towards_eye = math.cos(el) * across + math.sin(el) * e_up
+        # The image's up: world up projected on the image plane; near the poles (where that
+        # projection vanishes) the continuous limit, cos(el) up - sin(el) across.
+        cam_up = (
+            e_up if abs(float(elevation)) < 89.0 else math.cos(el) * e_up - math.sin(el) * across
+        )
         centre = 0.5 * (lo + hi)
         radius = 0.5 * float(np.linalg.norm(hi - lo))
         radius = max(radius, 1e-6 * max(1.0, float(np.abs(centre).max())))
         distance = float(margin) * radius / math.sin(math.radians(fov) / 2)
         origin = centre + distance * towards_eye
+        view_height = None
+        if projection == "orthographic":
+            w, h = (
+                _positive_int(width, "auto_frame", "width"),
+                _positive_int(height, "auto_frame", "height"),
+            )
+            view_height = 2.0 * float(margin) * radius * max(1.0, h / w)
         return cls(
             origin=tuple(origin.tolist()),
             target=tuple(centre.tolist()),
-            up=tuple(e_up.tolist()),
+            up=tuple(np.asarray(cam_up, dtype=np.float64).tolist()),
             fov=float(fov),
             fov_axis="smaller",
             width=width,
             height=height,
+            source="auto-framed camera",
+            projection=projection,
+            view_height=view_height,
         )
+
+    @classmethod
+    def view_angles(cls, view: str) -> tuple[float, float]:
+        """(azimuth, elevation) of a named view: top, bottom, front, back, side, iso."""
+        try:
+            return VIEWS[view.lower()]
+        except KeyError:
+            raise ValueError(f"view {view!r}: expected one of {list(VIEWS)}") from None
 
     # -- serialisation ---------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """The JSON schema: origin, target, up, fov (degrees), fov_axis, width, height."""
-        return {
+        """The JSON schema: origin, target, up, fov (degrees), fov_axis, width, height; an
+        orthographic camera adds ``"type": "orthographic"`` and ``view_height``."""
+        data: dict[str, Any] = {
             "origin": list(self.origin),
             "target": list(self.target),
             "up": list(self.up),
@@ -392,10 +480,22 @@ class Camera:
             "width": self.width,
             "height": self.height,
         }
+        if self.orthographic:
+            data = {"type": self.projection, **data, "view_height": self.view_height}
+        return data
 
     @classmethod
-    def from_dict(cls, data: object, source: str = "<dict>") -> Camera:
-        """Build from the JSON schema; fov_axis may be omitted (Mitsuba's default "x")."""
+    def from_dict(
+        cls,
+        data: object,
+        source: str = "<dict>",
+        width: int | None = None,
+        height: int | None = None,
+    ) -> Camera:
+        """Build from the JSON schema; fov_axis may be omitted (Mitsuba's default "x"), and
+        so may width and height (``width``/``height`` given here win over the file's; the
+        default is DEFAULT_SIZE). ``"type"`` is "perspective" (default, needs ``fov``) or
+        "orthographic" (needs ``view_height``)."""
         if not isinstance(data, dict):
             raise CameraError(
                 f"{source}: expected a JSON object with fields {list(_FIELDS)}, "
@@ -406,25 +506,30 @@ class Camera:
             raise CameraError(
                 f"{source}: unknown field(s) {unknown}; the camera fields are {list(_FIELDS)}"
             )
-        missing = [name for name in _REQUIRED if name not in data]
+        projection = data.get("type", "perspective")
+        needed = (*_REQUIRED, "view_height" if projection == "orthographic" else "fov")
+        missing = [name for name in needed if name not in data]
         if missing:
             raise CameraError(f"{source}: missing field(s) {missing}")
         return cls(
             origin=data["origin"],
             target=data["target"],
             up=data["up"],
-            fov=data["fov"],
+            fov=data.get("fov", 40.0),
             fov_axis=data.get("fov_axis", "x"),
-            width=data["width"],
-            height=data["height"],
+            width=width if width is not None else data.get("width", DEFAULT_SIZE),
+            height=height if height is not None else data.get("height", DEFAULT_SIZE),
             source=source,
+            projection=projection,
+            view_height=data.get("view_height"),
         )
 
     @classmethod
-    def load(cls, path: str | Path) -> Camera:
-        """Read a camera JSON file; errors name the file and the field."""
+    def load(cls, path: str | Path, width: int | None = None, height: int | None = None) -> Camera:
+        """Read a camera JSON file (``width``/``height`` override its size); errors name the
+        file and the field."""
         data = read_json(path, CameraError, "camera")
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(data, source=str(path), width=width, height=height)
 
     def save(self, path: str | Path) -> None:
         """Write the camera as JSON (the schema of to_dict)."""
@@ -450,15 +555,20 @@ class Camera:
             if count == 1
             else {"type": "independent", "sample_count": count}
         )
+        to_world = mi.ScalarTransform4f().look_at(
+            origin=list(self.origin), target=list(self.target), up=list(self.up)
+        )
+        if self.orthographic:
+            hx, _ = self.half_extent()  # Mitsuba's film spans [-1, 1] x [-1/aspect, 1/aspect]
+            projection = {"type": "orthographic", "to_world": to_world @ mi.ScalarTransform4f()
+                          .scale([hx, hx, 1.0])}  # fmt: skip
+        else:
+            projection = {"type": "perspective", "fov": self.fov, "fov_axis": self.fov_axis,
+                          "to_world": to_world}  # fmt: skip
         return {
-            "type": "perspective",
-            "fov": self.fov,
-            "fov_axis": self.fov_axis,
+            **projection,
             "near_clip": float(near_clip),
             "far_clip": float(far_clip),
-            "to_world": mi.ScalarTransform4f().look_at(
-                origin=list(self.origin), target=list(self.target), up=list(self.up)
-            ),
             "film": {
                 "type": "hdrfilm",
                 "width": self.width,
@@ -467,6 +577,19 @@ class Camera:
             },
             "sampler": sampler,
         }
+
+
+# Named views as (azimuth, elevation) in degrees, with up = +z (as OVITO's viewports):
+# top looks down -z with x to the right and y up; front looks along +y (x right, z up);
+# side looks along -x from +x (y right, z up); iso is the classic isometric direction.
+VIEWS: dict[str, tuple[float, float]] = {
+    "top": (-90.0, 90.0),
+    "bottom": (90.0, -90.0),
+    "front": (-90.0, 0.0),
+    "back": (90.0, 0.0),
+    "side": (0.0, 0.0),
+    "iso": (45.0, math.degrees(math.atan(1 / math.sqrt(2)))),
+}
 
 
 @dataclass

@@ -280,7 +280,12 @@ def render(
 
     ``previous``: the frame before (same image size and layout), whose packets' work
     orders this frame's packets when ``settings.lane_order == "work"``.
+
+    An orthographic camera's rays share no origin, and a CGT packet frustum needs one:
+    it renders with ``method="single"`` or with one ray a packet (packet 1, unroll 1),
+    where every lane's frustum is its own ray (ValueError otherwise).
     """
+    check_projection(camera, settings)
     w, h = camera.width, camera.height
     rays = camera.generate_rays("tile", settings.ray_tile, settings.unroll)
     dr.eval(rays.o, rays.d, rays.valid, rays.pixel)
@@ -313,6 +318,16 @@ def render(
         stats=dict(hits.stats),
         packet_work=work,
     )
+
+
+def check_projection(camera: Camera, settings: Settings) -> None:
+    """Refuse CGT packets for an orthographic camera (see ``render``)."""
+    if camera.orthographic and settings.method != "single" and settings.packet > 1:
+        raise ValueError(
+            f"settings: an orthographic camera's rays share no origin, so CGT packets of "
+            f"{settings.packet}x{settings.packet} rays have no frustum; use packet 1 "
+            "(unroll 1) or the single-ray method"
+        )
 
 
 def _scatter_image(pixel: UInt32, valid, n_pixels: int, rgb: Array3f, hits: Hits) -> tuple:

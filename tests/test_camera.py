@@ -301,7 +301,9 @@ MALFORMED = [
     ("", "not valid JSON"),
     ("[1, 2, 3]", "JSON object"),
     (_with(origin=...), "origin"),
-    (_with(width=..., height=...), "width"),
+    (_with(type="orthographic"), "view_height"),
+    (_with(type="orthographic", view_height=0), "'view_height'"),
+    (_with(type="fisheye"), "'type'"),
     (_with(fov_axes="x"), "fov_axes"),
     (_with(origin=[0, 1]), "'origin'"),
     (_with(origin="0 0 0"), "'origin'"),
@@ -398,7 +400,7 @@ def test_auto_frame_angle_convention() -> None:
     cam = Camera.auto_frame(lo, hi, 32, 32, azimuth=0, elevation=60)
     assert cam.origin[2] > cam.origin[0] > 0
     with pytest.raises(ValueError, match="elevation"):
-        Camera.auto_frame(lo, hi, 32, 32, elevation=90)
+        Camera.auto_frame(lo, hi, 32, 32, elevation=90.5)
     point = Camera.auto_frame([2, 2, 2], [2, 2, 2], 8, 8)  # a degenerate box still works
     assert not point.inside([2, 2, 2], [2, 2, 2])
 
