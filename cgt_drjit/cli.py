@@ -39,56 +39,183 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see {self.prog} --help)")
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Help that shows every default (none for flags and options without one)."""
+
+    def _get_help_string(self, action):  # type: ignore[override]
+        text = action.help or ""
+        default = action.default
+        if default is None or default is False or default == [] or "default" in text:
+            return text
+        return super()._get_help_string(action)
+
+
+def _size(text: str) -> tuple[int, int]:
+    """``--size WxH`` as (W, H)."""
+    w, sep, h = text.lower().partition("x")
+    try:
+        if not sep:
+            raise ValueError
+        return int(w), int(h)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected WIDTHxHEIGHT, e.g. 1920x1080, got {text!r}"
+        ) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from .camera import DEFAULT_SIZE, VIEWS
+    from .colormaps import colormap_names
+
     p = _Parser(
         prog="cgt-render",
-        description="Ray trace particles with coherent grid traversal (Dr.Jit LLVM backend).",
+        description="Ray trace particles with coherent grid traversal (Dr.Jit LLVM backend). "
+        "Renders SCENE once and writes a PNG (default: the scene's name .png in the current "
+        "folder); --repeat / --timing-json add a warm-up and timed frames.",
+        formatter_class=_HelpFormatter,
     )
-    p.add_argument("scene", help="particle file (.npz, LAMMPS dump, .xyz) or built-in dataset")
-    p.add_argument("--scale", type=float, default=1.0, help="built-in dataset size factor")
-    p.add_argument("--seed", type=int, default=0, help="built-in dataset seed")
-    p.add_argument("--step", type=int, default=None, help="time step of a multi-step file")
-    p.add_argument("--camera", type=Path, help="camera JSON (else auto-framed)")
-    p.add_argument("--view", type=float, nargs=2, metavar=("AZIMUTH", "ELEVATION"),
-                   default=(45.0, 30.0), help="auto-framing direction in degrees")  # fmt: skip
-    p.add_argument("--width", type=int, default=1024)
-    p.add_argument("--height", type=int, default=1024)
-    p.add_argument("--fov", type=float, default=40.0, help="auto-framing field of view")
-    p.add_argument("--out", type=Path, help="output image (.png 8-bit sRGB, .exr float + AOVs)")
-    p.add_argument("--method", choices=("cgt", "single", "standard"), default="cgt")
-    p.add_argument("--packet", type=int, default=2, help="packet edge P (P x P rays)")
-    p.add_argument("--unroll", type=int, default=None,
-                   help="mapping: U x U rays unrolled per lane (1 = a lane per ray; "
-                        "default 2 for even packets, else 1)")  # fmt: skip
-    p.add_argument("--flat-loop", action="store_true",
-                   help="one flat traversal loop instead of nested loops")  # fmt: skip
-    p.add_argument("--attr", help="colour particles by this attribute")
-    p.add_argument("--colormap", default="viridis", help="colour map for --attr")
-    p.add_argument("--range", type=float, nargs=2, metavar=("LO", "HI"), dest="value_range",
-                   help="colour map range (default: the attribute min/max)")  # fmt: skip
-    p.add_argument("--light", help="light JSON (point, directional, rectangle), or 'auto' "
-                   "(an area light above the data); default: a headlight")  # fmt: skip
-    p.add_argument("--ambient", type=float, default=0.15, help="ambient term (0..1)")
-    p.add_argument("--background", type=float, nargs=3, default=(1.0, 1.0, 1.0),
-                   metavar=("R", "G", "B"), help="colour of pixels that hit nothing")  # fmt: skip
-    p.add_argument("--shadows", type=int, default=0, metavar="N",
-                   help="shadow rays per hit: N x N samples of a rectangle light (1: hard), "
-                        "one for a point/directional light; 0: no shadows")  # fmt: skip
-    p.add_argument("--cull", action="append", default=[], metavar="NAME:LO:HI",
-                   help="keep particles whose attribute NAME lies in [LO, HI] (repeatable, "
-                        "up to 4 attributes; applied during traversal, no rebuild)")  # fmt: skip
-    p.add_argument("--no-culling", action="store_true", help="disable the frustum cull mask")
-    p.add_argument("--lambda", dest="lambda_", type=float, default=1.0, help="cells per particle")
-    p.add_argument("--macrocell", type=int, default=6, help="macrocell edge in cells")
-    p.add_argument("--repeat", type=int, default=1, help="timed frames after the warm-up")
-    p.add_argument("--timing-json", action="store_true", help="print one JSON timing object")
-    p.add_argument("--stats", action="store_true", help="collect traversal statistics")
-    p.add_argument("--frames", help="play a time series: steps a:b[:step] (b exclusive; "
-                   "':' = all); --out then takes a pattern such as frames/%%04d.png")  # fmt: skip
-    p.add_argument("--video", type=Path, help="also write the frames as out.mp4 or out.gif")
-    p.add_argument("--camera-per-frame", action="store_true",
-                   help="auto-frame every step (default: the first step's camera)")  # fmt: skip
+    p.add_argument("scene", help="particle file (.npz, LAMMPS dump, .xyz, each text format also "
+                   ".gz) or built-in dataset (cylinder, jp8, bullet, thunder, foam, "
+                   "bullettorso)")  # fmt: skip
+    p.add_argument("--out", type=Path, help="output image (.png 8-bit sRGB, .exr float + AOVs); "
+                   "default SCENE.png (not written with --timing-json)")  # fmt: skip
     p.add_argument("--debug", action="store_true", help="show tracebacks")
+
+    data = p.add_argument_group("data")
+    data.add_argument("--list-columns", action="store_true",
+                      help="print the columns SCENE holds (and which can be --attr/--cull) "
+                           "and exit")  # fmt: skip
+    data.add_argument(
+        "--step",
+        type=int,
+        default=None,
+        help="index of the time step of a multi-step file (0 = first, -1 = last)",
+    )
+    data.add_argument(
+        "--timestep",
+        type=int,
+        default=None,
+        metavar="T",
+        help="the step whose LAMMPS TIMESTEP is T (instead of --step)",
+    )
+    data.add_argument("--scale", type=float, default=1.0, help="built-in dataset size factor")
+    data.add_argument("--seed", type=int, default=0, help="built-in dataset seed")
+    data.add_argument("--radius", type=float, default=None, metavar="R",
+                      help="radius of every particle of a file without a radius column "
+                           "(default 0.5)")  # fmt: skip
+    data.add_argument("--type-radius", metavar="T:R,...",
+                      help="radius per particle type, e.g. 1:0.5,2:1.2 (LAMMPS type) or "
+                           "C:0.7,H:0.3 (XYZ species)")  # fmt: skip
+    data.add_argument(
+        "--element-radii",
+        choices=("covalent", "vdw"),
+        help="radii of elements (XYZ species) from ase.data",
+    )
+    data.add_argument(
+        "--radius-scale", type=float, default=1.0, metavar="S", help="multiply every radius by S"
+    )
+
+    cam = p.add_argument_group("camera")
+    cam.add_argument(
+        "--camera",
+        type=Path,
+        help="camera JSON (else auto-framed); --width/--height override its size",
+    )
+    cam.add_argument("--view", nargs="+", metavar="VIEW", default=["45", "30"],
+                     help=f"auto-framing direction: AZIMUTH ELEVATION in degrees (elevation "
+                          f"-90..90; default 45 30) or one of {', '.join(VIEWS)}")  # fmt: skip
+    cam.add_argument(
+        "--width",
+        type=int,
+        default=None,
+        help=f"image width (default {DEFAULT_SIZE}, or the camera file's)",
+    )
+    cam.add_argument(
+        "--height",
+        type=int,
+        default=None,
+        help=f"image height (default {DEFAULT_SIZE}, or the camera file's)",
+    )
+    cam.add_argument("--size", type=_size, metavar="WxH", help="--width and --height at once")
+    cam.add_argument(
+        "--fov",
+        type=float,
+        default=40.0,
+        help="auto-framing field of view in degrees (of the smaller side)",
+    )
+    cam.add_argument("--ortho", action="store_true",
+                     help="orthographic auto-framed camera (parallel rays; renders with one "
+                          "ray a packet)")  # fmt: skip
+    cam.add_argument(
+        "--save-camera",
+        type=Path,
+        metavar="CAM.json",
+        help="write the camera used (auto-framed or not) as JSON",
+    )
+
+    look = p.add_argument_group("colour and light")
+    look.add_argument("--attr", help="colour particles by this column; a type column (type, "
+                      "species_id) gets one colour per type")  # fmt: skip
+    look.add_argument("--colormap", default="viridis", type=str.lower,
+                      help=f"colour map for --attr: {', '.join(colormap_names())} "
+                           "(case-insensitive)")  # fmt: skip
+    look.add_argument("--range", type=float, nargs=2, metavar=("LO", "HI"), dest="value_range",
+                      help="colour map range (default: the attribute min/max)")  # fmt: skip
+    look.add_argument("--colorbar", action="store_true",
+                      help="draw the colour bar (or the type legend) beside the image "
+                           "(needs matplotlib)")  # fmt: skip
+    look.add_argument("--light", help="light JSON (point, directional, rectangle), or 'auto' "
+                      "(an area light above the data); default: a headlight")  # fmt: skip
+    look.add_argument("--ambient", type=float, default=0.15, help="ambient term (0..1)")
+    look.add_argument("--background", type=float, nargs=3, default=(1.0, 1.0, 1.0),
+                      metavar=("R", "G", "B"),
+                      help="colour of pixels that hit nothing (default: 1 1 1, white)")  # fmt: skip
+    look.add_argument(
+        "--transparent", action="store_true", help="PNG with alpha 0 where nothing is hit"
+    )
+    look.add_argument("--shadows", type=int, default=0, metavar="N",
+                      help="shadow rays per hit: N x N samples of a rectangle light (1: hard), "
+                           "one for a point/directional light; 0: no shadows")  # fmt: skip
+    look.add_argument("--cull", action="append", default=[], metavar="NAME:LO:HI",
+                      help="keep particles whose column NAME lies in [LO, HI] (repeatable, up "
+                           "to 4 columns; applied during traversal, no rebuild)")  # fmt: skip
+
+    run = p.add_argument_group("timing and series")
+    run.add_argument(
+        "--repeat",
+        type=int,
+        default=None,
+        help="warm-up, then R timed frames (default: render once)",
+    )
+    run.add_argument(
+        "--timing-json",
+        action="store_true",
+        help="print one JSON timing object (implies a warm-up and timed frames)",
+    )
+    run.add_argument("--stats", action="store_true", help="collect traversal statistics")
+    run.add_argument("--frames", help="play a time series: steps a:b[:step] (b exclusive; "
+                     "':' = all); --out then takes a pattern such as frames/%%04d.png")  # fmt: skip
+    run.add_argument("--video", type=Path, help="also write the frames as out.mp4 or out.gif")
+    run.add_argument("--camera-per-frame", action="store_true",
+                     help="auto-frame every step (default: the first step's camera)")  # fmt: skip
+
+    expert = p.add_argument_group("expert (traversal and grid)")
+    expert.add_argument("--method", choices=("cgt", "single", "standard"), default="cgt",
+                        help="cgt: coherent grid traversal; standard: CGT over the standard "
+                             "grid; single: per-ray 3D-DDA")  # fmt: skip
+    expert.add_argument("--packet", type=int, default=None,
+                        help="packet edge P (P x P rays share a frustum; default 2, 1 with "
+                             "--ortho)")  # fmt: skip
+    expert.add_argument("--unroll", type=int, default=None,
+                        help="mapping: U x U rays unrolled per lane (1 = a lane per ray; "
+                             "default 2 for even packets, else 1)")  # fmt: skip
+    expert.add_argument("--flat-loop", action="store_true",
+                        help="one flat traversal loop instead of nested loops")  # fmt: skip
+    expert.add_argument("--no-culling", action="store_true", help="disable the frustum cull mask")
+    expert.add_argument(
+        "--lambda", dest="lambda_", type=float, default=1.0, help="grid cells per particle"
+    )
+    expert.add_argument("--macrocell", type=int, default=6, help="macrocell edge in cells")
     return p
 
 
@@ -104,18 +231,19 @@ def check_args(args: argparse.Namespace) -> None:
         f"--scale must be a finite number > 0, got {args.scale}",
     )
     _require(args.seed >= 0, f"--seed must be >= 0, got {args.seed}")
-    _require(
-        all(map(math.isfinite, args.view)) and -90.0 < args.view[1] < 90.0,
-        f"--view {args.view[0]} {args.view[1]}: expected a finite azimuth and an "
-        "elevation in (-90, 90) degrees",
-    )
+    args.view_angles = parse_view(args.view)
+    if args.size is not None:
+        _require(args.width is None and args.height is None,
+                 "--size WxH replaces --width and --height; give one or the other")  # fmt: skip
+        args.width, args.height = args.size
     for name in ("width", "height"):
         size = getattr(args, name)
-        _require(
-            1 <= size <= MAX_IMAGE_SIDE, f"--{name} must be in 1..{MAX_IMAGE_SIDE}, got {size}"
-        )
+        _require(size is None or 1 <= size <= MAX_IMAGE_SIDE,
+                 f"--{name} must be in 1..{MAX_IMAGE_SIDE}, got {size}")  # fmt: skip
     _require(0.0 < args.fov < 180.0, f"--fov must be in (0, 180) degrees, got {args.fov}")
-    _require(1 <= args.packet <= 64, f"--packet must be in 1..64, got {args.packet}")
+    _require(args.packet is None or 1 <= args.packet <= 64,
+             f"--packet must be in 1..64, got {args.packet}")  # fmt: skip
+    check_data_args(args)
     _require(
         args.unroll is None or args.unroll in (1, 2, 4),
         f"--unroll must be 1, 2 or 4, got {args.unroll}",
@@ -139,14 +267,14 @@ def check_args(args: argparse.Namespace) -> None:
         f"--lambda must be in (0, {MAX_LAMBDA:g}], got {args.lambda_}",
     )
     _require(args.macrocell >= 1, f"--macrocell must be >= 1, got {args.macrocell}")
-    _require(args.repeat >= 1, f"--repeat must be >= 1, got {args.repeat}")
+    _require(args.repeat is None or args.repeat >= 1, f"--repeat must be >= 1, got {args.repeat}")
     for text in args.cull:
         parse_cull(text)
-    for option in ("scene", "camera", "light", "out", "video"):
+    for option in ("scene", "camera", "light", "out", "video", "save_camera"):
         value = getattr(args, option)
         _require(value is None or "\x00" not in str(value),
-                 f"{option if option == 'scene' else '--' + option}: a path cannot hold a NUL "
-                 "character")  # fmt: skip
+                 f"{option if option == 'scene' else '--' + option.replace('_', '-')}: a path "
+                 "cannot hold a NUL character")  # fmt: skip
     series = bool(args.frames or args.video)
     if args.out is not None:
         suffix = Path(str(args.out)).suffix.lower()
@@ -156,6 +284,11 @@ def check_args(args: argparse.Namespace) -> None:
         if not series:
             parent = args.out.parent
             _require(parent.is_dir(), f"--out {args.out}: the folder {parent} does not exist")
+        _require(not (args.colorbar and suffix == ".exr"),
+                 f"--colorbar draws into a PNG; --out {args.out} is an EXR")  # fmt: skip
+    if args.save_camera is not None:
+        _require(args.save_camera.parent.is_dir(), f"--save-camera {args.save_camera}: the "
+                 f"folder {args.save_camera.parent} does not exist")  # fmt: skip
     if args.video is not None:
         _require(
             args.video.suffix.lower() in VIDEO_SUFFIXES,
@@ -167,35 +300,111 @@ def check_args(args: argparse.Namespace) -> None:
         )
 
 
-def load_particles(args: argparse.Namespace):
-    """A ParticleSet from a file or a built-in dataset name."""
-    from .datasets import DATASETS, make_dataset
-    from .io import load_scene
+def parse_view(view: list[str]) -> tuple[float, float]:
+    """``--view AZ EL`` or ``--view top|front|side|iso|...`` as (azimuth, elevation)."""
+    from .camera import VIEWS
 
-    path = Path(args.scene)
-    if path.exists():
+    if len(view) == 1 and view[0].lower() in VIEWS:
+        return VIEWS[view[0].lower()]
+    try:
+        if len(view) != 2:
+            raise ValueError
+        az, el = float(view[0]), float(view[1])
+    except ValueError:
+        raise UsageError(f"--view {' '.join(view)}: expected AZIMUTH ELEVATION in degrees or "
+                         f"one of {', '.join(VIEWS)}") from None  # fmt: skip
+    _require(math.isfinite(az) and math.isfinite(el) and -90.0 <= el <= 90.0,
+             f"--view {' '.join(view)}: expected a finite azimuth and an elevation in "
+             "[-90, 90] degrees")  # fmt: skip
+    return az, el
+
+
+def check_data_args(args: argparse.Namespace) -> None:
+    """The data and colour options (radii, types, steps, colour map), one line each."""
+    from .categories import parse_type_radius
+    from .colormaps import colormap_names
+
+    _require(args.radius is None or (math.isfinite(args.radius) and args.radius > 0),
+             f"--radius must be a finite number > 0, got {args.radius}")  # fmt: skip
+    _require(math.isfinite(args.radius_scale) and args.radius_scale > 0,
+             f"--radius-scale must be a finite number > 0, got {args.radius_scale}")  # fmt: skip
+    if args.type_radius is not None:
         try:
-            return load_scene(path, step=args.step)
-        except IndexError as exc:  # the step is out of range; the message names the file
-            raise UsageError(f"--step {args.step}: {exc}") from exc
-    if args.scene.lower() in DATASETS:
-        if args.step not in (None, 0, -1):
-            raise UsageError(f"--step {args.step}: the built-in dataset {args.scene} has one step")
-        return make_dataset(args.scene, scale=args.scale, seed=args.seed)
-    raise UsageError(
-        f"{args.scene}: no such file, and not a built-in dataset ({', '.join(DATASETS)})"
+            parse_type_radius(args.type_radius)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    _require(args.step is None or args.timestep is None,
+             "--step (an index) and --timestep (a LAMMPS TIMESTEP) pick the same thing; "
+             "give one")  # fmt: skip
+    _require(
+        args.colormap in colormap_names(),
+        f"--colormap {args.colormap!r}: expected one of {', '.join(colormap_names())}",
     )
 
 
+def _step_of_timestep(path: Path, timestep: int) -> int:
+    """The index of the dump step whose TIMESTEP is ``timestep``."""
+    from .io import detect_format, scan_lammps_dump
+
+    if detect_format(path) != "lammps":
+        raise UsageError(f"--timestep {timestep}: {path} is not a LAMMPS dump (use --step)")
+    steps = scan_lammps_dump(path)
+    for s in steps:
+        if s.timestep == timestep:
+            return s.index
+    shown = ", ".join(str(s.timestep) for s in steps[:8]) + (", ..." if len(steps) > 8 else "")
+    raise UsageError(f"--timestep {timestep}: {path} has no such step (its timesteps: {shown})")
+
+
+def load_particles(args: argparse.Namespace):
+    """A ParticleSet from a file or a built-in dataset name, with the radius options."""
+    from .categories import type_attribute
+    from .datasets import DATASETS, make_dataset
+    from .io import load_scene
+    from .scene_options import apply_radii, file_attributes, requested_attributes
+
+    path = Path(args.scene)
+    if path.exists():
+        type_column = None
+        if args.type_radius or args.element_radii:
+            type_column = type_attribute(file_attributes(path))
+        try:
+            wanted = requested_attributes(args.attr, [parse_cull(t)[0] for t in args.cull],
+                                          type_column)  # fmt: skip
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        step = args.step if args.timestep is None else _step_of_timestep(path, args.timestep)
+        radius = 0.5 if args.radius is None else args.radius
+        try:
+            particles = load_scene(path, step=step, attributes=wanted, default_radius=radius)
+        except IndexError as exc:  # the step is out of range; the message names the file
+            raise UsageError(f"--step {args.step}: {exc}") from exc
+    elif args.scene.lower() in DATASETS:
+        if args.step not in (None, 0, -1) or args.timestep is not None:
+            raise UsageError(f"--step/--timestep: the built-in dataset {args.scene} has one step")
+        particles = make_dataset(args.scene, scale=args.scale, seed=args.seed)
+    else:
+        raise UsageError(
+            f"{args.scene}: no such file, and not a built-in dataset ({', '.join(DATASETS)})"
+        )
+    try:
+        return apply_radii(particles, args.type_radius, args.element_radii, args.radius_scale)
+    except ValueError as exc:  # no type column, an unknown type, no element radius
+        raise UsageError(str(exc)) from None
+
+
 def make_camera(args: argparse.Namespace, particles):
-    from .camera import Camera
+    from .camera import DEFAULT_SIZE, Camera
 
     lo, hi = particles.bounds
     if args.camera is not None:
-        camera = Camera.load(args.camera)
+        camera = Camera.load(args.camera, width=args.width, height=args.height)
     else:
-        camera = Camera.auto_frame(lo, hi, args.width, args.height, fov=args.fov,
-                                   azimuth=args.view[0], elevation=args.view[1])  # fmt: skip
+        azimuth, elevation = args.view_angles
+        projection = "orthographic" if args.ortho else "perspective"
+        size = args.width or DEFAULT_SIZE, args.height or DEFAULT_SIZE
+        camera = Camera.auto_frame(lo, hi, *size, fov=args.fov, azimuth=azimuth,
+                                   elevation=elevation, projection=projection)  # fmt: skip
     try:
         camera.check_sees(lo, hi)
     except ValueError as exc:  # the camera looks away from the data
@@ -221,9 +430,15 @@ def note_camera_inside(camera, particles) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Load, build, render and write one image.
+
+    By default everything happens once: one grid build and one frame, JIT compilation
+    included (its share is read off Dr.Jit's kernel history). ``--repeat R`` or
+    ``--timing-json`` measure instead: the grid is built twice (the first compiles) and
+    a warm-up frame precedes R timed ones, so build_ms and render_ms are run time only.
+    """
     import drjit as dr
 
-    from .image_io import write_exr, write_png
     from .progress import progress
     from .render import Settings, grid_for_method, render
 
@@ -233,28 +448,30 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         load_ms = (time.perf_counter() - t0) * 1e3
     camera = make_camera(args, particles)
     settings = make_settings(args, particles, camera)
-    unroll = settings.unroll
+    if args.save_camera is not None:
+        camera.save(args.save_camera)
+    timed = args.timing_json or args.repeat is not None
 
     grid_type = grid_for_method(args.method)
     check_grid(grid_type, particles, args)
     note_camera_inside(camera, particles)
-    # The first build compiles the build kernels (compile time read off the kernel history);
-    # the grid that is used is built a second time, so build_ms is run time only.
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     with progress("cgt-render: building the grid"):
         dr.kernel_history()
-        grid_type.build(particles, args.lambda_, args.macrocell)
-        build_compile_ms = _compile_ms(dr.kernel_history((dr.KernelType.JIT,)))
         grid = grid_type.build(particles, args.lambda_, args.macrocell)
-    # Warm-up frame: compiles the render kernels.
+        build_compile_ms = _compile_ms(dr.kernel_history((dr.KernelType.JIT,)))
+        if timed:  # the first build compiled the kernels; time a second one
+            grid = grid_type.build(particles, args.lambda_, args.macrocell)
     dr.kernel_history()
-    frame = render(grid, camera, settings)
+    frame = render(grid, camera, settings)  # the warm-up when timed, else the frame
     compile_ms = _compile_ms(dr.kernel_history((dr.KernelType.JIT,)))
-    warmup_ms = frame.render_ms
-    times = []
-    for _ in range(args.repeat):
-        frame = render(grid, camera, settings)
-        times.append(frame.render_ms)
+    first_ms = frame.render_ms
+    times = [first_ms]
+    if timed:
+        times = []
+        for _ in range(args.repeat or 1):
+            frame = render(grid, camera, settings)
+            times.append(frame.render_ms)
     later = dr.kernel_history((dr.KernelType.JIT,))
     dr.set_flag(dr.JitFlag.KernelHistory, False)
     recompiled = sum(1 for k in later if not k.get("cache_hit") or k.get("cache_disk"))
@@ -262,39 +479,81 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.stats or args.timing_json:
         stats = render(grid, camera, Settings(**{**vars(settings), "stats": True})).stats
 
-    if args.out is not None:
-        if args.out.suffix.lower() == ".png":
-            write_png(args.out, frame.rgb)
-        else:
-            write_exr(args.out, frame.rgb, frame.hit.astype("float32"), frame.depth,
-                      frame.normal, frame.ids)  # fmt: skip
+    hit_pixels = int(frame.hit.sum())
+    if hit_pixels == 0:
+        from .scene_options import nothing_hit_reason
+
+        print(f"cgt-render: warning: 0 of {camera.width * camera.height:,} pixels hit a "
+              f"particle: {nothing_hit_reason(particles, camera, settings.cull)}",
+              file=sys.stderr)  # fmt: skip
+    out = args.out
+    if out is None and not args.timing_json:
+        from .scene_options import default_output
+
+        out = default_output(args.scene)
+    if out is not None:
+        write_image(out, frame, args, particles, settings)
     summary = grid.summary()
     return {
         "scene": str(args.scene),
         "particles": particles.n,
         "method": args.method,
-        "packet": args.packet,
-        "unroll": unroll,
+        "packet": settings.packet,
+        "unroll": settings.unroll,
+        "projection": camera.projection,
         "culling": settings.culling,
         "width": camera.width,
         "height": camera.height,
         "rays": camera.width * camera.height,
+        "timed": bool(timed),
         "load_ms": load_ms,
         "build_ms": grid.build_ms,
         "build_phase_ms": grid.phase_ms,
         "build_compile_ms": build_compile_ms,
         "compile_ms": compile_ms,
-        "warmup_ms": warmup_ms,
+        "warmup_ms": first_ms if timed else None,
         "render_ms": statistics.median(times),
         "render_ms_all": times,
-        "kernels_compiled_after_warmup": recompiled,
-        "hit_pixels": int(frame.hit.sum()),
+        "kernels_compiled_after_warmup": recompiled if timed else None,
+        "hit_pixels": hit_pixels,
         "grid": summary,
         "memory_bytes": summary["memory_bytes"],
         "stats": stats,
         "threads": dr.thread_count(),
-        "out": str(args.out) if args.out else None,
+        "out": str(out) if out else None,
     }
+
+
+def write_image(out: Path, frame, args: argparse.Namespace, particles, settings) -> None:
+    """The frame as PNG (alpha with --transparent, a key with --colorbar) or EXR."""
+    from .image_io import srgb8_pixels, write_exr, write_png8
+
+    if out.suffix.lower() != ".png":
+        write_exr(out, frame.rgb, frame.hit.astype("float32"), frame.depth, frame.normal,
+                  frame.ids)  # fmt: skip
+        return
+    pixels = srgb8_pixels(frame.rgb, frame.hit if args.transparent else None)
+    if args.colorbar:
+        import numpy as np
+
+        from .legend import LegendError, attach
+        from .scene_options import key_strip
+
+        if settings.attribute is None:
+            print("cgt-render: note: --colorbar without --attr: there is nothing to explain",
+                  file=sys.stderr)  # fmt: skip
+        else:
+            try:
+                strip = key_strip(particles, settings.attribute, settings.colormap,
+                                  settings.value_range, pixels.shape[0])  # fmt: skip
+            except LegendError as exc:
+                raise UsageError(str(exc)) from None
+            if pixels.shape[2] == 3:
+                pixels = np.concatenate(
+                    [pixels, np.full((*pixels.shape[:2], 1), 255, np.uint8)], axis=-1
+                )
+            pixels = attach(pixels, strip, args.transparent)
+    write_png8(out, pixels)
 
 
 def check_grid(grid_type, particles, args: argparse.Namespace) -> None:
@@ -325,29 +584,41 @@ def check_attributes(args: argparse.Namespace, particles) -> None:
 
 def make_settings(args: argparse.Namespace, particles, camera):
     """The render Settings the flags describe (the light may be placed from the data)."""
+    from .categories import categories, is_categorical
     from .shading import auto_rectangle_light, load_light
 
     check_attributes(args, particles)
-    unroll = args.unroll if args.unroll is not None else (2 if args.packet % 2 == 0 else 1)
+    packet = args.packet if args.packet is not None else (1 if camera.orthographic else 2)
+    if camera.orthographic and packet > 1 and args.method != "single":
+        raise UsageError(f"--packet {packet}: an orthographic camera's rays share no origin, so "
+                         "CGT packets have no frustum; use --packet 1 (the default with "
+                         "--ortho) or --method single")  # fmt: skip
+    unroll = args.unroll if args.unroll is not None else (2 if packet % 2 == 0 else 1)
     if args.light == "auto":
         light = auto_rectangle_light(*particles.bounds, camera.origin, camera.up)
     else:
         light = load_light(args.light) if args.light is not None else None
+    palette, value_range = None, tuple(args.value_range) if args.value_range else None
+    if is_categorical(particles, args.attr):  # one colour per type
+        try:
+            cats = categories(particles, args.attr)
+        except ValueError as exc:  # not integers, too many kinds
+            raise UsageError(f"--attr {args.attr}: {exc}") from None
+        palette, value_range = cats.table, (float(cats.base), float(max(cats.values)))
     try:
-        return _settings(args, unroll, light)
+        return _settings(args, packet, unroll, light, palette, value_range)
     except ValueError as exc:  # Settings checks the combination (unroll vs packet, ...)
         raise UsageError(str(exc).removeprefix("settings: ")) from exc
 
 
-def _settings(args: argparse.Namespace, unroll: int, light):
+def _settings(args: argparse.Namespace, packet: int, unroll: int, light, palette, value_range):
     from .render import Settings
 
-    return Settings(method=args.method, packet=args.packet, unroll=unroll,
+    return Settings(method=args.method, packet=packet, unroll=unroll,
                     culling=not args.no_culling, flat=args.flat_loop,
                     cull=tuple(parse_cull(text) for text in args.cull),
-                    attribute=args.attr, colormap=args.colormap,
-                    value_range=tuple(args.value_range) if args.value_range else None,
-                    light=light, shadows=args.shadows, ambient=args.ambient,
+                    attribute=args.attr, colormap=args.colormap, value_range=value_range,
+                    palette=palette, light=light, shadows=args.shadows, ambient=args.ambient,
                     background=tuple(args.background))  # fmt: skip
 
 
@@ -523,6 +794,13 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help
         return exc.code if isinstance(exc.code, int) else 0
     try:
+        if args.list_columns:
+            from .scene_options import columns_table
+
+            if not Path(args.scene).exists():
+                raise UsageError(f"--list-columns: {args.scene}: no such file")
+            print(columns_table(args.scene))
+            return 0
         report = run_series(args) if args.frames or args.video else run(args)
     except (*user_errors(), OSError) as exc:  # files that cannot be read or written
         if args.debug:
@@ -544,8 +822,14 @@ def main(argv: list[str] | None = None) -> int:
             f"{report['scene']}: {report['particles']:,} particles, grid "
             f"{'x'.join(map(str, report['grid']['dims']))} ({report['memory_bytes'] / 2**20:.1f} "
             f"MiB), build {report['build_ms']:.1f} ms, render {report['render_ms']:.1f} ms "
-            f"({report['method']}, {args.packet}x{args.packet} packets), "
-            f"{report['hit_pixels']:,} pixels hit"
+            f"({report['method']}, {report['packet']}x{report['packet']} packets"
+            + (
+                ""
+                if report["timed"]
+                else f"; JIT compile {report['compile_ms']:.0f} ms "
+                "included, --repeat times without it"
+            )
+            + f"), {report['hit_pixels']:,} pixels hit"
             + (f" -> {report['out']}" if report["out"] else "")
         )
     return 0

@@ -29,15 +29,15 @@ def linear_to_srgb8(rgb: np.ndarray) -> np.ndarray:
 
 
 def _png_bytes(rgb8: np.ndarray) -> bytes:
-    """A minimal, valid PNG (8-bit RGB, no interlace) from an (H, W, 3) uint8 array."""
-    h, w, _ = rgb8.shape
-    raw = np.concatenate([np.zeros((h, 1), np.uint8), rgb8.reshape(h, w * 3)], axis=1)
+    """A minimal, valid PNG (8-bit RGB or RGBA, no interlace) from (H, W, 3 | 4) uint8."""
+    h, w, c = rgb8.shape
+    raw = np.concatenate([np.zeros((h, 1), np.uint8), rgb8.reshape(h, w * c)], axis=1)
 
     def chunk(kind: bytes, data: bytes) -> bytes:
         body = kind + data
         return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
 
-    header = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    header = struct.pack(">IIBBBBB", w, h, 8, 6 if c == 4 else 2, 0, 0, 0)
     return (
         b"\x89PNG\r\n\x1a\n"
         + chunk(b"IHDR", header)
@@ -58,12 +58,27 @@ def _check_target(path: Path) -> str:
     return suffix
 
 
-def write_png(path: str | Path, rgb: np.ndarray) -> None:
-    """Write linear float RGB (H, W, 3) as an 8-bit sRGB PNG."""
+def srgb8_pixels(rgb: np.ndarray, alpha: np.ndarray | None = None) -> np.ndarray:
+    """Linear float RGB (H, W, 3) as 8-bit sRGB, RGBA when ``alpha`` (H, W; 0..1) is given."""
+    rgb8 = linear_to_srgb8(np.asarray(rgb, np.float32))
+    if alpha is None:
+        return rgb8
+    a = np.round(np.clip(np.asarray(alpha, np.float64), 0.0, 1.0) * 255.0).astype(np.uint8)
+    return np.concatenate([rgb8, a[..., None]], axis=-1)
+
+
+def write_png(path: str | Path, rgb: np.ndarray, alpha: np.ndarray | None = None) -> None:
+    """Write linear float RGB (H, W, 3) as an 8-bit sRGB PNG; with ``alpha`` (H, W) an RGBA
+    PNG (e.g. alpha 0 where no particle is hit, for compositing)."""
+    write_png8(path, srgb8_pixels(rgb, alpha))
+
+
+def write_png8(path: str | Path, pixels: np.ndarray) -> None:
+    """Write (H, W, 3 | 4) uint8 pixels (already sRGB-encoded) as a PNG."""
     path = Path(path)
     _check_target(path)
     try:
-        path.write_bytes(_png_bytes(linear_to_srgb8(np.asarray(rgb, np.float32))))
+        path.write_bytes(_png_bytes(np.ascontiguousarray(pixels, np.uint8)))
     except OSError as exc:
         raise ImageWriteError(f"{path}: cannot write: {exc.strerror or exc}") from exc
 
