@@ -158,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
                       "species_id) gets one colour per type")  # fmt: skip
     look.add_argument("--colormap", default="viridis", type=str.lower,
                       help=f"colour map for --attr: {', '.join(colormap_names())} "
-                           "(case-insensitive)")  # fmt: skip
+                           "(any letter case)")  # fmt: skip
     look.add_argument("--range", type=float, nargs=2, metavar=("LO", "HI"), dest="value_range",
                       help="colour map range (default: the attribute min/max)")  # fmt: skip
     look.add_argument("--colorbar", action="store_true",

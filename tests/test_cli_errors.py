@@ -20,6 +20,17 @@ from cgt_drjit.io import save_scene, write_lammps_dump
 from cgt_drjit.particles import ParticleSet
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _in_a_scratch_folder(tmp_path_factory):
+    """cgt-render writes SCENE.png into the current folder when --out is missing."""
+    import os
+
+    here = os.getcwd()
+    os.chdir(tmp_path_factory.mktemp("cwd"))
+    yield
+    os.chdir(here)
+
+
 def call(argv: list[str]) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -70,7 +81,22 @@ def files(tmp_path_factory) -> dict[str, str]:
         (["{tiny.npz}", "--fov", "nan"], "--fov"),
         (["{tiny.npz}", "--fov", "180"], "--fov"),
         (["{tiny.npz}", "--view", "inf", "10"], "--view"),
-        (["{tiny.npz}", "--view", "10", "90"], "--view"),
+        (["{tiny.npz}", "--view", "10", "90.5"], "--view"),
+        (["{tiny.npz}", "--view", "sideways"], "--view"),
+        (["{tiny.npz}", "--size", "12by4"], "--size"),
+        (["{tiny.npz}", "--size", "8x6", "--width", "4"], "--size"),
+        (["{tiny.npz}", "--radius", "0"], "--radius"),
+        (["{tiny.npz}", "--radius-scale", "nan"], "--radius-scale"),
+        (["{tiny.npz}", "--type-radius", "1=0.5"], "--type-radius"),
+        (["{tiny.npz}", "--type-radius", "1:0.5"], "no type column"),
+        (["{tiny.npz}", "--colormap", "rainbow"], "--colormap"),
+        (["{tiny.npz}", "--attr", "nothere"], "nothere"),
+        (["{tiny.npz}", "--timestep", "3"], "--timestep"),
+        (["{two.dump}", "--timestep", "3"], "its timesteps: 0, 1"),
+        (["{two.dump}", "--timestep", "1", "--step", "0"], "--step"),
+        (["{tiny.npz}", "--ortho", "--packet", "4"], "orthographic"),
+        (["{tiny.npz}", "--colorbar", "--out", "{root}/x.exr"], "--colorbar"),
+        (["{tiny.npz}", "--save-camera", "{root}/no/such/cam.json"], "--save-camera"),
         (["{tiny.npz}", "--lambda", "nan"], "--lambda"),
         (["{tiny.npz}", "--lambda", "-1"], "--lambda"),
         (["{tiny.npz}", "--macrocell", "0"], "--macrocell"),
@@ -187,7 +213,6 @@ def _values(files: dict[str, str]) -> dict[str, st.SearchStrategy]:
         "--seed": small,
         "--step": small,
         "--camera": paths,
-        "--view": st.tuples(real | small, real | small),
         "--width": st.sampled_from(["1", "5", "8", "0", "-4", "100000"]),
         "--height": st.sampled_from(["1", "4", "6", "0", "100000"]),
         "--fov": st.sampled_from(["30", "0", "179.9", "180", "nan"]),
@@ -208,11 +233,20 @@ def _values(files: dict[str, str]) -> dict[str, st.SearchStrategy]:
         "--repeat": st.sampled_from(["1", "2", "0"]),
         "--frames": st.sampled_from([":", "0:1", "1", "a:b", "5:9", "::0", "0:2:1"]),
         "--video": st.sampled_from([f"{root}/{name}" for name in videos]),
+        "--timestep": small,
+        "--radius": real,
+        "--type-radius": st.sampled_from(["1:0.5", "0:1,1:0.2", "x", "1:-1", "1:0.5,"]),
+        "--element-radii": st.sampled_from(["covalent", "vdw", "ionic"]),
+        "--radius-scale": real,
+        "--size": st.sampled_from(["6x4", "0x4", "4", "axb", "100000x1"]),
+        "--save-camera": st.sampled_from([f"{root}/saved.json", f"{root}/no/saved.json"]),
+        "--view": st.tuples(real | small, real | small) | st.sampled_from(["top", "iso", "up"]),
     }
     return {option: st.one_of(*[good] * 5, junk) for option, good in plausible.items()}
 
 
-FLAGS = ["--flat-loop", "--no-culling", "--timing-json", "--stats", "--camera-per-frame"]
+FLAGS = ["--flat-loop", "--no-culling", "--timing-json", "--stats", "--camera-per-frame",
+         "--list-columns", "--ortho", "--transparent", "--colorbar"]  # fmt: skip
 
 
 def test_every_option_is_in_the_property_test(files):
