@@ -627,9 +627,36 @@ def load_series(args: argparse.Namespace):
     from .datasets import DATASETS, jp8_series
     from .io import load_series as load_series_file
 
+    from functools import partial
+
+    from .categories import type_attribute
+    from .particles import TimeSeries
+    from .scene_options import apply_radii, file_attributes, requested_attributes
+
     path = Path(args.scene)
     if path.exists():
-        return load_series_file(path)
+        type_column = None
+        if args.type_radius or args.element_radii:
+            type_column = type_attribute(file_attributes(path))
+        try:
+            wanted = requested_attributes(args.attr, [parse_cull(t)[0] for t in args.cull],
+                                          type_column)  # fmt: skip
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        radius = 0.5 if args.radius is None else args.radius
+        series = load_series_file(path, attributes=wanted, default_radius=radius)
+        if not (args.type_radius or args.element_radii or args.radius_scale != 1.0):
+            return series
+
+        def step(k: int):
+            try:
+                return apply_radii(series[k], args.type_radius, args.element_radii,
+                                   args.radius_scale)  # fmt: skip
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+
+        loaders = [partial(step, k) for k in range(len(series))]
+        return TimeSeries(loaders, series.times, source=series.source)
     if args.scene.lower() == "jp8":
         return jp8_series(scale=args.scale, seed=args.seed)
     if args.scene.lower() in DATASETS:
@@ -662,7 +689,17 @@ def run_series(args: argparse.Namespace) -> dict[str, Any]:
         steps = parse_frames(args.frames or ":", len(series))
     except ValueError as exc:  # the message names --frames
         raise UsageError(str(exc)) from exc
-    first = series[steps[0]]
+    from .particles import EmptyStepError
+
+    first = None
+    for k in steps:  # the first step with particles frames the camera
+        try:
+            first = series[k]
+            break
+        except EmptyStepError:
+            continue
+    if first is None:
+        raise UsageError(f"{args.scene}: none of the {len(steps)} steps holds particles")
     camera = make_camera(args, first)
     settings = make_settings(args, first, camera)
 
@@ -692,6 +729,9 @@ def run_series(args: argparse.Namespace) -> dict[str, Any]:
                     from .image_io import linear_to_srgb8
 
                     writer.append_data(linear_to_srgb8(item.frame.rgb))
+                if item.note:
+                    print(f"cgt-render: note: {item.note}; rendered as background",
+                          file=sys.stderr)  # fmt: skip
                 frames.append({"step": item.step, "time": item.time, "particles": item.particles,
                                "load_wait_ms": item.load_ms, "build_ms": item.build_ms,
                                "render_ms": item.render_ms, "frame_ms": item.frame_ms})  # fmt: skip
@@ -700,7 +740,8 @@ def run_series(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         if writer is not None:
             writer.close()
-    later = frames[2:] or frames
+    full = [f for f in frames if f["particles"]] or frames  # empty steps cost nothing
+    later = full[2:] or full
     frame_ms = statistics.median(f["frame_ms"] for f in later)
     build_ms = statistics.median(f["build_ms"] for f in later)
     return {
@@ -813,7 +854,10 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{report['scene']}: {len(report['steps'])} frames, {report['frames_per_s']:.1f} "
             f"frames/s (build {report['build_ms']:.1f} ms + render {report['render_ms']:.1f} ms "
-            f"a frame)"
+            f"a frame"
+            + (f"; wall clock with loading and writing {report['wall_frames_per_s']:.1f} frames/s"
+               if report["wall_frames_per_s"] else "")
+            + ")"
             + (f" -> {report['out']}" if report["out"] else "")
             + (f", {report['video']}" if report["video"] else "")
         )

@@ -20,6 +20,11 @@ class ParticleDataError(ValueError):
     """Invalid particle data; the message names the source, the field and the value."""
 
 
+class EmptyStepError(ParticleDataError):
+    """A time step that holds no particles (e.g. before ``fix pour`` inserts any): a series
+    shows it as background instead of stopping."""
+
+
 def _where(source: str, field_name: str) -> str:
     return f"{source}: field '{field_name}'"
 

@@ -4,7 +4,8 @@ As in the paper, no per-step structure is kept: each frame loads its step, build
 sphere-center grid, renders and lets both go. Loading step k+1 (file parsing or
 procedural generation, host work) runs on a background thread while step k renders.
 Colours keep their meaning across frames: a colour map's range is fixed from the first
-frame unless the settings give one.
+frame unless the settings give one. A step without particles (EmptyStepError, e.g. a
+granular pour before its first insertion) becomes a background frame with a note.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ import numpy as np
 
 from .camera import Camera
 from .grid import DEFAULT_LAMBDA, DEFAULT_MACROCELL, SphereCenterGrid
-from .particles import ParticleSet, TimeSeries
-from .render import Frame, Settings, render
+from .particles import EmptyStepError, ParticleSet, TimeSeries
+from .render import Frame, Settings, empty_frame, render
 
 
 @dataclass
@@ -33,6 +34,7 @@ class PlaybackFrame:
     load_ms: float  # time the render loop waited for the step (0 when prefetched in time)
     build_ms: float
     render_ms: float
+    note: str | None = None  # why the frame is empty, when it is
 
     @property
     def frame_ms(self) -> float:
@@ -79,17 +81,29 @@ def play(
         return
     pool = ThreadPoolExecutor(max_workers=1) if prefetch else None
     pending = pool.submit(series.__getitem__, steps[0]) if pool else None
-    frame = None
+    frame = None  # the last rendered frame: ``previous`` of the next render
+    fixed, last_camera = False, None
     try:
         for n, k in enumerate(steps):
             start = time.perf_counter()
-            particles = pending.result() if pool else series[k]
+            try:
+                particles = pending.result() if pool else series[k]
+            except EmptyStepError as exc:
+                particles, note = None, str(exc)
             load_ms = (time.perf_counter() - start) * 1e3
             if pool and n + 1 < len(steps):
                 pending = pool.submit(series.__getitem__, steps[n + 1])
-            if n == 0:
-                settings = _fix_colour_range(settings, particles)
+            if particles is None:
+                if last_camera is None and callable(camera):
+                    continue  # no camera yet: nothing framed, nothing to show
+                cam = last_camera if callable(camera) else camera
+                yield PlaybackFrame(k, float(series.times[k]), 0, empty_frame(cam, settings),
+                                    load_ms, 0.0, 0.0, note)  # fmt: skip
+                continue
+            if not fixed:
+                settings, fixed = _fix_colour_range(settings, particles), True
             cam = camera(particles) if callable(camera) else camera
+            last_camera = cam
             grid = SphereCenterGrid.build(particles, lambda_, macrocell)
             frame = render(grid, cam, settings, frame)
             yield PlaybackFrame(

@@ -320,6 +320,18 @@ def render(
     )
 
 
+def empty_frame(camera: Camera, settings: Settings) -> Frame:
+    """The frame of a scene without particles: background everywhere, nothing hit."""
+    h, w = camera.height, camera.width
+    return Frame(
+        rgb=np.broadcast_to(np.asarray(settings.background, np.float32), (h, w, 3)).copy(),
+        depth=np.full((h, w), np.inf, np.float32),
+        normal=np.zeros((h, w, 3), np.float32),
+        ids=np.full((h, w), NO_HIT, np.uint32),
+        render_ms=0.0,
+    )
+
+
 def check_projection(camera: Camera, settings: Settings) -> None:
     """Refuse CGT packets for an orthographic camera (see ``render``)."""
     if camera.orthographic and settings.method != "single" and settings.packet > 1:

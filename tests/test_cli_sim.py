@@ -143,3 +143,23 @@ def test_help_shows_defaults_and_groups(capsys):
     expert = text[text.index("expert (traversal") :]
     for option in ("--lambda", "--unroll", "--macrocell", "--flat-loop"):
         assert option in expert
+
+
+def test_series_with_an_empty_first_step(tmp_path, capsys):
+    """A pour starts with no atoms: that step renders as background with a note."""
+    rng = np.random.default_rng(5)
+    head = "ITEM: TIMESTEP\n{t}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS pp pp ff\n"
+    head += "0 4\n0 4\n0 4\nITEM: ATOMS id type x y z diameter\n"
+    text = head.format(t=0, n=0)
+    for t in (100, 200):
+        pos = rng.uniform(0, 4, (20, 3))
+        text += head.format(t=t, n=20) + "".join(
+            f"{i + 1} 1 {x:.4f} {y:.4f} {z:.4f} 0.6\n" for i, (x, y, z) in enumerate(pos)
+        )
+    (tmp_path / "pour.lammpstrj").write_text(text)
+    code, out, err = run(capsys, tmp_path / "pour.lammpstrj", "--frames", ":", "--size",
+                         "24x16", "--out", "f/%03d.png")  # fmt: skip
+    assert code == 0, err
+    assert "step 0, timestep 0): the step holds no atoms; rendered as background" in err
+    assert (read_png("f/000.png") == 255).all()  # white background only
+    assert (read_png("f/001.png") != 255).any() and "frames/s" in out

@@ -43,7 +43,7 @@ from functools import partial
 
 import numpy as np
 
-from ..particles import ParticleSet, TimeSeries
+from ..particles import EmptyStepError, ParticleSet, TimeSeries
 from ._text import (
     LineCursor,
     choose_attributes,
@@ -367,6 +367,8 @@ def _load_step(
     attributes: Sequence[str] | None,
 ) -> ParticleSet:
     plan = _plan(path, step, attributes)
+    if step.natoms == 0:
+        raise EmptyStepError(f"{_step_source(path, step)}: the step holds no atoms")
     data = read_span(path, step.atoms_start, step.atoms_end, stamp)
     table = parse_columns(path, data, step.atoms_line, step.natoms, step.columns, plan.usecols)
     where = {step.columns[c]: k for k, c in enumerate(plan.usecols)}

@@ -37,7 +37,7 @@ from functools import partial
 
 import numpy as np
 
-from ..particles import ParticleSet, TimeSeries
+from ..particles import EmptyStepError, ParticleSet, TimeSeries
 from ._text import (
     LineCursor,
     choose_attributes,
@@ -273,6 +273,8 @@ def _load_frame(
     attributes: Sequence[str] | None,
 ) -> ParticleSet:
     chosen = _choose(path, frame, attributes)
+    if frame.natoms == 0:
+        raise EmptyStepError(f"{path} (frame {frame.index}): the frame holds no atoms")
     radius = _radius_property(frame)
     pos = frame.property("pos")
     assert pos is not None  # guaranteed by the scan
