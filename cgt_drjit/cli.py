@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="T",
         help="the step whose LAMMPS TIMESTEP is T (instead of --step)",
     )
+    data.add_argument("--reader", choices=("ase", "ovito"),
+                      help="read SCENE with ase.io or OVITO's import_file (any format they "
+                           "know; pip install 'cgt_drjit[interop]')")  # fmt: skip
     data.add_argument("--scale", type=float, default=1.0, help="built-in dataset size factor")
     data.add_argument("--seed", type=int, default=0, help="built-in dataset seed")
     data.add_argument("--radius", type=float, default=None, metavar="R",
@@ -367,18 +370,25 @@ def load_particles(args: argparse.Namespace):
     if path.exists():
         type_column = None
         if args.type_radius or args.element_radii:
-            type_column = type_attribute(file_attributes(path))
+            foreign = {"ase": ["species_id"], "ovito": ["type"]}
+            names = foreign[args.reader] if args.reader else file_attributes(path)
+            type_column = type_attribute(names)
         try:
             wanted = requested_attributes(args.attr, [parse_cull(t)[0] for t in args.cull],
                                           type_column)  # fmt: skip
         except ValueError as exc:
             raise UsageError(str(exc)) from None
+        if args.timestep is not None and args.reader:
+            raise UsageError("--timestep reads LAMMPS dumps itself; with --reader use --step")
         step = args.step if args.timestep is None else _step_of_timestep(path, args.timestep)
         radius = 0.5 if args.radius is None else args.radius
         try:
-            particles = load_scene(path, step=step, attributes=wanted, default_radius=radius)
+            particles = load_scene(path, step=step, attributes=wanted, default_radius=radius,
+                                   reader=args.reader)  # fmt: skip
         except IndexError as exc:  # the step is out of range; the message names the file
             raise UsageError(f"--step {args.step}: {exc}") from exc
+        except ImportError as exc:  # the interop extra is missing
+            raise UsageError(f"--reader {args.reader}: {exc}") from None
     elif args.scene.lower() in DATASETS:
         if args.step not in (None, 0, -1) or args.timestep is not None:
             raise UsageError(f"--step/--timestep: the built-in dataset {args.scene} has one step")
@@ -624,12 +634,11 @@ def _settings(args: argparse.Namespace, packet: int, unroll: int, light, palette
 
 def load_series(args: argparse.Namespace):
     """A TimeSeries from a path (npz folder, LAMMPS dump, XYZ) or the built-in JP8 series."""
-    from .datasets import DATASETS, jp8_series
-    from .io import load_series as load_series_file
-
     from functools import partial
 
     from .categories import type_attribute
+    from .datasets import DATASETS, jp8_series
+    from .io import load_series as load_series_file
     from .particles import TimeSeries
     from .scene_options import apply_radii, file_attributes, requested_attributes
 
@@ -855,8 +864,11 @@ def main(argv: list[str] | None = None) -> int:
             f"{report['scene']}: {len(report['steps'])} frames, {report['frames_per_s']:.1f} "
             f"frames/s (build {report['build_ms']:.1f} ms + render {report['render_ms']:.1f} ms "
             f"a frame"
-            + (f"; wall clock with loading and writing {report['wall_frames_per_s']:.1f} frames/s"
-               if report["wall_frames_per_s"] else "")
+            + (
+                f"; wall clock with loading and writing {report['wall_frames_per_s']:.1f} frames/s"
+                if report["wall_frames_per_s"]
+                else ""
+            )
             + ")"
             + (f" -> {report['out']}" if report["out"] else "")
             + (f", {report['video']}" if report["video"] else "")

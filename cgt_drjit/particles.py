@@ -259,6 +259,21 @@ class ParticleSet:
             labels=self.labels,
         )
 
+    @classmethod
+    def from_ase(cls, atoms, **options) -> ParticleSet:
+        """From an ``ase.Atoms`` (species as labelled types, radii from ase.data); see
+        :func:`cgt_drjit.interop.from_ase`."""
+        from .interop import from_ase
+
+        return from_ase(atoms, **options)
+
+    @classmethod
+    def from_ovito(cls, data_collection, **options) -> ParticleSet:
+        """From an OVITO DataCollection; see :func:`cgt_drjit.interop.from_ovito`."""
+        from .interop import from_ovito
+
+        return from_ovito(data_collection, **options)
+
     def replace(self, **changes) -> ParticleSet:
         """A copy with some fields changed (radii, attributes as a dict, source, labels)."""
         fields = {

@@ -234,6 +234,7 @@ def _values(files: dict[str, str]) -> dict[str, st.SearchStrategy]:
         "--frames": st.sampled_from([":", "0:1", "1", "a:b", "5:9", "::0", "0:2:1"]),
         "--video": st.sampled_from([f"{root}/{name}" for name in videos]),
         "--timestep": small,
+        "--reader": st.sampled_from(["ase", "ovito", "vmd"]),
         "--radius": real,
         "--type-radius": st.sampled_from(["1:0.5", "0:1,1:0.2", "x", "1:-1", "1:0.5,"]),
         "--element-radii": st.sampled_from(["covalent", "vdw", "ionic"]),

@@ -122,12 +122,16 @@ def load_scene(
     *,
     attributes: Sequence[str] | None = None,
     default_radius: float = 0.5,
+    reader: str | None = None,
 ) -> ParticleSet:
     """One scene: a file's step ``step`` (default the first; negative counts from the end).
 
     ``attributes`` chooses attribute columns; ``default_radius`` applies to
-    text formats without a radius column.
+    text formats without a radius column. ``reader="ase"`` or ``"ovito"`` reads any
+    file those packages read (cgt_drjit.interop; the ``interop`` extra).
     """
+    if reader is not None:
+        return _foreign(path, step, attributes, reader)
     kind = detect_format(path)
     if kind == "lammps":
         return read_lammps_dump(path, step, default_radius=default_radius, attributes=attributes)
@@ -138,6 +142,24 @@ def load_scene(
     if step not in (None, 0, -1):
         raise IndexError(f"{os.fspath(path)}: step {step} out of range; a .npz holds one step")
     return _select(read_npz(path), attributes)
+
+
+def _foreign(path, step, attributes, reader: str) -> ParticleSet:
+    from .. import interop
+
+    if reader not in ("ase", "ovito"):
+        raise ValueError(f"reader is {reader!r}; expected 'ase' or 'ovito'")
+    if not Path(path).exists():
+        raise FileNotFoundError(errno.ENOENT, "no such scene file", os.fspath(path))
+    extra = [a for a in (attributes or ()) if a not in ("species_id", "type")]
+    try:
+        read = interop.read_with_ase if reader == "ase" else interop.read_with_ovito
+        particles = read(path, step, attributes=extra)
+    except ValueError as exc:  # no such array / property, a radius missing
+        if isinstance(exc, FormatError):
+            raise
+        raise FormatError(path, str(exc)) from None
+    return _select(particles, attributes) if attributes else particles
 
 
 def load_series(

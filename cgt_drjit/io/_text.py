@@ -211,20 +211,51 @@ def _read_csv(data: bytes, usecols: list[int]) -> np.ndarray | None:
         import pandas as pd
     except ImportError:  # pragma: no cover - pandas is a dependency
         return None
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            frame = pd.read_csv(
-                io.BytesIO(data), sep=r"\s+", header=None, usecols=usecols, engine="c",
-                na_filter=False, dtype=dict.fromkeys(usecols, np.float64), comment=None,
-                skip_blank_lines=False,
-            )  # fmt: skip
-    except (ValueError, IndexError, pd.errors.ParserError, pd.errors.EmptyDataError):
+
+    def parse(chunk: bytes) -> np.ndarray | None:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                frame = pd.read_csv(
+                    io.BytesIO(chunk), sep=r"\s+", header=None, usecols=usecols, engine="c",
+                    na_filter=False, dtype=dict.fromkeys(usecols, np.float64), comment=None,
+                    skip_blank_lines=False,
+                )  # fmt: skip
+        except (ValueError, IndexError, pd.errors.ParserError, pd.errors.EmptyDataError):
+            return None
+        table = frame.to_numpy(dtype=np.float64)
+        return None if np.isnan(table).any() else table
+
+    chunks = _split_lines(data, min(_PARSE_THREADS, os.cpu_count() or 1))
+    if len(chunks) == 1:
+        return parse(data)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(len(chunks)) as pool:  # the tokenizer releases the GIL
+        tables = list(pool.map(parse, chunks))
+    if any(t is None for t in tables):
         return None
-    table = frame.to_numpy(dtype=np.float64)
-    if np.isnan(table).any():
-        return None
-    return table
+    return np.concatenate(tables)
+
+
+_PARSE_THREADS = 4
+_CHUNK_BYTES = 8 << 20  # below this a block is parsed in one piece
+
+
+def _split_lines(data: bytes, parts: int) -> list[bytes]:
+    """``data`` cut into about ``parts`` pieces of whole lines (one piece when small)."""
+    if parts <= 1 or len(data) < 2 * _CHUNK_BYTES:
+        return [data]
+    parts = min(parts, len(data) // _CHUNK_BYTES)
+    cuts, start = [], 0
+    for k in range(1, parts):
+        end = data.find(b"\n", k * len(data) // parts)
+        if end < 0:
+            break
+        cuts.append(data[start : end + 1])
+        start = end + 1
+    cuts.append(data[start:])
+    return [c for c in cuts if c]
 
 
 def locate_bad_row(

@@ -372,6 +372,10 @@ def _load_step(
     data = read_span(path, step.atoms_start, step.atoms_end, stamp)
     table = parse_columns(path, data, step.atoms_line, step.natoms, step.columns, plan.usecols)
     where = {step.columns[c]: k for k, c in enumerate(plan.usecols)}
+    if plan.has_id and step.natoms > 1:
+        order = _id_order(path, step, table[:, where["id"]])
+        if order is not None:
+            table = table[order]  # one gather of whole rows (cache-friendlier than per column)
 
     def column(name: str) -> np.ndarray:
         return table[:, where[name]]
@@ -386,13 +390,6 @@ def _load_step(
     else:
         radii = default_radius
     values = {name: column(name) for name in plan.attributes}
-    if plan.has_id and step.natoms > 1:
-        order = _id_order(path, step, column("id"))
-        if order is not None:
-            positions = positions[order]
-            if isinstance(radii, np.ndarray):
-                radii = radii[order]
-            values = {name: v[order] for name, v in values.items()}
     return ParticleSet(positions, radii, values, source=_step_source(path, step))
 
 
