@@ -188,6 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--repeat",
         type=int,
         default=None,
+        metavar="R",
         help="warm-up, then R timed frames (default: render once)",
     )
     run.add_argument(
@@ -216,7 +217,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="one flat traversal loop instead of nested loops")  # fmt: skip
     expert.add_argument("--no-culling", action="store_true", help="disable the frustum cull mask")
     expert.add_argument(
-        "--lambda", dest="lambda_", type=float, default=1.0, help="grid cells per particle"
+        "--lambda",
+        dest="lambda_",
+        type=float,
+        default=1.0,
+        metavar="L",
+        help="grid cells per particle",
     )
     expert.add_argument("--macrocell", type=int, default=6, help="macrocell edge in cells")
     return p
