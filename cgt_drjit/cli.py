@@ -38,6 +38,34 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # type: ignore[override]
         raise UsageError(f"{message} (see {self.prog} --help)")
 
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        return super().parse_known_args(_join_view(args), namespace)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _join_view(args: list[str] | None) -> list[str]:
+    """``--view AZ EL`` as one token, so that --view takes one value (a preset name or
+    the two angles) and never swallows the scene that may follow it."""
+    args = list(sys.argv[1:] if args is None else args)
+    out, i = [], 0
+    while i < len(args):
+        if args[i] == "--view":
+            pair = args[i + 1 : i + 3]
+            if len(pair) == 2 and all(map(_is_number, pair)):
+                out.append(f"--view={pair[0]} {pair[1]}")
+                i += 3
+                continue
+        out.append(args[i])
+        i += 1
+    return out
+
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Help that shows every default (none for flags and options without one)."""
@@ -124,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="camera JSON (else auto-framed); --width/--height override its size",
     )
-    cam.add_argument("--view", nargs="+", metavar="VIEW", default=["45", "30"],
+    cam.add_argument("--view", metavar="AZ EL|NAME", default="45 30",
                      help=f"auto-framing direction: AZIMUTH ELEVATION in degrees (elevation "
                           f"-90..90; default 45 30) or one of {', '.join(VIEWS)}")  # fmt: skip
     cam.add_argument(
@@ -309,10 +337,12 @@ def check_args(args: argparse.Namespace) -> None:
         )
 
 
-def parse_view(view: list[str]) -> tuple[float, float]:
-    """``--view AZ EL`` or ``--view top|front|side|iso|...`` as (azimuth, elevation)."""
+def parse_view(text: str) -> tuple[float, float]:
+    """``--view AZ EL`` (joined into one token by the parser, or written ``AZ,EL``) or
+    ``--view top|front|side|iso|...`` as (azimuth, elevation)."""
     from .camera import VIEWS
 
+    view = text.replace(",", " ").split()
     if len(view) == 1 and view[0].lower() in VIEWS:
         return VIEWS[view[0].lower()]
     try:
@@ -320,10 +350,10 @@ def parse_view(view: list[str]) -> tuple[float, float]:
             raise ValueError
         az, el = float(view[0]), float(view[1])
     except ValueError:
-        raise UsageError(f"--view {' '.join(view)}: expected AZIMUTH ELEVATION in degrees or "
+        raise UsageError(f"--view {text}: expected AZIMUTH ELEVATION in degrees or "
                          f"one of {', '.join(VIEWS)}") from None  # fmt: skip
     _require(math.isfinite(az) and math.isfinite(el) and -90.0 <= el <= 90.0,
-             f"--view {' '.join(view)}: expected a finite azimuth and an elevation in "
+             f"--view {text}: expected a finite azimuth and an elevation in "
              "[-90, 90] degrees")  # fmt: skip
     return az, el
 

@@ -163,3 +163,12 @@ def test_series_with_an_empty_first_step(tmp_path, capsys):
     assert "step 0, timestep 0): the step holds no atoms; rendered as background" in err
     assert (read_png("f/000.png") == 255).all()  # white background only
     assert (read_png("f/001.png") != 255).any() and "frames/s" in out
+
+
+def test_view_before_the_scene(dump, capsys):
+    """--view takes a preset or two angles and never swallows the scene after it."""
+    for view in (["top"], ["-45", "30"], ["10,-90"]):
+        code, _, err = run(capsys, "--view", *view, dump, "--size", "16x16", "--out", "v.png")
+        assert code == 0, (view, err)
+    code, _, err = run(capsys, dump, "--view", "45")
+    assert code == 2 and "--view 45: expected AZIMUTH ELEVATION" in err
