@@ -20,6 +20,11 @@ class ParticleDataError(ValueError):
     """Invalid particle data; the message names the source, the field and the value."""
 
 
+class EmptyStepError(ParticleDataError):
+    """A time step that holds no particles (e.g. before ``fix pour`` inserts any): a series
+    shows it as background instead of stopping."""
+
+
 def _where(source: str, field_name: str) -> str:
     return f"{source}: field '{field_name}'"
 
@@ -79,6 +84,8 @@ class ParticleSet:
     attributes       float32 (N, k), k<=4   scalar attributes (colour maps, culling)
     attribute_names  tuple of k str         names of the attribute columns
     source           str                    where the data came from (for errors)
+    labels           dict name -> tuple     categorical attributes: value i means
+                                            labels[name][i] (e.g. element symbols)
     ===============  =====================  =======================================
 
     Example::
@@ -91,6 +98,7 @@ class ParticleSet:
     attributes: np.ndarray | dict[str, np.ndarray] | None = None
     attribute_names: Sequence[str] | None = None
     source: str = "<memory>"
+    labels: dict[str, tuple[str, ...]] | None = None
     _radius_scalar: float | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
@@ -130,6 +138,14 @@ class ParticleSet:
                 )
 
         names, attributes = self._validated_attributes(n)
+        labels = {str(k): tuple(str(x) for x in v) for k, v in (self.labels or {}).items()}
+        for name in labels:
+            if name not in names:
+                raise ParticleDataError(
+                    f"{_where(src, 'labels')} names {name!r}, not one of the attributes "
+                    f"{list(names)}"
+                )
+        object.__setattr__(self, "labels", labels)
         object.__setattr__(self, "positions", positions)
         object.__setattr__(self, "radii", radii)
         object.__setattr__(self, "attributes", attributes)
@@ -240,7 +256,35 @@ class ParticleSet:
             self.attributes[keep],
             self.attribute_names,
             source=f"{self.source}[subset]",
+            labels=self.labels,
         )
+
+    @classmethod
+    def from_ase(cls, atoms, **options) -> ParticleSet:
+        """From an ``ase.Atoms`` (species as labelled types, radii from ase.data); see
+        :func:`cgt_drjit.interop.from_ase`."""
+        from .interop import from_ase
+
+        return from_ase(atoms, **options)
+
+    @classmethod
+    def from_ovito(cls, data_collection, **options) -> ParticleSet:
+        """From an OVITO DataCollection; see :func:`cgt_drjit.interop.from_ovito`."""
+        from .interop import from_ovito
+
+        return from_ovito(data_collection, **options)
+
+    def replace(self, **changes) -> ParticleSet:
+        """A copy with some fields changed (radii, attributes as a dict, source, labels)."""
+        fields = {
+            "positions": self.positions,
+            "radii": self._radius_scalar if self._radius_scalar is not None else self.radii,
+            "attributes": {n: self.attribute(n) for n in self.attribute_names},
+            "source": self.source,
+            "labels": self.labels,
+        }
+        fields.update(changes)
+        return ParticleSet(**fields)
 
     def __repr__(self) -> str:
         lo, hi = self.bounds

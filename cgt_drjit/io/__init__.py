@@ -4,12 +4,14 @@
 * ``load_series(path)``: a lazy TimeSeries (a folder of ``.npz`` files in
   natural name order, a multi-step LAMMPS dump, a multi-frame XYZ file).
 * ``save_scene(path, particles)``: write by extension.
+* ``scene_columns(path)``: what a file holds (its first step), as (name, role) pairs;
+  every ``attribute`` may be loaded with ``load_scene(path, attributes=[...])``.
 
 Formats: ``.npz`` (the native format, see :mod:`.npz`); LAMMPS text dumps
 (``.lammpstrj``, ``.dump``, ``.lammps``, or any file starting with ``ITEM:``,
 see :mod:`.lammps`); XYZ and extended XYZ (``.xyz``, ``.extxyz``, see
-:mod:`.xyz`). Readers raise FormatError (a ValueError) naming the file, the
-line and the problem.
+:mod:`.xyz`), each also gzip-compressed (``.gz``, read transparently). Readers
+raise FormatError (a ValueError) naming the file, the line and the problem.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from functools import partial
 from pathlib import Path
 
 from ..particles import ParticleSet, TimeSeries
+from ._text import gunzipped, is_gzip
 from .errors import FormatError
 from .lammps import open_lammps_series, read_lammps_dump, scan_lammps_dump, write_lammps_dump
 from .npz import read_npz, write_npz
@@ -38,6 +41,7 @@ __all__ = [
     "read_npz",
     "read_xyz",
     "save_scene",
+    "scene_columns",
     "scan_lammps_dump",
     "scan_xyz",
     "write_lammps_dump",
@@ -47,7 +51,10 @@ __all__ = [
 
 LAMMPS_SUFFIXES = (".lammpstrj", ".dump", ".lammps")
 XYZ_SUFFIXES = (".xyz", ".extxyz")
-_SUPPORTED = "supported: .npz, LAMMPS dumps (.lammpstrj, .dump, .lammps), XYZ (.xyz, .extxyz)"
+_SUPPORTED = (
+    "supported: .npz, LAMMPS dumps (.lammpstrj, .dump, .lammps), XYZ (.xyz, .extxyz), "
+    "the text formats also as .gz"
+)
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -57,16 +64,20 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         raise FileNotFoundError(errno.ENOENT, "no such scene file or folder", os.fspath(path))
     if p.is_dir():
         return "folder"
-    suffix = p.suffix.lower()
-    if suffix == ".npz":
+    compressed = is_gzip(p)
+    suffix = (p.with_suffix("") if compressed else p).suffix.lower()
+    if suffix == ".npz" and not compressed:
         return "npz"
     if suffix in LAMMPS_SUFFIXES:
         return "lammps"
     if suffix in XYZ_SUFFIXES:
         return "xyz"
-    with open(p, "rb") as f:
-        head = f.read(512)
-    if head.startswith(b"PK\x03\x04"):
+    if compressed:
+        head = gunzipped(os.fspath(p))[:512]
+    else:
+        with open(p, "rb") as f:
+            head = f.read(512)
+    if head.startswith(b"PK\x03\x04") and not compressed:
         return "npz"
     if head.lstrip().startswith(b"ITEM:"):
         return "lammps"
@@ -91,9 +102,14 @@ def _npz_folder(path: str | os.PathLike[str]) -> TimeSeries:
 def _select(ps: ParticleSet, attributes: Sequence[str] | None) -> ParticleSet:
     if attributes is None:
         return ps
-    radii = ps.radius_scalar if ps.radius_scalar is not None else ps.radii
+    missing = [name for name in attributes if name not in ps.attribute_names]
+    if missing:
+        raise FormatError(
+            ps.source, f"no attribute {missing[0]!r}; available: {list(ps.attribute_names)}"
+        )
     columns = {name: ps.attribute(name) for name in attributes}
-    return ParticleSet(ps.positions, radii, columns, source=ps.source)
+    labels = {k: v for k, v in ps.labels.items() if k in columns}
+    return ps.replace(attributes=columns, labels=labels)
 
 
 def _selected_step(series: TimeSeries, k: int, attributes: Sequence[str]) -> ParticleSet:
@@ -106,12 +122,16 @@ def load_scene(
     *,
     attributes: Sequence[str] | None = None,
     default_radius: float = 0.5,
+    reader: str | None = None,
 ) -> ParticleSet:
     """One scene: a file's step ``step`` (default the first; negative counts from the end).
 
     ``attributes`` chooses attribute columns; ``default_radius`` applies to
-    text formats without a radius column.
+    text formats without a radius column. ``reader="ase"`` or ``"ovito"`` reads any
+    file those packages read (cgt_drjit.interop; the ``interop`` extra).
     """
+    if reader is not None:
+        return _foreign(path, step, attributes, reader)
     kind = detect_format(path)
     if kind == "lammps":
         return read_lammps_dump(path, step, default_radius=default_radius, attributes=attributes)
@@ -122,6 +142,24 @@ def load_scene(
     if step not in (None, 0, -1):
         raise IndexError(f"{os.fspath(path)}: step {step} out of range; a .npz holds one step")
     return _select(read_npz(path), attributes)
+
+
+def _foreign(path, step, attributes, reader: str) -> ParticleSet:
+    from .. import interop
+
+    if reader not in ("ase", "ovito"):
+        raise ValueError(f"reader is {reader!r}; expected 'ase' or 'ovito'")
+    if not Path(path).exists():
+        raise FileNotFoundError(errno.ENOENT, "no such scene file", os.fspath(path))
+    extra = [a for a in (attributes or ()) if a not in ("species_id", "type")]
+    try:
+        read = interop.read_with_ase if reader == "ase" else interop.read_with_ovito
+        particles = read(path, step, attributes=extra)
+    except ValueError as exc:  # no such array / property, a radius missing
+        if isinstance(exc, FormatError):
+            raise
+        raise FormatError(path, str(exc)) from None
+    return _select(particles, attributes) if attributes else particles
 
 
 def load_series(
@@ -141,6 +179,62 @@ def load_series(
         return series
     loaders = [partial(_selected_step, series, k, attributes) for k in range(len(series))]
     return TimeSeries(loaders, series.times, source=series.source)
+
+
+def scene_columns(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
+    """The columns of a scene's first step as (name, role), in file order.
+
+    Roles: ``position``, ``radius``, ``id``, ``attribute`` (numeric: may be loaded to
+    colour or cull by), ``text`` or ``vector`` (not loadable as an attribute). Reads the
+    headers (and one atom line) only.
+    """
+    from .lammps import COORDINATE_COLUMNS, _find_step, _is_number
+    from .xyz import SPECIES_ID, _find_frame, _radius_property
+
+    kind = detect_format(path)
+    name = os.fspath(path)
+    if kind == "lammps":
+        step = _find_step(name, 0)
+        coords = next((t for t in COORDINATE_COLUMNS if set(t) <= set(step.columns)), ())
+        radius = next((c for c in ("radius", "diameter") if c in step.columns), None)
+        fields = step.first_row.split()
+        out = []
+        for i, c in enumerate(step.columns):
+            if c in coords:
+                role = "position"
+            elif c == radius:
+                role = "radius"
+            elif c == "id":
+                role = "id"
+            elif i < len(fields) and not _is_number(fields[i]):
+                role = "text"
+            else:
+                role = "attribute"
+            out.append((c, role))
+        return out
+    if kind == "xyz":
+        frame = _find_frame(name, 0)
+        radius = _radius_property(frame)
+        out = []
+        for p in frame.properties:
+            if p.name == "pos":
+                out.append((p.name, "position"))
+            elif p is radius:
+                out.append((p.name, "radius"))
+            elif p.width > 1:
+                out.append((p.name, "vector"))
+            elif p.kind == "S":
+                out.append((p.name, "text"))
+                if p.name == "species":
+                    out.append((SPECIES_ID, "attribute"))
+            else:
+                out.append((p.name, "attribute"))
+        return out
+    ps = load_scene(path)
+    radius = "radius" if ps.radius_scalar is not None else "radii"
+    return [("positions", "position"), (radius, "radius")] + [
+        (n, "attribute") for n in ps.attribute_names
+    ]
 
 
 def save_scene(

@@ -28,7 +28,8 @@ How columns become a ParticleSet:
   ``id``, coordinates, ``radius`` and ``diameter``, in file order
   (e.g. ``type vx vy vz``).
 
-Not supported: gzip-compressed and binary dumps, ``dump local``/``dump grid``.
+A ``.gz`` dump is read transparently (decompressed in memory). Not supported: binary
+dumps, ``dump local``/``dump grid``.
 Every malformed input raises FormatError naming the file, the line and the problem.
 """
 
@@ -42,7 +43,7 @@ from functools import partial
 
 import numpy as np
 
-from ..particles import ParticleSet, TimeSeries
+from ..particles import EmptyStepError, ParticleSet, TimeSeries
 from ._text import (
     LineCursor,
     choose_attributes,
@@ -366,9 +367,15 @@ def _load_step(
     attributes: Sequence[str] | None,
 ) -> ParticleSet:
     plan = _plan(path, step, attributes)
+    if step.natoms == 0:
+        raise EmptyStepError(f"{_step_source(path, step)}: the step holds no atoms")
     data = read_span(path, step.atoms_start, step.atoms_end, stamp)
     table = parse_columns(path, data, step.atoms_line, step.natoms, step.columns, plan.usecols)
     where = {step.columns[c]: k for k, c in enumerate(plan.usecols)}
+    if plan.has_id and step.natoms > 1:
+        order = _id_order(path, step, table[:, where["id"]])
+        if order is not None:
+            table = table[order]  # one gather of whole rows (cache-friendlier than per column)
 
     def column(name: str) -> np.ndarray:
         return table[:, where[name]]
@@ -383,13 +390,6 @@ def _load_step(
     else:
         radii = default_radius
     values = {name: column(name) for name in plan.attributes}
-    if plan.has_id and step.natoms > 1:
-        order = _id_order(path, step, column("id"))
-        if order is not None:
-            positions = positions[order]
-            if isinstance(radii, np.ndarray):
-                radii = radii[order]
-            values = {name: v[order] for name, v in values.items()}
     return ParticleSet(positions, radii, values, source=_step_source(path, step))
 
 
@@ -398,6 +398,9 @@ def _id_order(path: str, step: DumpStep, ids: np.ndarray) -> np.ndarray | None:
     steps = np.diff(ids)
     if np.all(steps > 0):
         return None
+    order = _permutation_order(ids)
+    if order is not None:
+        return order
     order = np.argsort(ids, kind="stable")
     same = np.flatnonzero(ids[order][1:] == ids[order][:-1])
     if same.size:
@@ -408,6 +411,17 @@ def _id_order(path: str, step: DumpStep, ids: np.ndarray) -> np.ndarray | None:
             step.atoms_line + b,
         )
     return order
+
+
+def _permutation_order(ids: np.ndarray) -> np.ndarray | None:
+    """The sorting permutation in O(N) when the ids are a shuffled run of consecutive
+    integers (what LAMMPS writes without ``dump_modify sort``); else None (argsort)."""
+    lo, hi = ids.min(), ids.max()
+    if hi - lo != ids.size - 1 or not np.array_equal(ids, np.floor(ids)):
+        return None
+    order = np.full(ids.size, -1, dtype=np.int64)
+    order[(ids - lo).astype(np.int64)] = np.arange(ids.size)
+    return order if (order >= 0).all() else None  # every slot filled: no duplicate ids
 
 
 def _find_step(path: str, step: int) -> DumpStep:
