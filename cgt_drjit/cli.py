@@ -175,8 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="auto-framing field of view in degrees (of the smaller side)",
     )
     cam.add_argument("--ortho", action="store_true",
-                     help="orthographic auto-framed camera (parallel rays; renders with one "
-                          "ray a packet)")  # fmt: skip
+                     help="orthographic auto-framed camera (parallel rays; CGT packets of "
+                          "one lane: --packet equal to --unroll)")  # fmt: skip
     cam.add_argument(
         "--save-camera",
         type=Path,
@@ -235,9 +235,12 @@ def build_parser() -> argparse.ArgumentParser:
     expert.add_argument("--method", choices=("cgt", "single", "standard"), default="cgt",
                         help="cgt: coherent grid traversal; standard: CGT over the standard "
                              "grid; single: per-ray 3D-DDA")  # fmt: skip
-    expert.add_argument("--packet", type=int, default=None,
-                        help="packet edge P (P x P rays share a frustum; default 2, 1 with "
-                             "--ortho)")  # fmt: skip
+    expert.add_argument(
+        "--packet",
+        type=int,
+        default=None,
+        help="packet edge P (P x P rays share a frustum; default 2)",
+    )
     expert.add_argument("--unroll", type=int, default=None,
                         help="mapping: U x U rays unrolled per lane (1 = a lane per ray; "
                              "default 2 for even packets, else 1)")  # fmt: skip
@@ -634,12 +637,13 @@ def make_settings(args: argparse.Namespace, particles, camera):
     from .shading import auto_rectangle_light, load_light
 
     check_attributes(args, particles)
-    packet = args.packet if args.packet is not None else (1 if camera.orthographic else 2)
-    if camera.orthographic and packet > 1 and args.method != "single":
-        raise UsageError(f"--packet {packet}: an orthographic camera's rays share no origin, so "
-                         "CGT packets have no frustum; use --packet 1 (the default with "
-                         "--ortho) or --method single")  # fmt: skip
+    packet = args.packet if args.packet is not None else 2
     unroll = args.unroll if args.unroll is not None else (2 if packet % 2 == 0 else 1)
+    if camera.orthographic and packet != unroll and args.method != "single":
+        raise UsageError(f"--packet {packet} --unroll {unroll}: an orthographic camera's rays "
+                         "share no origin, so CGT packets of several lanes have no frustum; "
+                         "use --packet equal to --unroll (2 and 2, the default) or --method "
+                         "single")  # fmt: skip
     if args.light == "auto":
         light = auto_rectangle_light(*particles.bounds, camera.origin, camera.up)
     else:

@@ -177,11 +177,12 @@ def trace(
     active,
     settings: Settings,
     lane_work: bool = False,
+    parallel: bool = False,
 ) -> Hits:
     """Nearest hits of rays ordered as ``camera.generate_rays("tile", tile, unroll)``, where
     ``tile`` is ``packet`` or (when a lane is a whole packet) any multiple of it, or of
     whole packets of them in any order. ``lane_work``: also each lane's loop iterations
-    (CGT methods only)."""
+    (CGT methods only). ``parallel``: parallel rays from their own origins (orthographic)."""
     expected = grid_for_method(settings.method)
     if settings.method != "single" and not isinstance(grid, expected):
         raise TypeError(f"method {settings.method!r} needs a {expected.__name__}")
@@ -197,7 +198,7 @@ def trace(
     return cgt(grid, o, d, active, packet_lanes=lanes, rays_per_lane=rays_per_lane,
                      culling=settings.culling, stats=settings.stats, flat=settings.flat,
                      ranges=ranges, range_macrocells=settings.range_macrocells,
-                     lane_work=lane_work)  # fmt: skip
+                     lane_work=lane_work, parallel=parallel)  # fmt: skip
 
 
 def attribute_ranges(grid, cull) -> dict[int, tuple[float, float]]:
@@ -280,9 +281,9 @@ def render(
     ``previous``: the frame before (same image size and layout), whose packets' work
     orders this frame's packets when ``settings.lane_order == "work"``.
 
-    An orthographic camera's rays share no origin, and a CGT packet frustum needs one:
-    it renders with ``method="single"`` or with one ray a packet (packet 1, unroll 1),
-    where every lane's frustum is its own ray (ValueError otherwise).
+    An orthographic camera's rays share no origin: CGT traces them with a lane a packet
+    (packet == unroll), its frustum bounded by lines through each ray's own origin, or
+    ``method="single"`` (ValueError for packets of several lanes).
     """
     check_projection(camera, settings)
     w, h = camera.width, camera.height
@@ -297,7 +298,8 @@ def render(
         if previous.packet_work.key == layout:
             order = packet_order(previous.packet_work.work)
             rays = permute_packets(rays, order, settings.packet**2)
-    hits = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=by_work)
+    hits = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=by_work,
+                 parallel=camera.orthographic)  # fmt: skip
     rgb = shade_hits(grid, hits, rays.o, rays.d, settings)
     image = _scatter_image(rays.pixel, rays.valid, w * h, rgb, hits)
     work = None
@@ -332,12 +334,14 @@ def empty_frame(camera: Camera, settings: Settings) -> Frame:
 
 
 def check_projection(camera: Camera, settings: Settings) -> None:
-    """Refuse CGT packets for an orthographic camera (see ``render``)."""
-    if camera.orthographic and settings.method != "single" and settings.packet > 1:
+    """Refuse CGT packets of several lanes for an orthographic camera (see ``render``)."""
+    packet_lanes = (settings.packet // settings.unroll) ** 2
+    if camera.orthographic and settings.method != "single" and packet_lanes > 1:
         raise ValueError(
             f"settings: an orthographic camera's rays share no origin, so CGT packets of "
-            f"{settings.packet}x{settings.packet} rays have no frustum; use packet 1 "
-            "(unroll 1) or the single-ray method"
+            f"{settings.packet}x{settings.packet} rays over {packet_lanes} lanes have no "
+            f"frustum; use packet == unroll (a lane a packet: 2 and 2, the default, or 1 "
+            "and 1) or the single-ray method"
         )
 
 

@@ -71,8 +71,14 @@ def test_orthographic_rays_equal_mitsuba_sensor(cam: Camera) -> None:
     assert np.abs(rel @ up).max() == pytest.approx(hy * (1 - 1 / cam.height))
 
 
-@pytest.mark.parametrize("method", ["cgt", "standard", "single"])
-def test_orthographic_frames_match_mitsuba(method: str) -> None:
+@pytest.mark.parametrize(
+    "method, packet, flat",
+    [("cgt", 1, False), ("cgt", 2, False), ("cgt", 2, True), ("cgt", 4, False),
+     ("standard", 2, False), ("single", 1, False)],
+)  # fmt: skip
+def test_orthographic_frames_match_mitsuba(method: str, packet: int, flat: bool) -> None:
+    """Parallel rays from their own origins: a CGT lane of packet x packet rays bounds them
+    by lines through each origin (exact, since the rays are parallel)."""
     ps, _, _ = _prepared("polydisperse", 96, 80)
     wide = Camera.auto_frame(*ps.bounds, 96, 80, azimuth=30, elevation=20,
                              projection="orthographic")  # fmt: skip
@@ -83,7 +89,7 @@ def test_orthographic_frames_match_mitsuba(method: str) -> None:
     d = np.array(rays.d).T.astype(np.float64)
     mit = trace_mitsuba(build_scene(ps, "sphere"), o, d, normals=True)
     frame = render(grid_for_method(method).build(ps), cam,
-                   Settings(method=method, packet=1, unroll=1))  # fmt: skip
+                   Settings(method=method, packet=packet, unroll=packet, flat=flat))  # fmt: skip
     a = classify(frame.ids.reshape(-1), frame.depth.reshape(-1), mit.ids, mit.t, o, d,
                  ps.positions, ps.radii)  # fmt: skip
     assert a.hits > 0.3 * a.rays and a.errors == 0, a
@@ -93,7 +99,7 @@ def test_cgt_packets_refuse_parallel_rays() -> None:
     ps, _, _ = _prepared("uniform", 16, 16)
     cam = Camera.auto_frame(*ps.bounds, 16, 16, projection="orthographic")
     with pytest.raises(ValueError, match="share no origin"):
-        render(grid_for_method("cgt").build(ps), cam, Settings(packet=2, unroll=2))
+        render(grid_for_method("cgt").build(ps), cam, Settings(packet=4, unroll=2))
 
 
 def test_orthographic_json_and_auto_frame(tmp_path) -> None:

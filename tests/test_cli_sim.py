@@ -125,7 +125,7 @@ def test_transparent_camera_round_trip_and_ortho(dump, capsys):
                          "--timing-json", "--save-camera", "o.json")  # fmt: skip
     assert code == 0, err
     report = json.loads(out)
-    assert report["projection"] == "orthographic" and report["packet"] == 1
+    assert report["projection"] == "orthographic" and report["packet"] == 2
     assert json.loads(open("o.json").read())["type"] == "orthographic"
 
 

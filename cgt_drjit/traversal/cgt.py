@@ -87,6 +87,7 @@ def trace_cgt(
     any_hit: bool = False,
     mailbox: int = MAILBOX_SLOTS,
     lane_work: bool = False,
+    parallel: bool = False,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * rays_per_lane`` a packet.
 
@@ -105,7 +106,9 @@ def trace_cgt(
     ``mailbox`` (standard grid): how many records each lane remembers, so that a sphere
     met again in the next cells is passed over (0: none; ``mailbox_skips`` counts them).
     ``lane_work=True`` also returns each lane's loop iterations (``Hits.lane_work``), by
-    which a later frame can order its lanes (``work_order.py``).
+    which a later frame can order its lanes (``work_order.py``). ``parallel=True``: the
+    rays are parallel, each from its own origin (an orthographic camera); a lane is then
+    a whole packet (``packet_lanes=1``), bounded by lines through each ray's origin.
 
     Shadow rays: ``t_max`` (per ray) keeps only hits closer than the light, ``ignore``
     (per ray) names a record never to report (the sphere the ray leaves), and
@@ -114,7 +117,7 @@ def trace_cgt(
     options = CgtOptions.of(
         packet_lanes=packet_lanes, rays_per_lane=rays_per_lane, culling=culling, stats=stats,
         flat=flat, ranges=ranges, range_macrocells=range_macrocells, any_hit=any_hit,
-        mailbox=mailbox, lane_work=lane_work,
+        mailbox=mailbox, lane_work=lane_work, parallel=parallel,
     )  # fmt: skip
     view = kernel_grid(grid)
     first = first_pass(view, o, d, active, t_max, ignore, options)
@@ -135,6 +138,7 @@ class CgtOptions:
     any_hit: bool = False
     mailbox: int = MAILBOX_SLOTS
     lane_work: bool = False
+    parallel: bool = False  # parallel rays, each from its own origin
 
     @classmethod
     def of(cls, ranges: dict[int, tuple[float, float]] | None = None, **options) -> CgtOptions:
@@ -170,6 +174,8 @@ def first_pass(
     packet_rays = packet_lanes * rays_per_lane
     if n_rays % packet_rays:
         raise ValueError(f"cgt: {n_rays} rays are not whole packets of {packet_rays}")
+    if options.parallel and packet_lanes > 1:
+        raise ValueError("cgt: parallel rays from their own origins need one lane a packet")
     g = view.params
     # The frustum's shift: r_max on the sphere-center grid (spheres are filed by centre),
     # plus on either grid the float32 slack of the cell coordinates and of the eye's.
@@ -183,6 +189,12 @@ def first_pass(
         packet = _no_packet_frustum()
     first_ray = lane * dr.opaque(UInt32, rays_per_lane)
     ray_of = [first_ray + q for q in range(rays_per_lane)]
+    lane_enlarge = dr.gather(Float, enlarge, first_ray)
+    origins = None
+    if options.parallel:
+        origins = tuple(dr.gather(Array3f, o, r) for r in ray_of)
+        for r in ray_of[1:]:
+            lane_enlarge = dr.maximum(lane_enlarge, dr.gather(Float, enlarge, r))
     rays = _LaneRays(
         o=dr.gather(Array3f, o, first_ray),  # the rays of a lane share an origin
         d=tuple(dr.gather(Array3f, d, r) for r in ray_of),
@@ -190,7 +202,8 @@ def first_pass(
         t_max=tuple(Float(dr.inf) if t_max is None else dr.gather(Float, t_max, r)
                     for r in ray_of),
         ignore=tuple(None if ignore is None else dr.gather(UInt32, ignore, r) for r in ray_of),
-        enlarge=dr.gather(Float, enlarge, first_ray),
+        enlarge=lane_enlarge,
+        origins=origins,
     )  # fmt: skip
     scene = _Scene(
         g=g, records=view.records, cell_start=view.cell_start, refs=view.refs,
@@ -269,6 +282,7 @@ class _LaneRays:
     t_max: tuple
     ignore: tuple
     enlarge: Float  # the frustum's shift for this lane (r_max + float32 slack)
+    origins: tuple | None = None  # parallel rays: each ray's own origin (``o``: the first's)
 
 
 @dataclass
@@ -356,8 +370,22 @@ def _no_packet_frustum() -> PacketFrustum:
     return PacketFrustum(UInt32(0), zero, Bool(False), zero, zero, zero, zero, zero, zero)
 
 
-def _lane_frustum(rays: _LaneRays, g: GridParams) -> PacketFrustum:
-    """Frustum of one lane's own rays (the fallback of an incoherent packet)."""
+@dataclass
+class _Origins:
+    """Parallel rays from their own origins, relative to the lane's first: the frustum's
+    lines a = ia + s tk cross the first origin's K plane at [ia0, ia1] x [ib0, ib1], and
+    each ray starts ``dk`` further along K (a hit's travel coordinate is dk + t d_K)."""
+
+    ia0: Float
+    ia1: Float
+    ib0: Float
+    ib1: Float
+    dk: tuple
+
+
+def _lane_frustum(rays: _LaneRays, g: GridParams) -> tuple[PacketFrustum, _Origins | None]:
+    """Frustum of one lane's own rays (the fallback of an incoherent packet), and where
+    parallel rays start relative to the lane's first origin (None: one shared origin)."""
     o, enlarge = rays.o, rays.enlarge
     mean = rays.d[0]
     for dq in rays.d[1:]:
@@ -369,7 +397,8 @@ def _lane_frustum(rays: _LaneRays, g: GridParams) -> PacketFrustum:
     big = Float(dr.inf)
     sa0, sa1, sb0, sb1 = Float(big), Float(-big), Float(big), Float(-big)
     tk0, tk1 = Float(big), Float(-big)
-    for dq, aq in zip(rays.d, rays.active, strict=True):
+    ia0, ia1, ib0, ib1, dks = Float(big), Float(-big), Float(big), Float(-big), []
+    for q, (dq, aq) in enumerate(zip(rays.d, rays.active, strict=True)):
         d_k = axis_component(dq, k) * sgn
         coherent &= (d_k > 0) | ~aq
         inv = dr.rcp(dr.maximum(d_k, 1e-30))
@@ -382,12 +411,34 @@ def _lane_frustum(rays: _LaneRays, g: GridParams) -> PacketFrustum:
             dr.select(aq, dr.minimum(sb0, s_b), sb0),
             dr.select(aq, dr.maximum(sb1, s_b), sb1),
         )
-        t_in, t_out = ray_box_interval(o, dq, g.lo - enlarge, grid_upper(g) + enlarge)
+        oq, dk = o, None
+        if rays.origins is not None:  # the ray's own origin, relative to the lane's first
+            oq = rays.origins[q]
+            delta = oq - o
+            dk = axis_component(delta, k) * sgn
+            ia = axis_component(delta, ka) - s_a * dk
+            ib = axis_component(delta, kb) - s_b * dk
+            ia0, ia1 = (
+                dr.select(aq, dr.minimum(ia0, ia), ia0),
+                dr.select(aq, dr.maximum(ia1, ia), ia1),
+            )
+            ib0, ib1 = (
+                dr.select(aq, dr.minimum(ib0, ib), ib0),
+                dr.select(aq, dr.maximum(ib1, ib), ib1),
+            )
+            dks.append(dk)
+        t_in, t_out = ray_box_interval(oq, dq, g.lo - enlarge, grid_upper(g) + enlarge)
         t_in = dr.maximum(t_in, 0.0)
         meets = aq & (t_in <= t_out)
-        tk0 = dr.select(meets, dr.minimum(tk0, t_in * d_k - enlarge), tk0)
-        tk1 = dr.select(meets, dr.maximum(tk1, t_out * d_k + enlarge), tk1)
-    return PacketFrustum(k, sgn, coherent, sa0, sa1, sb0, sb1, tk0, tk1)
+        tk_in, tk_out = t_in * d_k, t_out * d_k  # travel coordinates: from the first origin
+        if dk is not None:
+            tk_in, tk_out = dk + tk_in, dk + tk_out
+        tk0 = dr.select(meets, dr.minimum(tk0, tk_in - enlarge), tk0)
+        tk1 = dr.select(meets, dr.maximum(tk1, tk_out + enlarge), tk1)
+    frustum = PacketFrustum(k, sgn, coherent, sa0, sa1, sb0, sb1, tk0, tk1)
+    if rays.origins is None:
+        return frustum, None
+    return frustum, _Origins(ia0=ia0, ia1=ia1, ib0=ib0, ib1=ib1, dk=tuple(dks))
 
 
 def _choose(mask: Bool, a: PacketFrustum, b: PacketFrustum) -> PacketFrustum:
@@ -434,7 +485,8 @@ def _cell_range(
     s_max: Float,
     ta: Float,
     tb: Float,
-    o_axis: Float,
+    o_lo: Float,
+    o_hi: Float,
     enlarge: Float,
     lo_axis: Float,
     inv_h: Float,
@@ -443,8 +495,8 @@ def _cell_range(
     """Cells [c0, c1] of one axis that the enlarged frustum covers between tk = ta and tb."""
     shift_lo = enlarge * dr.sqrt(dr.fma(s_min, s_min, 1.0))
     shift_hi = enlarge * dr.sqrt(dr.fma(s_max, s_max, 1.0))
-    u_lo = o_axis + dr.minimum(s_min * ta, s_min * tb) - shift_lo
-    u_hi = o_axis + dr.maximum(s_max * ta, s_max * tb) + shift_hi
+    u_lo = o_lo + dr.minimum(s_min * ta, s_min * tb) - shift_lo
+    u_hi = o_hi + dr.maximum(s_max * ta, s_max * tb) + shift_hi
     c0 = Int32(dr.clip(dr.floor((u_lo - lo_axis) * inv_h), -1.0, n_axis))
     c1 = Int32(dr.clip(dr.floor((u_hi - lo_axis) * inv_h), -1.0, n_axis))
     return dr.maximum(c0, 0), dr.minimum(c1, Int32(n_axis) - 1)
@@ -501,8 +553,11 @@ class _Lane:
     kb: UInt32
     sgn: Float
     o_k: Float
-    o_a: Float
-    o_b: Float
+    o_a0: Float  # where the frustum's lower and upper A bounds cross the origin's K plane
+    o_a1: Float
+    o_b0: Float
+    o_b1: Float
+    dk: tuple | None  # parallel rays: each ray's start along K (None: a shared origin)
     lo_k: Float
     lo_a: Float
     lo_b: Float
@@ -539,7 +594,7 @@ def _lane_setup(rays: _LaneRays, packet: PacketFrustum, g: GridParams):
     Returns the lane frame, the travel speed of each ray, the slice count and whether
     the lane can trace its rays (not if its own rays disagree in sign on its axis).
     """
-    own = _lane_frustum(rays, g)
+    own, origins = _lane_frustum(rays, g)
     active = _any(rays.active)
     coherent = packet.coherent & active
     handled = coherent | own.coherent
@@ -552,6 +607,17 @@ def _lane_setup(rays: _LaneRays, packet: PacketFrustum, g: GridParams):
     d_k = _travel_speeds(rays.d, rays.active, k, sgn)
     o = rays.o
     o_k, lo_k = axis_component(o, k), axis_component(g.lo, k)
+    o_a, o_b = axis_component(o, ka), axis_component(o, kb)
+    # Where the frustum's four bounding lines leave the first origin's K plane: the
+    # origin itself, unless parallel rays start from origins of their own.
+    o_a0, o_a1, o_b0, o_b1 = o_a, o_a, o_b, o_b
+    if origins is not None:
+        o_a0, o_a1, o_b0, o_b1 = (
+            o_a + origins.ia0,
+            o_a + origins.ia1,
+            o_b + origins.ib0,
+            o_b + origins.ib1,
+        )
     dims = Array3f(g.dims)
     n_k = axis_component(dims, k)
     strides = Array3f(1.0, dims.x, dims.x * dims.y)
@@ -565,7 +631,8 @@ def _lane_setup(rays: _LaneRays, packet: PacketFrustum, g: GridParams):
     n_slices = dr.select(active & (f.tk_start <= f.tk_end), (j_last - j_first) * step + 1, 0)
     lane = _Lane(
         k=k, ka=ka, kb=kb, sgn=sgn,
-        o_k=o_k, o_a=axis_component(o, ka), o_b=axis_component(o, kb),
+        o_k=o_k, o_a0=o_a0, o_a1=o_a1, o_b0=o_b0, o_b1=o_b1,
+        dk=None if origins is None else origins.dk,
         lo_k=lo_k, lo_a=axis_component(g.lo, ka), lo_b=axis_component(g.lo, kb),
         n_a=axis_component(dims, ka), n_b=axis_component(dims, kb),
         sa0=sa0, sa1=sa1, sb0=sb0, sb1=sb1,
@@ -604,18 +671,18 @@ def _slice(lane: _Lane, i: Int32, skip_test: _Skip, check_slab: Bool):
     slab_slices = (j_slab - j) * lane.step + 1
     tb_slab = ta + Float(slab_slices) * lane.h
     skip = _slab_is_empty(
-        _cell_range(lane.sa0, lane.sa1, ta, tb_slab, lane.o_a, lane.enlarge, lane.lo_a,
+        _cell_range(lane.sa0, lane.sa1, ta, tb_slab, lane.o_a0, lane.o_a1, lane.enlarge, lane.lo_a,
                     lane.inv_h, lane.n_a),
-        _cell_range(lane.sb0, lane.sb1, ta, tb_slab, lane.o_b, lane.enlarge, lane.lo_b,
+        _cell_range(lane.sb0, lane.sb1, ta, tb_slab, lane.o_b0, lane.o_b1, lane.enlarge, lane.lo_b,
                     lane.inv_h, lane.n_b),
         mk * lane.mstride_k, lane.mstride_a, lane.mstride_b, lane.inv_m, skip_test,
         check_slab,
     )  # fmt: skip
     tb = ta + lane.h
-    ca0, ca1 = _cell_range(lane.sa0, lane.sa1, ta, tb, lane.o_a, lane.enlarge, lane.lo_a,
-                           lane.inv_h, lane.n_a)  # fmt: skip
-    cb0, cb1 = _cell_range(lane.sb0, lane.sb1, ta, tb, lane.o_b, lane.enlarge, lane.lo_b,
-                           lane.inv_h, lane.n_b)  # fmt: skip
+    ca0, ca1 = _cell_range(lane.sa0, lane.sa1, ta, tb, lane.o_a0, lane.o_a1, lane.enlarge,
+                           lane.lo_a, lane.inv_h, lane.n_a)  # fmt: skip
+    cb0, cb1 = _cell_range(lane.sb0, lane.sb1, ta, tb, lane.o_b0, lane.o_b1, lane.enlarge,
+                           lane.lo_b, lane.inv_h, lane.n_b)  # fmt: skip
     return j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk
 
 
@@ -673,13 +740,12 @@ def _fetch_and_cull(
     center = Array3f(sphere.x, sphere.y, sphere.z)
     r = sphere.w
     tc = (axis_component(center, lane.k) - lane.o_k) * lane.sgn
-    ac = axis_component(center, lane.ka) - lane.o_a
-    bc = axis_component(center, lane.kb) - lane.o_b
+    ac, bc = axis_component(center, lane.ka), axis_component(center, lane.kb)
     inside = (
-        ((ac - lane.sa0 * tc) * lane.na0 >= -r)
-        & ((lane.sa1 * tc - ac) * lane.na1 >= -r)
-        & ((bc - lane.sb0 * tc) * lane.nb0 >= -r)
-        & ((lane.sb1 * tc - bc) * lane.nb1 >= -r)
+        ((ac - lane.o_a0 - lane.sa0 * tc) * lane.na0 >= -r)
+        & ((lane.sa1 * tc - (ac - lane.o_a1)) * lane.na1 >= -r)
+        & ((bc - lane.o_b0 - lane.sb0 * tc) * lane.nb0 >= -r)
+        & ((lane.sb1 * tc - (bc - lane.o_b1)) * lane.nb1 >= -r)
     )
     return rec, center, r, (inside | ~culling) & in_range & ~seen, seen
 
@@ -776,7 +842,7 @@ def _enter_slice(
     check_slab = i >= walk.slab_next
     j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk = _slice(lane, i, scene.skip, check_slab)
     done = (i >= n_slices) | _all_done(
-        nearest.t, d_k, ta - lane.enlarge, nearest.record if any_hit else None
+        nearest.t, d_k, ta - lane.enlarge, nearest.record if any_hit else None, lane.dk
     )
     skip &= ~done
     slab_next = dr.select(~done & check_slab, i + slab_slices, walk.slab_next)
@@ -836,12 +902,19 @@ def _travel_speeds(ds: tuple, actives: tuple, k: UInt32, sgn: Float) -> tuple:
     )
 
 
-def _all_done(t_best: tuple, d_k: tuple, t_next: Float, found: tuple | None = None) -> Bool:
+def _all_done(
+    t_best: tuple,
+    d_k: tuple,
+    t_next: Float,
+    found: tuple | None = None,
+    starts: tuple | None = None,
+) -> Bool:
     """Whether every ray's hit lies before travel coordinate ``t_next`` (early termination),
-    or, for any-hit rays (``found`` given), whether every ray has a hit at all."""
+    or, for any-hit rays (``found`` given), whether every ray has a hit at all. ``starts``:
+    parallel rays' own starting travel coordinates (None: they share the origin)."""
     done = Bool(True)
     for q, (tq, dkq) in enumerate(zip(t_best, d_k, strict=True)):
-        finished = tq * dkq < t_next
+        finished = (tq * dkq if starts is None else dr.fma(tq, dkq, starts[q])) < t_next
         if found is not None:
             finished |= found[q] != NO_HIT
         done &= finished
@@ -857,8 +930,11 @@ def _intersect_rays(
     lower_on_tie: bool = False,
 ) -> _Nearest:
     """Test one sphere against each of the lane's rays; keep every ray's nearest hit."""
+    origins = rays.origins or (rays.o,) * len(rays.d)
     kept = [
-        keep_nearest(rays.o, dq, center, r, rec, tq, bq, iq, lower_on_tie=lower_on_tie)
-        for dq, tq, bq, iq in zip(rays.d, nearest.t, nearest.record, rays.ignore, strict=True)
+        keep_nearest(oq, dq, center, r, rec, tq, bq, iq, lower_on_tie=lower_on_tie)
+        for oq, dq, tq, bq, iq in zip(
+            origins, rays.d, nearest.t, nearest.record, rays.ignore, strict=True
+        )
     ]
     return _Nearest(t=tuple(t for t, _ in kept), record=tuple(b for _, b in kept))
