@@ -17,15 +17,7 @@ from cgt_drjit.particles import ParticleSet
 NO_HIT = 0xFFFFFFFF
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _in_a_scratch_folder(tmp_path_factory):
-    """cgt-render writes SCENE.png into the current folder when --out is missing."""
-    import os
-
-    here = os.getcwd()
-    os.chdir(tmp_path_factory.mktemp("cwd"))
-    yield
-    os.chdir(here)
+pytestmark = pytest.mark.usefixtures("scratch_cwd")
 
 
 def run(capsys, *argv: str) -> tuple[int, str, str]:

@@ -19,16 +19,7 @@ from cgt_drjit.cli import build_parser, main
 from cgt_drjit.io import save_scene, write_lammps_dump
 from cgt_drjit.particles import ParticleSet
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _in_a_scratch_folder(tmp_path_factory):
-    """cgt-render writes SCENE.png into the current folder when --out is missing."""
-    import os
-
-    here = os.getcwd()
-    os.chdir(tmp_path_factory.mktemp("cwd"))
-    yield
-    os.chdir(here)
+pytestmark = pytest.mark.usefixtures("scratch_cwd")
 
 
 def call(argv: list[str]) -> tuple[int, str, str]:
