@@ -46,6 +46,11 @@ def _png_bytes(rgb8: np.ndarray) -> bytes:
     )
 
 
+def encode_png(rgb: np.ndarray) -> bytes:
+    """Linear float RGB (H, W, 3) as the bytes of an 8-bit sRGB PNG file."""
+    return _png_bytes(linear_to_srgb8(np.asarray(rgb, np.float32)))
+
+
 def _check_target(path: Path) -> str:
     suffix = path.suffix.lower()
     if suffix not in IMAGE_FORMATS:

@@ -1,0 +1,289 @@
+"""Progressive frames for every open page, on one render thread, latest request only.
+
+Each page (a :class:`PageView`) holds its newest camera and settings and a version that
+every change increments. The render thread never queues requests: when it is free it asks
+each page for the next frame its *current* state needs, so the camera poses and slider
+values that arrived while it was busy are skipped (stale frames are dropped; viser's
+send buffer likewise keeps only the newest background image per page). The stages of one
+version, in order:
+
+==========  =============================================================================
+stage       frame
+==========  =============================================================================
+REDUCED     while the camera or a setting moves: ``size / reduce`` pixels, no shadows
+FULL        once nothing changed for ``rest_s``: full size (shadows only when the view is
+            not progressive, as pass 1)
+PASS k      at rest, with the light on and shadows N > 0: full size, N x N shadow rays
+            with jitter seed k, averaged with the passes before (``passes`` in all)
+==========  =============================================================================
+
+A time step change (the slider, or playing) starts at FULL: the camera is at rest. All
+Dr.Jit work happens on the render thread.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from enum import IntEnum
+
+import numpy as np
+
+from ..camera import Camera
+from ..render import Frame, Settings, render
+from ..shading import Light
+from .camera_sync import image_size, resized
+from .scene import SceneSource, StepGrid
+from .state import ViewSettings
+
+REST_S = 0.15  # the camera rests when nothing changed for this long
+
+
+class Stage(IntEnum):
+    NONE = 0
+    REDUCED = 1
+    FULL = 2
+    PASS = 3  # PASS + k - 1 is shadow pass k (k >= 1)
+
+
+@dataclass
+class FrameResult:
+    """One finished frame for a page."""
+
+    version: int
+    stage: int
+    step: int
+    rgb: np.ndarray  # linear RGB (accumulated over the passes so far)
+    camera: Camera
+    hit_pixels: int
+    render_ms: float
+    build_ms: float
+    passes: int  # shadow passes averaged in rgb (0: no shadows)
+    final: bool  # nothing more to render for this version
+
+    @property
+    def frame_ms(self) -> float:
+        return self.render_ms + self.build_ms
+
+    @property
+    def stage_name(self) -> str:
+        if self.stage == Stage.REDUCED:
+            return "reduced"
+        if self.stage == Stage.FULL:
+            return "full"
+        return f"pass {self.passes}"
+
+
+class PageView:
+    """The state one page asked for, and how far the render thread has come with it."""
+
+    def __init__(self, page_id: int, settings: ViewSettings) -> None:
+        self.page_id = page_id
+        self.settings = settings
+        self.camera: Camera | None = None  # the page's camera; the image size is set later
+        self.version = 0
+        self.changed_at = 0.0
+        self.moving = True  # the last change was a camera move or a setting (not a step)
+        self.done_version = -1
+        self.done_stage = Stage.NONE
+        self.accum: np.ndarray | None = None
+        self.last: FrameResult | None = None
+        self.delivered: list[float] = []  # wall-clock times of the last frames (frames/s)
+
+
+class RenderLoop:
+    """The render thread: picks the next frame any page needs and delivers it.
+
+    ``deliver(page_id, result)`` is called on the render thread; ``step_changed(page_id,
+    step)`` when playing advanced a page's step.
+    """
+
+    def __init__(
+        self,
+        scene: SceneSource,
+        base: Settings,
+        light: Light,
+        deliver: Callable[[int, FrameResult], None],
+        step_changed: Callable[[int, int], None] = lambda page, step: None,
+        rest_s: float = REST_S,
+    ) -> None:
+        self.scene = scene
+        self.base = base
+        self.light = light
+        self.deliver = deliver
+        self.step_changed = step_changed
+        self.rest_s = rest_s
+        self.pages: dict[int, PageView] = {}
+        self.cond = threading.Condition()
+        self.errors: list[str] = []
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name="cgt-view-render", daemon=True)
+
+    # -- called from the server's threads ---------------------------------------------------
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        with self.cond:
+            self._stop = True
+            self.cond.notify_all()
+        self._thread.join(timeout=30)
+
+    def add_page(self, page_id: int, settings: ViewSettings) -> PageView:
+        with self.cond:
+            page = self.pages[page_id] = PageView(page_id, settings)
+            return page
+
+    def remove_page(self, page_id: int) -> None:
+        with self.cond:
+            self.pages.pop(page_id, None)
+
+    def update(
+        self,
+        page_id: int,
+        *,
+        settings: ViewSettings | None = None,
+        camera: Camera | None = None,
+        moving: bool = True,
+    ) -> None:
+        """A new camera and/or settings for a page: the next frame shows them."""
+        with self.cond:
+            page = self.pages.get(page_id)
+            if page is None:
+                return
+            if settings is not None:
+                if settings.step != page.settings.step:
+                    self.scene.prefetch(settings.step)
+                page.settings = settings
+            if camera is not None:
+                page.camera = camera
+            page.version += 1
+            page.changed_at = time.monotonic()
+            page.moving = moving
+            self.cond.notify_all()
+
+    # -- the render thread ------------------------------------------------------------------
+    def _run(self) -> None:
+        while True:
+            with self.cond:
+                if self._stop:
+                    return
+                job, wait = self._next_job(time.monotonic())
+                if job is None:
+                    self.cond.wait(timeout=wait)
+                    continue
+            page, version, stage, settings, camera = job
+            try:
+                result = self._render(page, version, stage, settings, camera)
+            except Exception:  # a bug: keep serving the other pages, keep the message
+                self.errors.append(traceback.format_exc())
+                traceback.print_exc()
+                with self.cond:
+                    page.done_version, page.done_stage = version, Stage.PASS + 10**6
+                continue
+            with self.cond:
+                current = self.pages.get(page.page_id) is page and page.version == version
+                if current:
+                    page.done_version, page.done_stage = version, stage
+                    page.last = result
+                    result.final = self._stage_after(page, stage) is None
+                    if settings.playing and result.stage >= Stage.FULL and settings.step + 1 < (
+                        self.scene.steps
+                    ):
+                        self._advance(page)
+            if current:  # a frame of a state that has changed since is stale: not sent
+                now = time.perf_counter()
+                page.delivered = [t for t in page.delivered if now - t < 1.0] + [now]
+                self.deliver(page.page_id, result)
+
+    def _advance(self, page: PageView) -> None:
+        """Playing: the page moves on to the next step (called with the lock held)."""
+        step = page.settings.step + 1
+        page.settings = replace(page.settings, step=step)
+        page.version += 1
+        page.changed_at = time.monotonic()
+        page.moving = False
+        self.scene.prefetch(step + 1)
+        threading.Thread(target=self.step_changed, args=(page.page_id, step), daemon=True).start()
+
+    def _stage_after(self, page: PageView, done: int) -> int | None:
+        """The stage that follows ``done`` for the page's current settings (None: finished)."""
+        s = page.settings
+        if done == Stage.NONE:
+            return Stage.REDUCED if s.progressive and page.moving else Stage.FULL
+        if done == Stage.REDUCED:
+            return Stage.FULL
+        shadowed = s.light and s.shadows > 0 and not s.playing
+        passes_done = 0 if done == Stage.FULL and s.progressive else done - Stage.PASS + 1
+        if done == Stage.FULL and not s.progressive:
+            passes_done = 1 if shadowed else 0
+        if shadowed and passes_done < s.passes:
+            return Stage.PASS + passes_done
+        return None
+
+    def _next_job(self, now: float):
+        """(job, None) for the most urgent page, or (None, seconds to wait)."""
+        wait = None
+        candidates = []
+        for page in self.pages.values():
+            if page.camera is None:
+                continue
+            done = page.done_stage if page.done_version == page.version else Stage.NONE
+            stage = self._stage_after(page, done)
+            if stage is None:
+                continue
+            if stage > Stage.REDUCED and page.moving and page.settings.progressive:
+                ready_at = page.changed_at + self.rest_s
+                if now < ready_at:
+                    wait = ready_at - now if wait is None else min(wait, ready_at - now)
+                    continue
+            last = page.delivered[-1] if page.delivered else 0.0
+            candidates.append((stage, last, page))
+        if not candidates:
+            return None, wait
+        stage, _, page = min(candidates, key=lambda c: (c[0] > Stage.FULL, c[1]))
+        return (page, page.version, stage, page.settings, page.camera), None
+
+    def _render(
+        self, page: PageView, version: int, stage: int, view: ViewSettings, camera: Camera
+    ) -> FrameResult:
+        step_grid: StepGrid = self.scene.grid(view.step)
+        width, height = image_size(view.size, camera.aspect)
+        shadows = 0
+        seed = 0
+        if stage == Stage.REDUCED:
+            width, height = max(1, width // view.reduce), max(1, height // view.reduce)
+        elif view.light and view.shadows and not view.playing:
+            if stage >= Stage.PASS:
+                shadows, seed = view.shadows, stage - Stage.PASS
+            elif not view.progressive:
+                shadows = view.shadows
+        cam = resized(camera, width, height)
+        frame: Frame = render(step_grid.grid, cam, self.settings(view, shadows, seed))
+        rgb = frame.rgb
+        passes = 0
+        if shadows:
+            passes = seed + 1
+            if seed > 0 and page.accum is not None and page.accum.shape == rgb.shape:
+                rgb = page.accum + (rgb - page.accum) / passes
+            page.accum = rgb
+        return FrameResult(version=version, stage=stage, step=view.step, rgb=rgb, camera=cam,
+                           hit_pixels=int(frame.hit.sum()), render_ms=frame.render_ms,
+                           build_ms=step_grid.build_ms, passes=passes, final=False)  # fmt: skip
+
+    def settings(self, view: ViewSettings, shadows: int = 0, seed: int = 0) -> Settings:
+        """The render Settings of a view (``shadows`` rays, jitter ``seed``)."""
+        lit = view.light
+        return replace(
+            self.base,
+            attribute=view.attribute,
+            colormap=view.colormap,
+            value_range=view.value_range if view.attribute else None,
+            cull=tuple((name, lo, hi) for name, (lo, hi) in view.cull.items()),
+            light=self.light if lit else None,
+            shadows=shadows if lit else 0,
+            shadow_seed=seed,
+        )
