@@ -18,6 +18,7 @@ import io
 import json
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,6 +67,7 @@ class Viewer:
             defaults = ViewSettings(**{**vars(defaults), "light": False})
         self.defaults = defaults
         self.refused: list[str] = []  # every refused value, for the log and the tests
+        self.sent: deque[dict] = deque(maxlen=1000)  # the last frames sent (benchmarks)
         self.pages: dict[int, _Page] = {}
         self.loop = RenderLoop(scene, self.options.base or Settings(), light, self._deliver,
                                self._step_changed, rest_s=self.options.rest_s)  # fmt: skip
@@ -78,6 +80,8 @@ class Viewer:
                                         control_width="medium")  # fmt: skip
         self.server.scene.set_up_direction("+z")
         self.server.scene.world_axes.visible = False
+        self.server.scene.configure_default_lights(enabled=False)  # the page draws no 3D
+        self.server.scene.configure_environment_map(hdri=None)  # objects, only our frames
         initial = self.server.initial_camera
         initial.position = self.home.origin
         initial.look_at = self.home.target
@@ -272,9 +276,14 @@ class _Page:
         image = srgb8_display(result.rgb)
         self.client.scene.set_background_image(image, format="jpeg", jpeg_quality=JPEG_QUALITY)
         send_ms = (time.perf_counter() - start) * 1e3
+        h, w = result.rgb.shape[:2]
+        self.viewer.sent.append({"page": self.client.client_id, "sent_at": time.perf_counter(),
+                                 "stage": result.stage_name, "width": w, "height": h,
+                                 "render_ms": result.render_ms, "build_ms": result.build_ms,
+                                 "encode_ms": send_ms, "hit_pixels": result.hit_pixels,
+                                 "server_ms": (time.perf_counter() - result.changed_at) * 1e3})  # fmt: skip
         self.frames += 1
         fps = len(self.view.delivered)
-        h, w = result.rgb.shape[:2]
         step = f" · step {result.step}/{self.limits.steps - 1}" if self.limits.steps > 1 else ""
         state = "final" if result.final else "refining"
         self.stats.content = (

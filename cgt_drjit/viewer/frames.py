@@ -63,6 +63,7 @@ class FrameResult:
     build_ms: float
     passes: int  # shadow passes averaged in rgb (0: no shadows)
     final: bool  # nothing more to render for this version
+    changed_at: float = 0.0  # perf_counter time of the change this frame shows
 
     @property
     def frame_ms(self) -> float:
@@ -85,7 +86,8 @@ class PageView:
         self.settings = settings
         self.camera: Camera | None = None  # the page's camera; the image size is set later
         self.version = 0
-        self.changed_at = 0.0
+        self.changed_at = 0.0  # time.monotonic() of the last change (rest detection)
+        self.changed_perf = 0.0  # time.perf_counter() of the same (latency logs)
         self.moving = True  # the last change was a camera move or a setting (not a step)
         self.done_version = -1
         self.done_stage = Stage.NONE
@@ -162,6 +164,7 @@ class RenderLoop:
                 page.camera = camera
             page.version += 1
             page.changed_at = time.monotonic()
+            page.changed_perf = time.perf_counter()
             page.moving = moving
             self.cond.notify_all()
 
@@ -175,9 +178,10 @@ class RenderLoop:
                 if job is None:
                     self.cond.wait(timeout=wait)
                     continue
-            page, version, stage, settings, camera = job
+            page, version, stage, settings, camera, changed = job
             try:
                 result = self._render(page, version, stage, settings, camera)
+                result.changed_at = changed
             except Exception:  # a bug: keep serving the other pages, keep the message
                 self.errors.append(traceback.format_exc())
                 traceback.print_exc()
@@ -205,6 +209,7 @@ class RenderLoop:
         page.settings = replace(page.settings, step=step)
         page.version += 1
         page.changed_at = time.monotonic()
+        page.changed_perf = time.perf_counter()
         page.moving = False
         self.scene.prefetch(step + 1)
         threading.Thread(target=self.step_changed, args=(page.page_id, step), daemon=True).start()
@@ -245,7 +250,7 @@ class RenderLoop:
         if not candidates:
             return None, wait
         stage, _, page = min(candidates, key=lambda c: (c[0] > Stage.FULL, c[1]))
-        return (page, page.version, stage, page.settings, page.camera), None
+        return (page, page.version, stage, page.settings, page.camera, page.changed_perf), None
 
     def _render(
         self, page: PageView, version: int, stage: int, view: ViewSettings, camera: Camera

@@ -1,0 +1,246 @@
+"""Viewer latency, measured in the browser: from a camera change to the new image drawn.
+
+The viewer (cgt-view, in this process) shows the JP8 analog (815,345 particles, coloured
+by temperature, headlight) in headless Chromium (Debian's package, software WebGL) driven
+by Playwright, in a 768 x 768 viewport. One trial: with the image at rest, the mouse
+(pressed on the canvas) moves 8 pixels; the page records the pointer event's time stamp,
+and a sampler reads rows of the WebGL canvas after every frame's render callbacks and
+records when they change. Latency = first change - pointer event, both on the page's own
+clock (``performance.now``). Two modes, alternated trial by trial:
+
+* reduced: progressive on, the first frame after a move is 384 x 384 without shadows
+  (768 / reduce 2), which is what the goal (<= 100 ms) is about;
+* full: progressive off, every move renders 768 x 768.
+
+The server's part (render, sRGB + JPEG encode) of each first frame is read from the
+viewer's log of sent frames; the rest is the page (the camera message, decoding the
+JPEG, drawing) and the wait for the render thread. Writes
+paper_tables/viewer_latency.{json,md}. ``--quick``: a 5 % JP8, 256^2, 7 trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import socket
+import statistics
+import time
+
+from common import TABLES, Spread, machine_info, machine_markdown, markdown_table, write_json
+
+from cgt_drjit.datasets import make_dataset
+from cgt_drjit.viewer.app import Viewer, ViewerOptions
+from cgt_drjit.viewer.scene import SceneSource
+from cgt_drjit.viewer.state import ViewSettings
+
+GOAL_MS = 100.0
+VIEWPORT = 768  # square, so that the image is size x size; the panel floats on the right
+
+# Keep the WebGL canvas's last frame readable and sample it after each frame's render.
+SAMPLER = """
+(() => {
+  const getContext = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (type, attrs) {
+    if (type === "webgl2" || type === "webgl") {
+      attrs = Object.assign({}, attrs || {}, { preserveDrawingBuffer: true });
+      const gl = getContext.call(this, type, attrs);
+      if (gl) window.__contexts.push(gl);
+      return gl;
+    }
+    return getContext.call(this, type, attrs);
+  };
+  window.__contexts = []; window.__changes = []; window.__inputs = [];
+  window.addEventListener("pointermove", e => window.__inputs.push(e.timeStamp), true);
+  // A change is a new image: more than 2 % of 480 sample points (5 rows x 96, at fixed
+  // fractions of the canvas, so that viser's adaptive pixel ratio moves nothing) differ
+  // by more than 48 levels in some channel from the last sample.
+  let last = null;
+  const rows = [0.3, 0.4, 0.5, 0.6, 0.7], columns = 96;
+  function sample() {
+    let gl = null;  // the largest WebGL canvas on the page: viser's scene
+    for (const c of window.__contexts)
+      if (!gl || c.drawingBufferWidth * c.drawingBufferHeight >
+                 gl.drawingBufferWidth * gl.drawingBufferHeight) gl = c;
+    window.__gl = gl;
+    if (gl) {
+      const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
+      const buf = new Uint8Array(w * 4), points = [];
+      const read = gl.getParameter(gl.READ_FRAMEBUFFER_BINDING);
+      gl.bindFramebuffer(gl.READ_FRAMEBUFFER, null);
+      for (const r of rows) {
+        gl.readPixels(0, Math.floor(r * h), w, 1, gl.RGBA, gl.UNSIGNED_BYTE, buf);
+        for (let i = 0; i < columns; i++) {
+          const k = 4 * Math.floor((i + 0.5) / columns * w);
+          points.push(buf[k], buf[k + 1], buf[k + 2]);
+        }
+      }
+      gl.bindFramebuffer(gl.READ_FRAMEBUFFER, read);
+      if (last !== null) {
+        let differ = 0;
+        for (let i = 0; i < points.length; i += 3)
+          if (Math.max(Math.abs(points[i] - last[i]), Math.abs(points[i + 1] - last[i + 1]),
+                       Math.abs(points[i + 2] - last[i + 2])) > 48) differ++;
+        if (differ > 0.02 * points.length / 3) window.__changes.push(performance.now());
+      }
+      last = points;
+    }
+    requestAnimationFrame(() => setTimeout(sample, 0));
+  }
+  requestAnimationFrame(() => setTimeout(sample, 0));
+})();
+"""
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_rest(page, quiet_ms: float = 600.0, timeout_s: float = 60.0) -> None:
+    """Until the canvas has not changed for quiet_ms (the frame at rest is drawn)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        last = page.evaluate("() => window.__changes.at(-1) || 0")
+        now = page.evaluate("() => performance.now()")
+        if now - last > quiet_ms:
+            return
+        page.wait_for_timeout(100)
+    raise RuntimeError("the canvas never came to rest")
+
+
+def trial(page, viewer, x: float, y: float, dx: float) -> dict:
+    """One camera change: latency (ms) to the first changed canvas, and the server part."""
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.wait_for_timeout(150)
+    n_inputs = page.evaluate("() => window.__inputs.length")
+    n_changes = page.evaluate("() => window.__changes.length")
+    sent_before = len(viewer.sent)
+    page.mouse.move(x + dx, y)
+    deadline = time.monotonic() + 30
+    while page.evaluate("() => window.__changes.length") == n_changes:
+        if time.monotonic() > deadline:
+            raise RuntimeError("no new image within 30 s of a camera change")
+        page.wait_for_timeout(2)
+    t_input = page.evaluate(f"() => window.__inputs[{n_inputs}]")
+    t_drawn = page.evaluate(f"() => window.__changes[{n_changes}]")
+    page.mouse.up()
+    sent = list(viewer.sent)[sent_before:]
+    first = sent[0] if sent else {}
+    wait_rest(page)
+    return {"latency_ms": t_drawn - t_input, "render_ms": first.get("render_ms"),
+            "server_ms": first.get("server_ms"),
+            "encode_ms": first.get("encode_ms"), "stage": first.get("stage"),
+            "size": [first.get("width"), first.get("height")]}  # fmt: skip
+
+
+def set_progressive(page, viewer, on: bool) -> None:
+    """Flip the page's Progressive switch (a click, as a user would) if needed."""
+    pg = next(iter(viewer.pages.values()))
+    if pg.settings.progressive != on:
+        page.get_by_text("Progressive", exact=True).first.click()
+        deadline = time.monotonic() + 10
+        while pg.settings.progressive != on and time.monotonic() < deadline:
+            time.sleep(0.05)
+    wait_rest(page)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=15, help="timed trials per mode")
+    parser.add_argument("--quick", action="store_true", help="5 %% JP8, 256^2, 7 trials")
+    args = parser.parse_args()
+    scale, size = (0.05, 256) if args.quick else (1.0, VIEWPORT)
+    trials = 7 if args.quick else max(args.trials, 7)
+    from playwright.sync_api import sync_playwright
+
+    chromium = shutil.which("chromium")
+    if chromium is None:
+        raise SystemExit("bench_viewer_latency: needs Debian's chromium (apt-get install chromium)")
+    particles = make_dataset("jp8", scale=scale)
+    settings = ViewSettings(attribute="temperature", colormap="inferno", size=size, reduce=2)
+    viewer = Viewer(SceneSource.single(particles, "jp8"),
+                    ViewerOptions(port=free_port(), settings=settings)).start()  # fmt: skip
+    results: dict[str, list[dict]] = {"reduced": [], "full": []}
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+            context = browser.new_context(viewport={"width": VIEWPORT, "height": VIEWPORT})
+            context.add_init_script(SAMPLER)
+            page = context.new_page()
+            page.goto(viewer.url)
+            page.get_by_text("hit pixels").first.wait_for(timeout=300_000)
+            wait_rest(page, timeout_s=300)
+            x, y = 0.25 * VIEWPORT, 0.5 * VIEWPORT  # left of the control panel
+            for mode in ("reduced", "full"):  # warm-up: compiles every kernel size
+                set_progressive(page, viewer, mode == "reduced")
+                for k in range(2):
+                    trial(page, viewer, x, y, 8 if k % 2 == 0 else -8)
+            for k in range(trials):
+                for mode in ("reduced", "full"):
+                    set_progressive(page, viewer, mode == "reduced")
+                    r = trial(page, viewer, x, y, 8 if k % 2 == 0 else -8)
+                    results[mode].append(r)
+                    print(f"{mode:7s} trial {k}: {r['latency_ms']:.1f} ms "
+                          f"(server render {r['render_ms']:.1f} ms, {r['stage']})", flush=True)  # fmt: skip
+            webgl = page.evaluate("() => { const gl = window.__gl; const e = gl && "
+                                  "gl.getExtension('WEBGL_debug_renderer_info'); return e ? "
+                                  "gl.getParameter(e.UNMASKED_RENDERER_WEBGL) : 'unknown'; }")  # fmt: skip
+            browser_version = browser.version
+            browser.close()
+    finally:
+        viewer.stop()
+
+    rows, summary = [], {}
+    for mode, runs in results.items():
+        latency = Spread([r["latency_ms"] for r in runs])
+        render = Spread([r["render_ms"] for r in runs if r["render_ms"] is not None])
+        encode = Spread([r["encode_ms"] for r in runs if r["encode_ms"] is not None])
+        w, h = runs[0]["size"]
+        summary[mode] = {"image": f"{w}x{h}", "latency_ms": latency, "server_render_ms": render,
+                         "server_encode_ms": encode, "trials": runs,
+                         "rest_ms": Spread([float(latency) - float(render) - float(encode)])}  # fmt: skip
+        rows.append([mode, f"{w} x {h}", latency, render, encode,
+                     statistics.median(r["latency_ms"] - r["render_ms"] - r["encode_ms"]
+                                       for r in runs)])  # fmt: skip
+    info = machine_info()
+    info["browser"] = f"Chromium {browser_version} (headless), WebGL: {webgl}"
+    payload = {"dataset": "jp8", "particles": particles.n, "viewport": VIEWPORT, "size": size,
+               "goal_reduced_ms": GOAL_MS, "machine": info, "shared_machine": True,
+               "modes": summary}  # fmt: skip
+    write_json(TABLES / ("viewer_latency_quick.json" if args.quick else "viewer_latency.json"),
+               payload)  # fmt: skip
+    reduced = summary["reduced"]["latency_ms"]
+    verdict = "meets" if float(reduced) <= GOAL_MS else "misses"
+    md = [
+        "# Viewer latency: camera change to new image drawn, in the browser",
+        "",
+        f"JP8 analog ({particles.n:,} particles), temperature through inferno, headlight; "
+        f"a {VIEWPORT} x {VIEWPORT} viewport (image size {size}) in headless Chromium driven by Playwright. Latency: "
+        "from the pointer event of an 8-pixel drag to the first frame whose WebGL canvas "
+        "holds the new image (read back after the frame's render callbacks), on the page's "
+        f"clock; median (min-max) of {trials} trials per mode after 2 warm-up trials, the "
+        "two modes alternated trial by trial. Server: render() and the sRGB + JPEG encode "
+        "of that first frame; the rest is the camera message, the render thread's wait, "
+        "the transfer, the JPEG decode and the draw.",
+        "",
+        markdown_table(["mode", "image", "latency ms", "server render ms",
+                        "server encode ms", "rest ms (median)"], rows),  # fmt: skip
+        "",
+        f"Goal: <= {GOAL_MS:.0f} ms in the reduced mode; measured median "
+        f"{float(reduced):.1f} ms: {verdict} it on this machine. The figures were taken on a "
+        "machine shared with other work (2 cores, the browser's software WebGL and the "
+        "renderer on the same cores), so they vary run to run; compare only the two modes "
+        "of one run.",
+        "",
+        machine_markdown(info) + f" Browser: {info['browser']}.",
+        "",
+    ]
+    out = TABLES / ("viewer_latency_quick.md" if args.quick else "viewer_latency.md")
+    out.write_text("\n".join(md))
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    main()
