@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import shutil
 import socket
-import statistics
 import time
 
 from common import TABLES, Spread, machine_info, machine_markdown, markdown_table, write_json
@@ -89,6 +88,12 @@ SAMPLER = """
   requestAnimationFrame(() => setTimeout(sample, 0));
 })();
 """
+
+
+RENDERER = """() => {
+  const gl = window.__gl, e = gl && gl.getExtension("WEBGL_debug_renderer_info");
+  return e ? gl.getParameter(e.UNMASKED_RENDERER_WEBGL) : "unknown";
+}"""
 
 
 def free_port() -> int:
@@ -182,63 +187,62 @@ def main() -> None:
                     set_progressive(page, viewer, mode == "reduced")
                     r = trial(page, viewer, x, y, 8 if k % 2 == 0 else -8)
                     results[mode].append(r)
-                    print(f"{mode:7s} trial {k}: {r['latency_ms']:.1f} ms "
-                          f"(server render {r['render_ms']:.1f} ms, {r['stage']})", flush=True)  # fmt: skip
-            webgl = page.evaluate("() => { const gl = window.__gl; const e = gl && "
-                                  "gl.getExtension('WEBGL_debug_renderer_info'); return e ? "
-                                  "gl.getParameter(e.UNMASKED_RENDERER_WEBGL) : 'unknown'; }")  # fmt: skip
+                    print(f"{mode:7s} trial {k}: {r['latency_ms']:.1f} ms (server render "
+                          f"{r['render_ms']:.1f} ms, {r['stage']})", flush=True)  # fmt: skip
+            webgl = page.evaluate(RENDERER)
             browser_version = browser.version
             browser.close()
     finally:
         viewer.stop()
 
+    write_outputs(results, particles.n, size, trials, browser_version, webgl, args.quick)
+
+
+def write_outputs(results, particles, size, trials, browser_version, webgl, quick) -> None:
+    """paper_tables/viewer_latency.{json,md}: per mode, the latency and its parts."""
     rows, summary = [], {}
     for mode, runs in results.items():
-        latency = Spread([r["latency_ms"] for r in runs])
-        render = Spread([r["render_ms"] for r in runs if r["render_ms"] is not None])
-        encode = Spread([r["encode_ms"] for r in runs if r["encode_ms"] is not None])
+        part = {key: Spread([r[key] for r in runs if r[key] is not None])
+                for key in ("latency_ms", "server_ms", "render_ms", "encode_ms")}  # fmt: skip
         w, h = runs[0]["size"]
-        summary[mode] = {"image": f"{w}x{h}", "latency_ms": latency, "server_render_ms": render,
-                         "server_encode_ms": encode, "trials": runs,
-                         "rest_ms": Spread([float(latency) - float(render) - float(encode)])}  # fmt: skip
-        rows.append([mode, f"{w} x {h}", latency, render, encode,
-                     statistics.median(r["latency_ms"] - r["render_ms"] - r["encode_ms"]
-                                       for r in runs)])  # fmt: skip
+        summary[mode] = {"image": f"{w}x{h}", **part, "trials": runs}
+        rows.append([mode, f"{w} x {h}", part["latency_ms"], part["server_ms"],
+                     part["render_ms"], part["encode_ms"]])  # fmt: skip
     info = machine_info()
     info["browser"] = f"Chromium {browser_version} (headless), WebGL: {webgl}"
-    payload = {"dataset": "jp8", "particles": particles.n, "viewport": VIEWPORT, "size": size,
+    payload = {"dataset": "jp8", "particles": particles, "viewport": VIEWPORT, "size": size,
                "goal_reduced_ms": GOAL_MS, "machine": info, "shared_machine": True,
                "modes": summary}  # fmt: skip
-    write_json(TABLES / ("viewer_latency_quick.json" if args.quick else "viewer_latency.json"),
-               payload)  # fmt: skip
+    name = "viewer_latency_quick" if quick else "viewer_latency"
+    write_json(TABLES / f"{name}.json", payload)
     reduced = summary["reduced"]["latency_ms"]
     verdict = "meets" if float(reduced) <= GOAL_MS else "misses"
+    header = ["mode", "image", "latency ms (browser)", "server ms", "render ms", "encode ms"]
     md = [
         "# Viewer latency: camera change to new image drawn, in the browser",
         "",
-        f"JP8 analog ({particles.n:,} particles), temperature through inferno, headlight; "
-        f"a {VIEWPORT} x {VIEWPORT} viewport (image size {size}) in headless Chromium driven by Playwright. Latency: "
-        "from the pointer event of an 8-pixel drag to the first frame whose WebGL canvas "
-        "holds the new image (read back after the frame's render callbacks), on the page's "
-        f"clock; median (min-max) of {trials} trials per mode after 2 warm-up trials, the "
-        "two modes alternated trial by trial. Server: render() and the sRGB + JPEG encode "
-        "of that first frame; the rest is the camera message, the render thread's wait, "
-        "the transfer, the JPEG decode and the draw.",
+        f"JP8 analog ({particles:,} particles), temperature through inferno, headlight; a "
+        f"{VIEWPORT} x {VIEWPORT} viewport (image size {size}) in headless Chromium driven by "
+        "Playwright. Latency (browser): from the pointer event of an 8-pixel drag to the "
+        "first frame whose WebGL canvas holds the new image (sampled after each frame's "
+        "render callbacks), on the page's clock. Server: from the camera message's arrival "
+        "to the frame handed to the socket, of which render() and the sRGB + JPEG encode; "
+        "the browser's share is the rest (input handling, the camera message, the JPEG "
+        f"decode and the draw). Median (min-max) of {trials} trials per mode after 2 "
+        "warm-up trials each, the two modes alternated trial by trial.",
         "",
-        markdown_table(["mode", "image", "latency ms", "server render ms",
-                        "server encode ms", "rest ms (median)"], rows),  # fmt: skip
+        markdown_table(header, rows),
         "",
         f"Goal: <= {GOAL_MS:.0f} ms in the reduced mode; measured median "
-        f"{float(reduced):.1f} ms: {verdict} it on this machine. The figures were taken on a "
-        "machine shared with other work (2 cores, the browser's software WebGL and the "
-        "renderer on the same cores), so they vary run to run; compare only the two modes "
-        "of one run.",
+        f"{float(reduced):.1f} ms in the browser: {verdict} it here. Taken on a machine "
+        "shared with other work: 2 cores for the renderer, the browser and its software "
+        "WebGL (SwiftShader) together, so the figures vary from run to run; compare only "
+        "the two modes of one run.",
         "",
         machine_markdown(info) + f" Browser: {info['browser']}.",
         "",
     ]
-    out = TABLES / ("viewer_latency_quick.md" if args.quick else "viewer_latency.md")
-    out.write_text("\n".join(md))
+    (TABLES / f"{name}.md").write_text("\n".join(md))
     print("\n".join(md))
 
 

@@ -39,10 +39,12 @@ TIMEOUT_S = 90.0
 STATS = re.compile(r"hit pixels: (\d+) · frame (\d+) · (final|refining)")
 
 
-
 CAPTURE_SOCKET = """() => {
   const send = WebSocket.prototype.send;
-  WebSocket.prototype.send = function (data) { self.__socket = this; return send.call(this, data); };
+  WebSocket.prototype.send = function (data) {
+    self.__socket = this;
+    return send.call(this, data);
+  };
 }"""
 
 
@@ -73,6 +75,8 @@ def viewer(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def browser():
+    if CHROMIUM is None:  # under CI the set-up command must have installed it
+        pytest.fail("Debian's chromium is not installed (apt-get install chromium)")
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
         yield b

@@ -19,7 +19,7 @@ import json
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -62,9 +62,9 @@ class Viewer:
         light = self.options.light or auto_rectangle_light(lo, hi, self.home.origin, (0, 0, 1))
         defaults = self.options.settings or ViewSettings()
         if defaults.attribute is None and scene.limits.attribute_names:
-            defaults = ViewSettings(**{**vars(defaults), "attribute": scene.limits.attribute_names[0]})
+            defaults = replace(defaults, attribute=scene.limits.attribute_names[0])
         if isinstance(light, Headlight):
-            defaults = ViewSettings(**{**vars(defaults), "light": False})
+            defaults = replace(defaults, light=False)
         self.defaults = defaults
         self.refused: list[str] = []  # every refused value, for the log and the tests
         self.sent: deque[dict] = deque(maxlen=1000)  # the last frames sent (benchmarks)
@@ -73,8 +73,12 @@ class Viewer:
                                self._step_changed, rest_s=self.options.rest_s)  # fmt: skip
         with contextlib.redirect_stdout(sys.stdout if self.options.verbose else io.StringIO()):
             # viser prints a panel with its address; cgt-view prints its own line
-            self.server = viser.ViserServer(host=self.options.host, port=self.options.port,
-                                            label="cgt-view", verbose=self.options.verbose)
+            self.server = viser.ViserServer(
+                host=self.options.host,
+                port=self.options.port,
+                label="cgt-view",
+                verbose=self.options.verbose,
+            )
         self._lock_out_share_url()
         self.server.gui.configure_theme(show_logo=False, show_share_button=False,
                                         control_width="medium")  # fmt: skip
@@ -160,8 +164,12 @@ class _Page:
                 self._input("step", gui.add_slider("Time step", 0, lim.steps - 1, 1, s.step))
                 self._input("playing", gui.add_checkbox("Play", s.playing))
         with gui.add_folder("Colour"):
-            self._input("attribute", gui.add_dropdown(
-                "Colour by", (NO_ATTRIBUTE, *names), initial_value=s.attribute or NO_ATTRIBUTE))
+            self._input(
+                "attribute",
+                gui.add_dropdown(
+                    "Colour by", (NO_ATTRIBUTE, *names), initial_value=s.attribute or NO_ATTRIBUTE
+                ),
+            )
             self._input("colormap", gui.add_dropdown("Colour map", _colormaps(),
                                                      initial_value=s.colormap))  # fmt: skip
             lo, hi = self._attribute_bounds(s.attribute)
@@ -181,8 +189,10 @@ class _Page:
             self._input("shadows", gui.add_slider("Shadow rays N", 0, MAX_SHADOWS, 1, s.shadows))
             self._input("passes", gui.add_slider("Shadow passes", 1, MAX_PASSES, 1, s.passes))
         with gui.add_folder("Image"):
-            self._input("size", gui.add_dropdown(
-                "Size", tuple(str(v) for v in SIZES), initial_value=str(s.size)))
+            self._input(
+                "size",
+                gui.add_dropdown("Size", tuple(str(v) for v in SIZES), initial_value=str(s.size)),
+            )
             self._input("progressive", gui.add_checkbox("Progressive", s.progressive))
             self._input("reduce", gui.add_slider("Reduce while moving", 1, MAX_REDUCE, 1,
                                                  s.reduce))  # fmt: skip
@@ -210,7 +220,7 @@ class _Page:
         try:
             new = old.with_value(name, value, self.limits)
             if name == "attribute":
-                new = ViewSettings(**{**vars(new), "value_range": None})
+                new = replace(new, value_range=None)
         except ViewError as exc:
             self._refuse(exc, name, old)
             return
@@ -277,11 +287,12 @@ class _Page:
         self.client.scene.set_background_image(image, format="jpeg", jpeg_quality=JPEG_QUALITY)
         send_ms = (time.perf_counter() - start) * 1e3
         h, w = result.rgb.shape[:2]
-        self.viewer.sent.append({"page": self.client.client_id, "sent_at": time.perf_counter(),
+        now = time.perf_counter()
+        self.viewer.sent.append({"page": self.client.client_id, "sent_at": now,
                                  "stage": result.stage_name, "width": w, "height": h,
                                  "render_ms": result.render_ms, "build_ms": result.build_ms,
                                  "encode_ms": send_ms, "hit_pixels": result.hit_pixels,
-                                 "server_ms": (time.perf_counter() - result.changed_at) * 1e3})  # fmt: skip
+                                 "server_ms": (now - result.changed_at) * 1e3})  # fmt: skip
         self.frames += 1
         fps = len(self.view.delivered)
         step = f" · step {result.step}/{self.limits.steps - 1}" if self.limits.steps > 1 else ""
@@ -329,5 +340,3 @@ def _colormaps() -> tuple[str, ...]:
 
 def _step(lo: float, hi: float) -> float:
     return float((hi - lo) / 1000) if hi > lo else 1e-3
-
-

@@ -59,8 +59,8 @@ def load_source(args: argparse.Namespace):
     if args.series:
         return SceneSource(load_series(args), args.scene)
     if args.scene.lower() in DATASETS:
-        particles = load_particles(argparse.Namespace(scene=args.scene, step=None,
-                                                      scale=args.scale, seed=args.seed))  # fmt: skip
+        spec = argparse.Namespace(scene=args.scene, step=None, scale=args.scale, seed=args.seed)
+        particles = load_particles(spec)
         return SceneSource.single(particles, args.scene)
     raise UsageError(
         f"{args.scene}: no such file or folder, and not a built-in dataset ({', '.join(DATASETS)})"

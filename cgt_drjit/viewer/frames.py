@@ -194,8 +194,10 @@ class RenderLoop:
                     page.done_version, page.done_stage = version, stage
                     page.last = result
                     result.final = self._stage_after(page, stage) is None
-                    if settings.playing and result.stage >= Stage.FULL and settings.step + 1 < (
-                        self.scene.steps
+                    if (
+                        settings.playing
+                        and result.stage >= Stage.FULL
+                        and settings.step + 1 < (self.scene.steps)
                     ):
                         self._advance(page)
             if current:  # a frame of a state that has changed since is stale: not sent
