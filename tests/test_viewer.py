@@ -189,17 +189,20 @@ def test_05_progressive_stages_and_render_equality(source):
 
 
 def test_06_stale_requests_are_dropped(source):
-    """Forty camera changes while the thread renders: far fewer frames than changes, and
-    the last frame shows the last camera (nothing queued, nothing lost at the end)."""
+    """Sixty camera changes, 10 ms apart, while the thread renders: frames keep coming
+    during the motion, far fewer than the changes, and the last frame shows the last
+    camera (nothing queued, nothing lost at the end)."""
     got = Collector()
     loop, home = make_loop(source, got, rest_s=0.3)
     try:
         loop.add_page(1, ViewSettings(size=256, progressive=False))
-        cams = [Camera.auto_frame(*source.bounds, 48, 48, azimuth=10.0 * k) for k in range(40)]
+        cams = [Camera.auto_frame(*source.bounds, 48, 48, azimuth=6.0 * k) for k in range(60)]
         for cam in cams:
             loop.update(1, camera=cam)
-            time.sleep(0.005)
+            time.sleep(0.01)
+        during = len(got.frames)
         final = got.wait_final()
+        assert during >= 1  # a moving frame is shown even though the camera moved on
         assert len(got.frames) < len(cams) / 2, len(got.frames)
         assert final.camera.origin == pytest.approx(cams[-1].origin)
         assert final.stage == Stage.FULL and final.rgb.shape == (256, 256, 3)

@@ -253,3 +253,26 @@ def test_06_out_of_range_values_are_refused(page, viewer):
     while thumb.get_attribute("aria-valuenow") != "2" and time.monotonic() < deadline:
         page.wait_for_timeout(100)
     assert thumb.get_attribute("aria-valuenow") == "2"  # the page shows the value in force
+
+
+def test_07_save_image_and_camera(page, viewer):
+    """The two buttons download the last full frame as PNG and its camera as the JSON of
+    the camera contract (which loads back into the same camera)."""
+    import imageio.v3 as iio
+
+    from cgt_drjit.camera import Camera
+    from cgt_drjit.image_io import encode_png
+
+    wait_final(page)
+    last = page_of(viewer).view.last
+    with page.expect_download(timeout=30_000) as download:
+        page.get_by_role("button", name="Save image").click()
+    png = open(download.value.path(), "rb").read()
+    assert png == encode_png(last.rgb)
+    assert iio.imread(io.BytesIO(png)).shape[:2] == last.rgb.shape[:2]
+    with page.expect_download(timeout=30_000) as download:
+        page.get_by_role("button", name="Save camera").click()
+    import json
+
+    camera = Camera.from_dict(json.loads(open(download.value.path()).read()))
+    assert camera == last.camera

@@ -200,6 +200,8 @@ class _Page:
             gui.add_button("Save camera").on_click(lambda event: self.save_camera())
             gui.add_button("Home view").on_click(lambda event: self.home())
         self.client.camera.on_update(self._camera_moved)
+        if self.client.camera._state.update_timestamp:  # the pose before the callback
+            self._take_camera(self.client.camera)
 
     def _input(self, name: str, handle) -> None:
         self.widgets[name] = handle
@@ -264,6 +266,9 @@ class _Page:
 
     # -- camera -------------------------------------------------------------------------
     async def _camera_moved(self, cam) -> None:
+        self._take_camera(cam)
+
+    def _take_camera(self, cam) -> None:
         try:
             camera = camera_from_pose(cam.wxyz, cam.position, cam.look_at, cam.fov, cam.aspect,
                                       self.settings.size)  # fmt: skip

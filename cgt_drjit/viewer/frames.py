@@ -3,9 +3,11 @@
 Each page (a :class:`PageView`) holds its newest camera and settings and a version that
 every change increments. The render thread never queues requests: when it is free it asks
 each page for the next frame its *current* state needs, so the camera poses and slider
-values that arrived while it was busy are skipped (stale frames are dropped; viser's
-send buffer likewise keeps only the newest background image per page). The stages of one
-version, in order:
+values that arrived while it was busy are never rendered. A moving frame whose state
+changed while it rendered is still shown (it is the newest view there is); a shadow pass
+of an outdated state is dropped; viser's send buffer keeps only the newest background
+image of a page, so a slow connection drops frames instead of queueing them. The stages
+of one version, in order:
 
 ==========  =============================================================================
 stage       frame
@@ -92,7 +94,7 @@ class PageView:
         self.done_version = -1
         self.done_stage = Stage.NONE
         self.accum: np.ndarray | None = None
-        self.last: FrameResult | None = None
+        self.last: FrameResult | None = None  # the last full-size frame
         self.delivered: list[float] = []  # wall-clock times of the last frames (frames/s)
 
 
@@ -189,31 +191,32 @@ class RenderLoop:
                     page.done_version, page.done_stage = version, Stage.PASS + 10**6
                 continue
             with self.cond:
-                current = self.pages.get(page.page_id) is page and page.version == version
+                open_page = self.pages.get(page.page_id) is page
+                current = open_page and page.version == version
                 if current:
                     page.done_version, page.done_stage = version, stage
-                    page.last = result
+                    if stage >= Stage.FULL:
+                        page.last = result  # what "Save image" saves
                     result.final = self._stage_after(page, stage) is None
-                    if (
-                        settings.playing
-                        and result.stage >= Stage.FULL
-                        and settings.step + 1 < (self.scene.steps)
-                    ):
+                    if settings.playing and stage >= Stage.FULL and self.scene.steps > 1:
                         self._advance(page)
-            if current:  # a frame of a state that has changed since is stale: not sent
+            # A state that changed while the frame rendered: its moving frame is still the
+            # newest view there is, so it is shown; a shadow pass of it is dropped.
+            if current or (open_page and stage <= Stage.FULL):
                 now = time.perf_counter()
                 page.delivered = [t for t in page.delivered if now - t < 1.0] + [now]
                 self.deliver(page.page_id, result)
 
     def _advance(self, page: PageView) -> None:
-        """Playing: the page moves on to the next step (called with the lock held)."""
-        step = page.settings.step + 1
+        """Playing: the page moves on to the next step, after the last to the first (called
+        with the lock held)."""
+        step = (page.settings.step + 1) % self.scene.steps
         page.settings = replace(page.settings, step=step)
         page.version += 1
         page.changed_at = time.monotonic()
         page.changed_perf = time.perf_counter()
         page.moving = False
-        self.scene.prefetch(step + 1)
+        self.scene.prefetch((step + 1) % self.scene.steps)
         threading.Thread(target=self.step_changed, args=(page.page_id, step), daemon=True).start()
 
     def _stage_after(self, page: PageView, done: int) -> int | None:
