@@ -102,10 +102,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_rest(page, quiet_ms: float = 600.0, timeout_s: float = 60.0) -> None:
-    """Until the canvas has not changed for quiet_ms (the frame at rest is drawn)."""
+def wait_rest(page, viewer, quiet_ms: float = 600.0, timeout_s: float = 120.0) -> None:
+    """Until the server sent a final frame and the canvas then stayed unchanged for
+    quiet_ms (the frame at rest is drawn and the render thread is idle)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
+        if not (viewer.sent and viewer.sent[-1]["final"]):
+            page.wait_for_timeout(100)
+            continue
         last = page.evaluate("() => window.__changes.at(-1) || 0")
         now = page.evaluate("() => performance.now()")
         if now - last > quiet_ms:
@@ -123,17 +127,22 @@ def trial(page, viewer, x: float, y: float, dx: float) -> dict:
     n_changes = page.evaluate("() => window.__changes.length")
     sent_before = len(viewer.sent)
     page.mouse.move(x + dx, y)
-    deadline = time.monotonic() + 30
-    while page.evaluate("() => window.__changes.length") == n_changes:
+    deadline = time.monotonic() + 60
+    first = n_changes  # the first change drawn after a frame was sent (others: not ours)
+    while True:
+        count = page.evaluate("() => window.__changes.length")
+        if count > first and len(viewer.sent) > sent_before:
+            break
+        first = count if len(viewer.sent) == sent_before else first
         if time.monotonic() > deadline:
-            raise RuntimeError("no new image within 30 s of a camera change")
+            raise RuntimeError("no new image within 60 s of a camera change")
         page.wait_for_timeout(2)
     t_input = page.evaluate(f"() => window.__inputs[{n_inputs}]")
-    t_drawn = page.evaluate(f"() => window.__changes[{n_changes}]")
+    t_drawn = page.evaluate(f"() => window.__changes[{first}]")
     page.mouse.up()
     sent = list(viewer.sent)[sent_before:]
     first = sent[0] if sent else {}
-    wait_rest(page)
+    wait_rest(page, viewer)
     return {"latency_ms": t_drawn - t_input, "render_ms": first.get("render_ms"),
             "server_ms": first.get("server_ms"),
             "encode_ms": first.get("encode_ms"), "stage": first.get("stage"),
@@ -148,7 +157,7 @@ def set_progressive(page, viewer, on: bool) -> None:
         deadline = time.monotonic() + 10
         while pg.settings.progressive != on and time.monotonic() < deadline:
             time.sleep(0.05)
-    wait_rest(page)
+    wait_rest(page, viewer)
 
 
 def main() -> None:
@@ -176,7 +185,7 @@ def main() -> None:
             page = context.new_page()
             page.goto(viewer.url)
             page.get_by_text("hit pixels").first.wait_for(timeout=300_000)
-            wait_rest(page, timeout_s=300)
+            wait_rest(page, viewer, timeout_s=300)
             x, y = 0.25 * VIEWPORT, 0.5 * VIEWPORT  # left of the control panel
             for mode in ("reduced", "full"):  # warm-up: compiles every kernel size
                 set_progressive(page, viewer, mode == "reduced")
@@ -187,8 +196,8 @@ def main() -> None:
                     set_progressive(page, viewer, mode == "reduced")
                     r = trial(page, viewer, x, y, 8 if k % 2 == 0 else -8)
                     results[mode].append(r)
-                    print(f"{mode:7s} trial {k}: {r['latency_ms']:.1f} ms (server render "
-                          f"{r['render_ms']:.1f} ms, {r['stage']})", flush=True)  # fmt: skip
+                    print(f"{mode:7s} trial {k}: {r['latency_ms']:.1f} ms (first frame sent: "
+                          f"{r['stage']}, server {r['server_ms']} ms)", flush=True)  # fmt: skip
             webgl = page.evaluate(RENDERER)
             browser_version = browser.version
             browser.close()

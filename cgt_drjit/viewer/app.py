@@ -297,6 +297,7 @@ class _Page:
                                  "stage": result.stage_name, "width": w, "height": h,
                                  "render_ms": result.render_ms, "build_ms": result.build_ms,
                                  "encode_ms": send_ms, "hit_pixels": result.hit_pixels,
+                                 "final": result.final,
                                  "server_ms": (now - result.changed_at) * 1e3})  # fmt: skip
         self.frames += 1
         fps = len(self.view.delivered)
