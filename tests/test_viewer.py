@@ -205,6 +205,10 @@ def test_06_stale_requests_are_dropped(source):
         assert during >= 1  # a moving frame is shown even though the camera moved on
         assert len(got.frames) < len(cams) / 2, len(got.frames)
         assert final.camera.origin == pytest.approx(cams[-1].origin)
+        count = len(got.frames)
+        loop.update(1, camera=cams[-1])  # the same pose again (a click): no new frame
+        time.sleep(0.5)
+        assert len(got.frames) == count
         assert final.stage == Stage.FULL and final.rgb.shape == (256, 256, 3)
     finally:
         loop.stop()

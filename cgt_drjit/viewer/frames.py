@@ -124,6 +124,7 @@ class RenderLoop:
         self.cond = threading.Condition()
         self.errors: list[str] = []
         self._stop = False
+        self._busy = False  # a frame is being rendered or delivered
         self._thread = threading.Thread(target=self._run, name="cgt-view-render", daemon=True)
 
     # -- called from the server's threads ---------------------------------------------------
@@ -135,6 +136,13 @@ class RenderLoop:
             self._stop = True
             self.cond.notify_all()
         self._thread.join(timeout=30)
+
+    def idle(self) -> bool:
+        """Whether every page's current state is rendered to the end (nothing in flight)."""
+        with self.cond:
+            return not self._busy and all(p.camera is None or (p.done_version == p.version and
+                                            self._stage_after(p, p.done_stage) is None)
+                       for p in self.pages.values())  # fmt: skip
 
     def add_page(self, page_id: int, settings: ViewSettings) -> PageView:
         with self.cond:
@@ -158,6 +166,8 @@ class RenderLoop:
             page = self.pages.get(page_id)
             if page is None:
                 return
+            if settings is None and camera == page.camera:
+                return  # the page re-sent the pose it had (a click): nothing to render
             if settings is not None:
                 if settings.step != page.settings.step:
                     self.scene.prefetch(settings.step)
@@ -180,6 +190,7 @@ class RenderLoop:
                 if job is None:
                     self.cond.wait(timeout=wait)
                     continue
+                self._busy = True
             page, version, stage, settings, camera, changed = job
             try:
                 result = self._render(page, version, stage, settings, camera)
@@ -189,6 +200,7 @@ class RenderLoop:
                 traceback.print_exc()
                 with self.cond:
                     page.done_version, page.done_stage = version, Stage.PASS + 10**6
+                    self._busy = False
                 continue
             with self.cond:
                 open_page = self.pages.get(page.page_id) is page
@@ -202,10 +214,17 @@ class RenderLoop:
                         self._advance(page)
             # A state that changed while the frame rendered: its moving frame is still the
             # newest view there is, so it is shown; a shadow pass of it is dropped.
-            if current or (open_page and stage <= Stage.FULL):
-                now = time.perf_counter()
-                page.delivered = [t for t in page.delivered if now - t < 1.0] + [now]
-                self.deliver(page.page_id, result)
+            try:
+                if current or (open_page and stage <= Stage.FULL):
+                    now = time.perf_counter()
+                    page.delivered = [t for t in page.delivered if now - t < 1.0] + [now]
+                    self.deliver(page.page_id, result)
+            except Exception:  # e.g. the page closed while its frame was sent
+                self.errors.append(traceback.format_exc())
+                traceback.print_exc()
+            finally:
+                with self.cond:
+                    self._busy = False
 
     def _advance(self, page: PageView) -> None:
         """Playing: the page moves on to the next step, after the last to the first (called
