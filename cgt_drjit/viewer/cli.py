@@ -48,20 +48,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 def load_source(args: argparse.Namespace):
     """The SceneSource for SCENE: a series for folders and multi-step files."""
+    from ..cli import build_parser as render_parser
     from ..cli import load_particles, load_series
     from ..datasets import DATASETS
     from .scene import SceneSource
 
+    # cgt-render's loaders, with its defaults for every reading option
+    spec = render_parser().parse_args([args.scene])
+    spec.scale, spec.seed, spec.attr = args.scale, args.seed, args.attr
     path = Path(args.scene)
     if path.exists():
-        series = load_series(argparse.Namespace(scene=args.scene, scale=1.0, seed=0))
-        return SceneSource(series, path.name)
+        return SceneSource(load_series(spec), path.name)
     if args.series:
-        return SceneSource(load_series(args), args.scene)
+        return SceneSource(load_series(spec), args.scene)
     if args.scene.lower() in DATASETS:
-        spec = argparse.Namespace(scene=args.scene, step=None, scale=args.scale, seed=args.seed)
-        particles = load_particles(spec)
-        return SceneSource.single(particles, args.scene)
+        return SceneSource.single(load_particles(spec), args.scene)
     raise UsageError(
         f"{args.scene}: no such file or folder, and not a built-in dataset ({', '.join(DATASETS)})"
     )
