@@ -189,27 +189,37 @@ def test_05_progressive_stages_and_render_equality(source):
 
 
 def test_06_stale_requests_are_dropped(source):
-    """Sixty camera changes, 10 ms apart, while the thread renders: frames keep coming
-    during the motion, far fewer than the changes, and the last frame shows the last
-    camera (nothing queued, nothing lost at the end)."""
+    """Sixty camera changes while the thread renders the first frame: that frame is still
+    shown (the newest view there is), then one frame of the last camera; the fifty-eight
+    in between are never rendered (nothing is queued, nothing is lost at the end)."""
     got = Collector()
     loop, home = make_loop(source, got, rest_s=0.3)
+    rendering, release = threading.Event(), threading.Event()
+    render_frame = loop._render
+
+    def slow_first_frame(*args):
+        if not rendering.is_set():
+            rendering.set()
+            release.wait(30)
+        return render_frame(*args)
+
+    loop._render = slow_first_frame
     try:
         loop.add_page(1, ViewSettings(size=256, progressive=False))
         cams = [Camera.auto_frame(*source.bounds, 48, 48, azimuth=6.0 * k) for k in range(60)]
-        for cam in cams:
+        loop.update(1, camera=cams[0])
+        assert rendering.wait(30)
+        for cam in cams[1:]:
             loop.update(1, camera=cam)
-            time.sleep(0.01)
-        during = len(got.frames)
+        release.set()
         final = got.wait_final()
-        assert during >= 1  # a moving frame is shown even though the camera moved on
-        assert len(got.frames) < len(cams) / 2, len(got.frames)
-        assert final.camera.origin == pytest.approx(cams[-1].origin)
-        count = len(got.frames)
+        assert [f.camera.origin for f in got.frames] == [
+            pytest.approx(cams[0].origin), pytest.approx(cams[-1].origin)]  # fmt: skip
+        assert not got.frames[0].final and final.stage == Stage.FULL
+        assert final.rgb.shape == (256, 256, 3)
         loop.update(1, camera=cams[-1])  # the same pose again (a click): no new frame
         time.sleep(0.5)
-        assert len(got.frames) == count
-        assert final.stage == Stage.FULL and final.rgb.shape == (256, 256, 3)
+        assert len(got.frames) == 2
     finally:
         loop.stop()
 
