@@ -276,3 +276,30 @@ def test_07_save_image_and_camera(page, viewer):
 
     camera = Camera.from_dict(json.loads(open(download.value.path()).read()))
     assert camera == last.camera
+
+
+def test_08_touch_drag_orbits(browser, viewer):
+    """A one-finger drag on a touch screen orbits as the mouse does."""
+    context = browser.new_context(viewport=VIEWPORT, has_touch=True)
+    pg = context.new_page()
+    pg.goto(viewer.url)
+    try:
+        _, frame, _ = wait_final(pg)
+        before = shot(pg)
+        origin = page_of(viewer).view.camera.origin
+        cdp = context.new_cdp_session(pg)
+
+        def touch(kind: str, x: float, y: float) -> None:
+            points = [] if kind == "touchEnd" else [{"x": x, "y": y}]
+            cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
+
+        touch("touchStart", 260, 300)
+        for k in range(1, 13):
+            touch("touchMove", 260 + 8 * k, 300)
+            pg.wait_for_timeout(20)
+        touch("touchEnd", 356, 300)
+        wait_final(pg, after=frame)
+        assert page_of(viewer).view.camera.origin != origin
+        assert changed(before, shot(pg)) > 0.05
+    finally:
+        context.close()
