@@ -2,10 +2,11 @@
 Playwright for Python, on a small three-step series served in this process.
 
 What a person does is what the tests do: load the page, wait for the first image, drag
-to orbit, drag a range slider's thumb, step the time slider, close the tab and come back,
-open two tabs. A forged message sent over the page's own connection (as a hostile page
-could) checks that the server refuses out-of-range values. Images are compared as the
-browser shows them (screenshots of the canvas left of the control panel).
+(mouse or finger) to orbit, drag a range slider's thumb, step the time slider, close the
+tab and come back, open two tabs, save the image and the camera. A forged message sent
+over the page's own connection (as a hostile page could) checks that the server refuses
+out-of-range values. Images are compared as the browser shows them (screenshots of the
+canvas left of the control panel).
 """
 
 from __future__ import annotations
