@@ -207,6 +207,12 @@ def build_parser() -> argparse.ArgumentParser:
     look.add_argument("--shadows", type=int, default=0, metavar="N",
                       help="shadow rays per hit: N x N samples of a rectangle light (1: hard), "
                            "one for a point/directional light; 0: no shadows")  # fmt: skip
+    look.add_argument("--ao", type=int, default=0, metavar="N",
+                      help="ambient occlusion: N x N cosine-weighted rays per hit (0: off)",
+                      )  # fmt: skip
+    look.add_argument("--ao-distance", type=float, default=None, metavar="D",
+                      help="reach of the AO rays, world units (default: 4 mean radii)",
+                      )  # fmt: skip
     look.add_argument("--cull", action="append", default=[], metavar="NAME:LO:HI",
                       help="keep particles whose column NAME lies in [LO, HI] (repeatable, up "
                            "to 4 columns; applied during traversal, no rebuild)")  # fmt: skip
@@ -302,6 +308,11 @@ def check_args(args: argparse.Namespace) -> None:
         0 <= args.shadows <= MAX_SHADOW_SAMPLES,
         f"--shadows must be in 0..{MAX_SHADOW_SAMPLES}, got {args.shadows}",
     )
+    _require(0 <= args.ao <= MAX_SHADOW_SAMPLES,
+             f"--ao must be in 0..{MAX_SHADOW_SAMPLES}, got {args.ao}")  # fmt: skip
+    _require(args.ao_distance is None or (math.isfinite(args.ao_distance)
+                                          and args.ao_distance > 0),
+             f"--ao-distance must be a finite number > 0, got {args.ao_distance}")  # fmt: skip
     _require(
         math.isfinite(args.lambda_) and 0 < args.lambda_ <= MAX_LAMBDA,
         f"--lambda must be in (0, {MAX_LAMBDA:g}], got {args.lambda_}",
@@ -466,6 +477,9 @@ def make_camera(args: argparse.Namespace, particles):
     if camera.width * camera.height * (-(-per_hit // 4) * 4) > MAX_RAYS:
         raise UsageError(f"{camera.width} x {camera.height} pixels with --shadows {args.shadows} "
                          f"are more than {MAX_RAYS} rays")  # fmt: skip
+    if camera.width * camera.height * (-(-(args.ao**2) // 4) * 4) > MAX_RAYS:
+        raise UsageError(f"{camera.width} x {camera.height} pixels with --ao {args.ao} "
+                         f"are more than {MAX_RAYS} rays")  # fmt: skip
     return camera
 
 
@@ -551,6 +565,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "unroll": settings.unroll,
         "projection": camera.projection,
         "culling": settings.culling,
+        "ao": settings.ao,
         "width": camera.width,
         "height": camera.height,
         "rays": camera.width * camera.height,
@@ -579,7 +594,7 @@ def write_image(out: Path, frame, args: argparse.Namespace, particles, settings)
 
     if out.suffix.lower() != ".png":
         write_exr(out, frame.rgb, frame.hit.astype("float32"), frame.depth, frame.normal,
-                  frame.ids)  # fmt: skip
+                  frame.ids, ao=frame.ao)  # fmt: skip
         return
     pixels = srgb8_pixels(frame.rgb, frame.hit if args.transparent else None)
     if args.colorbar:
@@ -669,7 +684,8 @@ def _settings(args: argparse.Namespace, packet: int, unroll: int, light, palette
                     cull=tuple(parse_cull(text) for text in args.cull),
                     attribute=args.attr, colormap=args.colormap, value_range=value_range,
                     palette=palette, light=light, shadows=args.shadows, ambient=args.ambient,
-                    background=tuple(args.background))  # fmt: skip
+                    background=tuple(args.background), ao=args.ao,
+                    ao_distance=args.ao_distance)  # fmt: skip
 
 
 def load_series(args: argparse.Namespace):
@@ -773,7 +789,7 @@ def run_series(args: argparse.Namespace) -> dict[str, Any]:
                     else:
                         f = item.frame
                         write_exr(target, f.rgb, f.hit.astype("float32"), f.depth, f.normal,
-                                  f.ids)  # fmt: skip
+                                  f.ids, ao=f.ao)  # fmt: skip
                 if writer is not None:
                     from .image_io import linear_to_srgb8
 

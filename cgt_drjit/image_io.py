@@ -2,7 +2,9 @@
 
 EXR channels (DESIGN.md): ``R G B A`` (float), ``Z`` (ray distance t, +inf on a
 miss), ``N.X N.Y N.Z`` (unit world-space normal) and ``id`` (UINT: particle
-index in input order, 4294967295 on a miss; float32 cannot hold indices past 2^24).
+index in input order, 4294967295 on a miss; float32 cannot hold indices past 2^24), and
+with ambient occlusion on a float ``AO`` channel (the unoccluded fraction of the AO rays,
+1 where nothing is hit).
 """
 
 from __future__ import annotations
@@ -95,8 +97,9 @@ def write_exr(
     depth: np.ndarray,
     normal: np.ndarray,
     ids: np.ndarray,
+    ao: np.ndarray | None = None,
 ) -> None:
-    """Write float RGBA, Z, N.X/N.Y/N.Z and a UINT ``id`` channel to an EXR file."""
+    """Write float RGBA, Z, N.X/N.Y/N.Z, a UINT ``id`` and (if given) a float ``AO`` channel."""
     import OpenEXR
 
     path = Path(path)
@@ -113,6 +116,8 @@ def write_exr(
         "N.Z": np.ascontiguousarray(normal[..., 2], f32),
         "id": np.ascontiguousarray(ids, np.uint32),
     }
+    if ao is not None:
+        channels["AO"] = np.ascontiguousarray(ao, f32)
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     try:
         with OpenEXR.File(header, channels) as exr:

@@ -18,7 +18,8 @@ unroll             int     2         kernel mapping: U x U rays unrolled in each
 flat               bool    False     one flat traversal loop instead of nested loops
 frozen             bool    True      replay the traversal's recorded kernels instead of
                                      tracing its Python code every frame
-                                     (traversal/frozen.py; statistics are never frozen)
+                                     (traversal/frozen.py; statistics are never frozen,
+                                     shadow and AO rays are traced: hit_rays.py)
 lane_order         str     "tile"    "tile": packets in screen-tile order; "work": packets
                                      sorted by the work they took in the ``previous``
                                      frame, within patches of the image, so that the
@@ -43,6 +44,14 @@ shadows            int     0         0: none; n >= 1: shadow rays per hit, n x n
                                      samples of a rectangle light (1: its centre), one ray
                                      for a point or directional light (cgt_drjit.shadows)
 shadow_seed        int     0         jitter of the rectangle light's samples
+ao                 int     0         0: no ambient occlusion; n >= 1: n x n cosine-weighted
+                                     AO rays per hit and sample set, any hit within
+                                     ao_distance (cgt_drjit.ambient_occlusion); the ambient
+                                     term is scaled by the unoccluded fraction
+ao_distance        float   None      reach D of the AO rays (None: 4 mean radii)
+ao_sets            int     1         AO sample sets traced per frame (n x n rays each)
+ao_set             int     0         index of the frame's first AO sample set (progressive
+                                     frames use 0, 1, 2, ...: AOAccumulator)
 ambient            float   0.15      ambient term
 background         RGB     white     colour of pixels that hit nothing
 =================  ======  ========  ===================================================
@@ -63,6 +72,7 @@ import drjit as dr
 import numpy as np
 from drjit.llvm import Array3f, Float, Int32, UInt32
 
+from .ambient_occlusion import ambient_occlusion, check_ao, default_ao_distance
 from .camera import Camera
 from .colormaps import apply_colormap, colormap, colormap_names, lut_to_drjit
 from .grid import SphereCenterGrid, StandardGrid
@@ -98,6 +108,10 @@ class Settings:
     light: Light | None = None
     shadows: int = 0
     shadow_seed: int = 0
+    ao: int = 0
+    ao_distance: float | None = None
+    ao_sets: int = 1
+    ao_set: int = 0
     ambient: float = 0.15
     background: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
@@ -132,6 +146,10 @@ class Settings:
             raise ValueError("settings: shadows need a point, directional or rectangle light")
         if not 0.0 <= self.ambient <= 1.0:
             raise ValueError(f"settings: ambient is {self.ambient}; expected 0..1")
+        try:
+            check_ao(self.ao, self.ao_distance, self.ao_sets, self.ao_set)
+        except ValueError as exc:
+            raise ValueError(f"settings: {exc}") from None
 
     @property
     def ray_tile(self) -> int:
@@ -157,6 +175,7 @@ class Frame:
     render_ms: float  # traversal + shading + image scatter, evaluated and synced
     stats: dict[str, int] = field(default_factory=dict)
     packet_work: PacketWork | None = None  # with lane_order="work": for the next frame
+    ao: np.ndarray | None = None  # float32 ambient occlusion (1 where nothing is hit), if on
 
     @property
     def hit(self) -> np.ndarray:
@@ -255,10 +274,35 @@ def base_colors(grid: SphereCenterGrid | StandardGrid, hits: Hits, settings: Set
     return apply_colormap(value, lo, hi, _luts[settings.colormap])
 
 
+def hit_ambient_occlusion(
+    grid: SphereCenterGrid | StandardGrid,
+    hits: Hits,
+    o: Array3f,
+    d: Array3f,
+    settings: Settings,
+    pixel: UInt32 | None = None,
+) -> Float | None:
+    """AO of every ray under the settings (None when AO is off); ``pixel`` (the rays'
+    image index) keys the sample jitter, so that any ray order gives the same image."""
+    if not settings.ao:
+        return None
+    distance = settings.ao_distance or default_ao_distance(grid)
+    return ambient_occlusion(grid, hits, o, d, settings.ao, distance, settings.ao_sets,
+                             settings.ao_set, 0, settings.culling,
+                             attribute_ranges(grid, settings.cull),
+                             settings.range_macrocells, key=pixel)  # fmt: skip
+
+
 def shade_hits(
-    grid: SphereCenterGrid | StandardGrid, hits: Hits, o: Array3f, d: Array3f, settings: Settings
+    grid: SphereCenterGrid | StandardGrid,
+    hits: Hits,
+    o: Array3f,
+    d: Array3f,
+    settings: Settings,
+    ao: Float | None = None,
 ) -> Array3f:
-    """Linear RGB of every ray: Lambertian under the settings' light, shadowed if asked."""
+    """Linear RGB of every ray: Lambertian under the settings' light, shadowed if asked;
+    ``ao`` (from :func:`hit_ambient_occlusion`) scales the ambient term."""
     point = dr.fma(d, dr.select(hits.hit, hits.t, 0.0), o)
     visibility = None
     if settings.shadows:
@@ -267,7 +311,7 @@ def shade_hits(
                                        attribute_ranges(grid, settings.cull),
                                        settings.range_macrocells)  # fmt: skip
     return shade(point, hits.normal, d, base_colors(grid, hits, settings), settings.light,
-                 settings.ambient, settings.background, hits.hit, visibility)  # fmt: skip
+                 settings.ambient, settings.background, hits.hit, visibility, ao)  # fmt: skip
 
 
 def render(
@@ -300,13 +344,18 @@ def render(
             rays = permute_packets(rays, order, settings.packet**2)
     hits = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=by_work,
                  parallel=camera.orthographic)  # fmt: skip
-    rgb = shade_hits(grid, hits, rays.o, rays.d, settings)
+    ao = hit_ambient_occlusion(grid, hits, rays.o, rays.d, settings, rays.pixel)
+    rgb = shade_hits(grid, hits, rays.o, rays.d, settings, ao)
     image = _scatter_image(rays.pixel, rays.valid, w * h, rgb, hits)
+    ao_img = None
+    if ao is not None:
+        ao_img = dr.full(Float, 1.0, w * h)
+        dr.scatter(ao_img, ao, rays.pixel, rays.valid)
     work = None
     if by_work:
         lanes = (settings.packet // settings.unroll) ** 2
         work = PacketWork(key=layout, work=packet_work(hits.lane_work, lanes, order))
-    dr.eval(image, work)
+    dr.eval(image, work, ao_img)
     dr.sync_thread()
     render_ms = (time.perf_counter() - start) * 1e3
     rgb_img, depth, normal, ids = image
@@ -318,6 +367,7 @@ def render(
         render_ms=render_ms,
         stats=dict(hits.stats),
         packet_work=work,
+        ao=None if ao_img is None else ao_img.numpy().reshape(h, w),
     )
 
 

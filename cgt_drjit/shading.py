@@ -29,7 +29,8 @@ albedo ``base_color``:
 ``visibility`` (shadow rays, in [0, 1]) scales the direct term. For a rectangle light it
 should be the fraction of the light's unshadowed contribution that is visible (samples
 weighted by ``cos_x cos_l / dist^2``), so that the product converges to Mitsuba's
-``direct`` integrator. Every light parameter, ``ambient`` and ``background`` enter the
+``direct`` integrator. ``ambient_occlusion`` (AO rays, ``cgt_drjit.ambient_occlusion``, in
+[0, 1]) scales the ambient term. Every light parameter, ``ambient`` and ``background`` enter the
 kernel as opaque variables: a moved or re-coloured light compiles nothing.
 """
 
@@ -346,12 +347,14 @@ def shade(
     background: Sequence[float] = (1.0, 1.0, 1.0),
     hit_mask: Bool | bool = True,
     visibility: Float | None = None,
+    ambient_occlusion: Float | None = None,
 ) -> Array3f:
     """Linear RGB of every ray: Lambertian under ``light`` (None = headlight), see module.
 
     ``view_dir`` is the unit ray direction (eye towards the hit), ``normal`` the unit
     outward normal, ``base_color`` the albedo per ray (or one RGB). Rays outside
-    ``hit_mask`` get ``background``.
+    ``hit_mask`` get ``background``. ``ambient_occlusion`` (in [0, 1]) scales the ambient
+    term: colour x (ambient x AO + direct x visibility).
     """
     light = Headlight() if light is None else light
     if not isinstance(light, Light):
@@ -360,18 +363,19 @@ def shade(
         raise ValueError(f"shade: ambient is {ambient}; expected 0..1")
     base = base_color if isinstance(base_color, Array3f) else dr.opaque(Array3f, base_color)
     amb = dr.opaque(Float, float(ambient))
+    amb_term = amb if ambient_occlusion is None else amb * ambient_occlusion
     back = dr.opaque(Array3f, [float(c) for c in background])
     if isinstance(light, Headlight):
         cos = dr.abs(dr.dot(normal, view_dir))
         if visibility is not None:
             cos = cos * visibility
-        lit = base * dr.fma(1.0 - amb, cos, amb)
+        lit = base * dr.fma(1.0 - amb, cos, amb_term)
         return dr.select(hit_mask, lit, back)
     facing = dr.select(dr.dot(normal, view_dir) > 0, -normal, normal)
     irradiance = light_irradiance(hit_point, facing, light)
     if visibility is not None:
         irradiance = irradiance * visibility
-    lit = base * dr.fma(irradiance, 1.0 / math.pi, amb)
+    lit = base * dr.fma(irradiance, 1.0 / math.pi, amb_term)
     return dr.select(hit_mask, lit, back)
 
 

@@ -218,6 +218,8 @@ def _values(files: dict[str, str]) -> dict[str, st.SearchStrategy]:
         "--ambient": real,
         "--background": st.tuples(real, real, real),
         "--shadows": st.sampled_from(["0", "1", "2", "3", "-1", "65", "1000"]),
+        "--ao": st.sampled_from(["0", "1", "2", "3", "-1", "65"]),
+        "--ao-distance": real,
         "--cull": st.sampled_from(culls),
         "--lambda": st.sampled_from(["1", "0.5", "0", "-1", "1e9", "nan"]),
         "--macrocell": st.sampled_from(["1", "6", "0", "-2"]),

@@ -1,0 +1,214 @@
+"""Secondary rays from primary hits, traced as CGT packets: the layout shadows and AO share.
+
+Only primary rays that hit send secondary rays: the hits are first compacted (``source``
+lists the primary ray of each, in ray order, so neighbouring hits stay neighbours), and hit
+h sends ``s`` rays (its samples) that all start at its hit point; they are rays ``h *
+stride .. h * stride + s - 1`` of one flat array. (Without the compaction, a frame whose
+rays mostly miss traced mostly idle lanes: on JP8 at 1024^2, 19 % of the pixels hit.) The
+hits fill a few more slots than there are hits (:func:`padded_hits`; the extra ones are
+inactive), so that frames whose hit counts differ a little trace as many rays (a frozen
+traversal, ``frozen=True``, keys its recordings by that count). Once s >= 4, a Dr.Jit lane
+traces 4 consecutive rays from one origin (the hit point of its first ray), so ``stride``
+is s rounded up to a multiple of 4 and the padding rays are inactive copies of the hit's
+last sample: no lane mixes two hit points. With ``rays_per_lane=1`` a lane traces one ray
+(the AO rays' default, and the reference the tests compare the 4-ray mapping against).
+
+The rays are any-hit rays limited to a per-ray reach and skipping the sphere they leave
+(``trace_cgt``'s ``t_max``, ``ignore``, ``any_hit``). Sums over a hit's samples run in sample
+order in a loop (:func:`sum_per_hit`), so results are deterministic and the same for either
+mapping. The sample count, the stride and every per-frame value are opaque: another count
+of the same kind compiles nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import drjit as dr
+from drjit.llvm import Array3f, Bool, Float, UInt32
+
+from .grid import SphereCenterGrid, StandardGrid
+from .traversal import NO_HIT, Hits, trace_cgt
+from .traversal.frozen import trace_cgt_frozen
+
+
+@dataclass
+class HitRays:
+    """Where each secondary ray comes from (arrays one entry per secondary ray, ``rays``
+    wide, but ``source``: one per hit).
+
+    ``hit_index`` is the primary ray i (the key of per-ray jitter), ``sample`` the sample q
+    in 0..s-1 (padding rays repeat s - 1), ``real`` is False on padding, ``hit`` tells
+    whether ray i hit at all, ``point`` is the hit point, ``normal`` the unit normal turned
+    towards the eye, ``record`` the grid record of the sphere the ray leaves.
+    """
+
+    count: int  # primary rays
+    hit_count: int  # primary rays that hit (the compacted hits)
+    slots: int  # hit slots: hit_count rounded up (padded_hits)
+    source: UInt32  # primary ray of each hit slot (slots wide)
+    filled: Bool  # slot holds a hit (False: padding; slots wide)
+    rays: int  # secondary rays (slots * stride)
+    lane_rays: int  # rays a Dr.Jit lane traces (1 or 4)
+    per_hit: UInt32  # s, opaque
+    stride: UInt32  # s rounded up to a multiple of lane_rays, opaque
+    hit_index: UInt32
+    sample: UInt32
+    real: Bool
+    hit: Bool
+    point: Array3f
+    view: Array3f
+    normal: Array3f
+    record: UInt32
+
+
+# Secondary traversals are traced, not frozen: their ray count follows the hit count, which
+# is part of a frozen function's key, and a new recording at another size bakes other
+# sizes into its kernels (Dr.Jit makes the changed ones opaque), so another light, cull
+# range or sample count compiled kernels anew (tests/test_shadows.py, test_render_shading).
+FREEZE_SECONDARY = False
+
+
+def padded_hits(hit_count: int) -> int:
+    """Hits rounded up to one of a few sizes (at most ~6 % more): the ray count is part of
+    a frozen traversal's key, so frames whose hit counts differ a little replay the same
+    recording instead of recording a new one."""
+    step = max(64, 1 << max(hit_count.bit_length() - 5, 0))
+    return -(-hit_count // step) * step
+
+
+def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4) -> HitRays:
+    """The layout of ``s`` secondary rays per primary ray (see the module docstring)."""
+    if rays_per_lane not in (1, 4):
+        raise ValueError(f"secondary rays: {rays_per_lane} rays per lane; expected 1 or 4")
+    if s < 1:
+        raise ValueError(f"secondary rays: {s} per hit; expected >= 1")
+    lane_rays = 4 if s >= 4 and rays_per_lane == 4 else 1
+    stride_n = -(-s // lane_rays) * lane_rays
+    count = dr.width(hits.t)
+    compact = dr.compress(hits.hit)
+    hit_count = dr.width(compact)
+    per_hit, stride = dr.opaque(UInt32, s), dr.opaque(UInt32, stride_n)
+    if hit_count == 0:  # nothing to trace; callers return their no-hit values
+        none, no, nowhere = dr.zeros(UInt32, 0), dr.zeros(Bool, 0), dr.zeros(Array3f, 0)
+        return HitRays(count=count, hit_count=0, slots=0, source=none, filled=no, rays=0,
+                       lane_rays=lane_rays, per_hit=per_hit, stride=stride, hit_index=none,
+                       sample=none, real=no, hit=no, point=nowhere, view=nowhere,
+                       normal=nowhere, record=none)  # fmt: skip
+    # Hit slots: the compacted hits, then copies of the last one (inactive) up to a size
+    # that later frames are likely to share.
+    slots = padded_hits(hit_count)
+    slot_of_hit = dr.arange(UInt32, slots)
+    filled = slot_of_hit < dr.opaque(UInt32, hit_count)
+    last = dr.opaque(UInt32, hit_count - 1)  # opaque: a literal would compile per count
+    source = dr.gather(UInt32, compact, dr.select(filled, slot_of_hit, last))
+    ray = dr.arange(UInt32, slots * stride_n)
+    h = ray // stride
+    slot = ray - h * stride
+    real = (slot < per_hit) & dr.gather(Bool, filled, h)  # False: padding
+    q = dr.select(slot < per_hit, slot, per_hit - 1)
+    i = dr.gather(UInt32, source, h)
+    hit = dr.gather(Bool, hits.hit, i)
+    t = dr.gather(Float, dr.select(hits.hit, hits.t, 0.0), i)
+    view = dr.gather(Array3f, d, i)
+    p = dr.fma(view, t, dr.gather(Array3f, o, i))
+    normal = dr.gather(Array3f, hits.normal, i)
+    normal = dr.select(dr.dot(normal, view) > 0, -normal, normal)  # the side the eye sees
+    record = dr.gather(UInt32, hits.record, i, hit)
+    return HitRays(count=count, hit_count=hit_count, slots=slots, source=source,
+                   filled=filled, rays=slots * stride_n, lane_rays=lane_rays,
+                   per_hit=per_hit, stride=stride, hit_index=i, sample=q, real=real, hit=hit,
+                   point=p, view=view, normal=normal, record=record)  # fmt: skip
+
+
+def trace_unoccluded(
+    grid: SphereCenterGrid | StandardGrid,
+    rays: HitRays,
+    direction: Array3f,
+    reach: Float,
+    active: Bool,
+    culling: bool = True,
+    ranges: dict[int, tuple[float, float]] | None = None,
+    range_macrocells: bool = True,
+    frozen: bool = False,
+) -> Bool:
+    """Per ray: True where no sphere (other than the one it leaves) lies within ``reach``.
+
+    Inactive rays report False. ``direction`` must be unit length. Each lane traces its
+    ``lane_rays`` rays as its own packet (for shadow rays faster here than lanes sharing a
+    hit's whole frustum). ``frozen``: the traversal replayed from a recording
+    (``traversal/frozen.py``); off by default, see :data:`FREEZE_SECONDARY`.
+    """
+    # Every input of the traversal in one kernel: trace_cgt gathers them, and a gather from
+    # an unevaluated array evaluates it alone (each component of each vector in a kernel of
+    # its own, recomputing the shared work: on JP8, 4x4 AO rays spent as long in those
+    # kernels as in the traversal).
+    reach = reach + dr.zeros(Float, rays.rays)
+    dr.eval(rays.point, direction, reach, active, rays.record)
+    cgt = trace_cgt_frozen if frozen else trace_cgt
+    found = cgt(grid, rays.point, direction, active, rays_per_lane=rays.lane_rays,
+                culling=culling, ranges=ranges, range_macrocells=range_macrocells,
+                t_max=reach, ignore=rays.record, any_hit=True)  # fmt: skip
+    return active & (found.ids == NO_HIT)
+
+
+def sum_per_hit(values: tuple[Float, ...], rays: HitRays) -> tuple[Float, ...]:
+    """Sums of each array in ``values`` over every hit's samples, in sample order (one
+    entry per hit slot; :func:`per_primary_ray` spreads them back).
+
+    A loop over the samples (their count opaque) rather than a scatter-add, whose atomics
+    add in whatever order the threads reach them (the last bit of a sum would vary from
+    run to run), or a block reduction, which would bake the sample count into a kernel.
+    """
+    dr.eval(*values)
+    first = dr.arange(UInt32, rays.slots) * rays.stride
+
+    def body(q: UInt32, *sums: Float) -> tuple:
+        out = tuple(
+            total + dr.gather(Float, v, first + q) for total, v in zip(sums, values, strict=True)
+        )
+        return (q + 1, *out)
+
+    n = rays.slots
+    state = (dr.zeros(UInt32, n), *(dr.zeros(Float, n) for _ in values))
+    _, *sums = dr.while_loop(
+        state=state,
+        cond=lambda q, *sums: q < rays.per_hit,
+        body=body,
+        labels=("q", *(f"sum{k}" for k in range(len(values)))),
+    )
+    return tuple(sums)
+
+
+def per_primary_ray(value: Float, rays: HitRays, fill: float) -> Float:
+    """A per-hit value (one entry per hit slot) as one per primary ray, ``fill`` where the
+    ray hit nothing."""
+    out = dr.full(Float, fill, rays.count)
+    if rays.hit_count:
+        dr.scatter(out, value, rays.source, rays.filled)
+    return out
+
+
+def hash01(k: UInt32, salt: UInt32) -> Float:
+    """A float in [0, 1) from two integers (a 32-bit integer hash; reproducible)."""
+    x = k * 0x9E3779B9 + salt
+    x ^= x >> 16
+    x *= 0x7FEB352D
+    x ^= x >> 15
+    x *= 0x846CA68B
+    x ^= x >> 16
+    return Float(x >> 8) * (1.0 / (1 << 24))
+
+
+def stratum(q: UInt32, n: int) -> tuple[UInt32, UInt32]:
+    """Cell (u, v) of sample q on an n x n grid of strata: for even n, in 2 x 2 blocks, so
+    that the four rays one lane traces aim at a compact patch of the sampled domain."""
+    if n % 2:
+        side = dr.opaque(UInt32, n)
+        qv = q // side
+        return q - qv * side, qv
+    blocks = dr.opaque(UInt32, n // 2)
+    b, w = q // 4, q % 4
+    bv = b // blocks
+    bu = b - bv * blocks
+    return 2 * bu + (w & 1), 2 * bv + (w >> 1)
