@@ -337,8 +337,7 @@ def test_ao_is_the_same_frozen_or_traced_and_in_any_packet_order(grid):
     tile = render(grid, CAMERA, base)
     traced = render(grid, CAMERA, Settings(**{**vars(base), "frozen": False}))
     assert np.array_equal(tile.ao, traced.ao) and np.array_equal(tile.rgb, traced.rgb)
-    # Traced: the frozen primary traversal does not return the packets' work yet.
-    by_work = Settings(**{**vars(base), "lane_order": "work", "frozen": False})
+    by_work = Settings(**{**vars(base), "lane_order": "work"})
     first = render(grid, CAMERA, by_work)
     ordered = render(grid, CAMERA, by_work, previous=first)
     assert np.array_equal(ordered.ao, tile.ao) and np.array_equal(ordered.rgb, tile.rgb)
