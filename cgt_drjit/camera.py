@@ -241,7 +241,14 @@ class Camera:
         p, tiles_x, tiles_y = self._layout(order, tile)
         return tiles_x * tiles_y * p * p
 
-    def generate_rays(self, order: str = "scanline", tile: int = 8, subtile: int = 1) -> Rays:
+    def generate_rays(
+        self,
+        order: str = "scanline",
+        tile: int = 8,
+        subtile: int = 1,
+        packet_order: Any = None,
+        packet_rays: int = 1,
+    ) -> Rays:
         """Primary rays in Dr.Jit (float32), unevaluated (``dr.eval`` them or fuse them on).
 
         ``order="scanline"``: lane = y * W + x. ``order="tile"``: tiles of ``tile`` x ``tile``
@@ -252,7 +259,10 @@ class Camera:
         values enter as opaque variables: other cameras reuse the same kernel.
         ``subtile`` (dividing ``tile``) groups the lanes of a tile further into row-major
         blocks of subtile x subtile rays, each block's rays consecutive (for kernels that
-        unroll a small block of rays in one lane).
+        unroll a small block of rays in one lane). ``packet_order`` (a drjit UInt32 over
+        groups of ``packet_rays`` consecutive lanes) generates group ``packet_order[k]`` at
+        group k's place: the rays of another lane order, made in the same kernel instead
+        of gathered afterwards (``traversal/work_order.py``).
         """
         p, tiles_x, tiles_y = self._layout(order, tile)
         u = _subtile(p, subtile)
@@ -272,6 +282,10 @@ class Camera:
         eye = dr.opaque(Array3f, list(self.origin))
 
         lane = dr.arange(UInt32, n)
+        if packet_order is not None:
+            group = dr.opaque(UInt32, packet_rays)
+            packet = lane // group
+            lane = dr.gather(UInt32, packet_order, packet) * group + (lane - packet * group)
         tile_index = lane // lanes
         in_tile = lane - tile_index * lanes
         tile_y = tile_index // tiles_row

@@ -80,7 +80,7 @@ from .shading import Headlight, Light, shade
 from .shadows import shadow_visibility
 from .traversal import NO_HIT, Hits, trace_cgt, trace_single_ray
 from .traversal.frozen import trace_cgt_frozen, trace_single_ray_frozen
-from .traversal.work_order import PacketWork, packet_order, packet_work, permute_packets
+from .traversal.work_order import PacketWork, packet_order, packet_work
 
 METHODS = ("cgt", "standard", "single")
 LANE_ORDERS = ("tile", "work")
@@ -331,17 +331,23 @@ def render(
     """
     check_projection(camera, settings)
     w, h = camera.width, camera.height
-    rays = camera.generate_rays("tile", settings.ray_tile, settings.unroll)
+    by_work = settings.lane_order == "work" and settings.method != "single"
+    layout = (w, h, settings.method, settings.ray_tile, settings.packet, settings.unroll)
+    order, sort_ms = None, 0.0
+    if by_work and previous is not None and previous.packet_work is not None:
+        if previous.packet_work.key == layout:  # the sort is timed as part of the frame
+            dr.sync_thread()
+            sort_start = time.perf_counter()
+            order = packet_order(previous.packet_work.work)
+            dr.eval(order)
+            dr.sync_thread()
+            sort_ms = (time.perf_counter() - sort_start) * 1e3
+    # The rays are made in the packets' order (generation is not timed, in either order).
+    rays = camera.generate_rays("tile", settings.ray_tile, settings.unroll,
+                                packet_order=order, packet_rays=settings.packet**2)  # fmt: skip
     dr.eval(rays.o, rays.d, rays.valid, rays.pixel)
     dr.sync_thread()
     start = time.perf_counter()
-    by_work = settings.lane_order == "work" and settings.method != "single"
-    layout = (w, h, settings.method, settings.ray_tile, settings.packet, settings.unroll)
-    order = None
-    if by_work and previous is not None and previous.packet_work is not None:
-        if previous.packet_work.key == layout:
-            order = packet_order(previous.packet_work.work)
-            rays = permute_packets(rays, order, settings.packet**2)
     hits = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=by_work,
                  parallel=camera.orthographic)  # fmt: skip
     ao = hit_ambient_occlusion(grid, hits, rays.o, rays.d, settings, rays.pixel)
@@ -357,7 +363,7 @@ def render(
         work = PacketWork(key=layout, work=packet_work(hits.lane_work, lanes, order))
     dr.eval(image, work, ao_img)
     dr.sync_thread()
-    render_ms = (time.perf_counter() - start) * 1e3
+    render_ms = (time.perf_counter() - start) * 1e3 + sort_ms
     rgb_img, depth, normal, ids = image
     return Frame(
         rgb=_to_numpy(rgb_img, h, w),

@@ -38,7 +38,7 @@ from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.mitsuba_scene import build_scene, ensure_variant
 from cgt_drjit.render import Settings, trace
-from cgt_drjit.traversal.work_order import packet_order, packet_work, permute_packets
+from cgt_drjit.traversal.work_order import packet_order, packet_work
 
 # (label, method, packet P, unroll U, culling)
 CONFIGS = [
@@ -101,17 +101,37 @@ def bench_config(grids, camera, label, method, packet, unroll, culling, order="t
     lanes = (packet // unroll) ** 2
     last = {}  # ordered by work: the work of the frame before, per packet in tile order
 
-    def ordered_frame():  # the steady state of an animation: sort, permute, trace, work
-        by_work = packet_order(last["work"])
-        r = permute_packets(rays, by_work, packet * packet)
+    def sort():  # this frame's packet order, from the frame before's work
+        last["order"] = packet_order(last["work"])
+        return last["order"]
+
+    def ordered_rays():
+        r = camera.generate_rays("tile", settings.ray_tile, unroll, packet_order=last["order"],
+                                 packet_rays=packet * packet)  # fmt: skip
+        dr.eval(r.o, r.d, r.valid)
+        return r
+
+    def ordered_trace(r):
         h = trace(grid, r.o, r.d, r.valid, settings, lane_work=True)
-        last["work"] = packet_work(h.lane_work, lanes, by_work)
+        last["work"] = packet_work(h.lane_work, lanes, last["order"])
         return h.t, h.ids, h.normal, last["work"]
 
+    def ordered_run() -> float:
+        """ms of the sort and the trace of one frame of an animation; the rays are made in
+        between, in the new order, off the clock as every row's rays are (as in render())."""
+        sort_ms = timed(sort)()
+        r = ordered_rays()
+        return sort_ms + timed(lambda: ordered_trace(r))()
+
+    run = timed(frame)
     if order == "work":
         first = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=True)
         last["work"] = packet_work(first.lane_work, lanes, None)
-        frame = ordered_frame
+        run = ordered_run
+
+        def frame():  # noqa: F811 (an ordered frame, for the compile check)
+            sort()
+            return ordered_trace(ordered_rays())
 
     def describe(timing: Spread) -> dict:
         second_compile_ms, _ = compile_ms(frame)
@@ -130,7 +150,7 @@ def bench_config(grids, camera, label, method, packet, unroll, culling, order="t
             "hit_pixels": int(dr.count(hits.ids != 0xFFFFFFFF)[0]),
         }  # fmt: skip
 
-    return {"run": timed(frame), "describe": describe}
+    return {"run": run, "describe": describe}
 
 
 def bench_mitsuba(ps: ParticleSet, camera: Camera) -> dict[str, dict]:

@@ -41,7 +41,7 @@ from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings, render
 from cgt_drjit.traversal import NO_HIT, trace_cgt
 from cgt_drjit.traversal.intersect import keep_nearest
-from cgt_drjit.traversal.work_order import packet_order, packet_work, permute_packets
+from cgt_drjit.traversal.work_order import packet_order, packet_work
 
 MAPPINGS = [  # (label, packet P, unroll U, flat loop, packets ordered by work)
     ("ray-lanes 4x4, nested", 4, 1, False, False),
@@ -97,12 +97,15 @@ def uniform_lanes(o, d, v, rays_per_lane):
     return out
 
 
-def ordered_by_work(grid, rays, lanes: int, rays_per_lane: int, flat: bool):
-    """The rays with their packets sorted (in blocks) by the work a first frame took."""
+def ordered_by_work(grid, cam, rays, lanes: int, rays_per_lane: int, flat: bool, tile: int):
+    """The rays again, made with their packets sorted (in blocks) by the work a first
+    frame took."""
     first = trace_cgt(grid, rays.o, rays.d, rays.valid, packet_lanes=lanes,
                       rays_per_lane=rays_per_lane, flat=flat, lane_work=True)  # fmt: skip
     order = packet_order(packet_work(first.lane_work, lanes, None))
-    out = permute_packets(rays, order, lanes * rays_per_lane)
+    unroll = round(rays_per_lane**0.5)
+    out = cam.generate_rays("tile", tile, unroll, packet_order=order,
+                            packet_rays=lanes * rays_per_lane)  # fmt: skip
     dr.eval(out.o, out.d, out.valid)
     return out
 
@@ -216,11 +219,12 @@ def main() -> None:
     small = [scene(n // 8, size), scene(n // 64, size)]
     results = []
     for label, packet, unroll, flat, by_work in MAPPINGS:
-        rays = cam.generate_rays("tile", Settings(packet=packet, unroll=unroll).ray_tile, unroll)
+        tile = Settings(packet=packet, unroll=unroll).ray_tile
+        rays = cam.generate_rays("tile", tile, unroll)
         dr.eval(rays.o, rays.d, rays.valid)
         lanes, rpl = (packet // unroll) ** 2, unroll * unroll
         if by_work:
-            rays = ordered_by_work(grid, rays, lanes, rpl, flat)
+            rays = ordered_by_work(grid, cam, rays, lanes, rpl, flat, tile)
         args_ = (rays.o, rays.d, rays.valid, lanes, rpl, flat)
         uo, ud, uv = uniform_lanes(rays.o, rays.d, rays.valid, rpl)
         # the real frame and its uniform-lanes twin, interleaved in one loop

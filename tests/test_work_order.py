@@ -104,3 +104,16 @@ def test_second_frame_ordered_by_work_compiles_nothing() -> None:
     history, compiled = compiled_kernels(warmup, again)
     assert history
     assert not compiled, f"{len(compiled)} kernels compiled for a second ordered frame"
+
+
+def test_rays_made_in_packet_order_are_the_tile_rays_moved() -> None:
+    ps, cam = _scene()
+    tile = cam.generate_rays("tile", 8, 2)
+    n_packets = dr.width(tile.d) // 4
+    order = np.random.default_rng(3).permutation(n_packets).astype(np.uint32)
+    moved = cam.generate_rays("tile", 8, 2, packet_order=UInt32(order), packet_rays=4)
+    source = (order[:, None] * 4 + np.arange(4)).ravel()
+    for name in ("pixel", "valid"):
+        assert np.array_equal(getattr(moved, name).numpy(), getattr(tile, name).numpy()[source])
+    for i in range(3):
+        assert np.array_equal(moved.d[i].numpy(), tile.d[i].numpy()[source])

@@ -17,11 +17,10 @@ a time series or an interactive view: its packets' work predicts the next frame'
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import Any
+from dataclasses import dataclass
 
 import drjit as dr
-from drjit.llvm import Array3f, Bool, UInt32
+from drjit.llvm import UInt32
 
 BLOCK_PACKETS = 256  # packets sorted among themselves (256 2 x 2 packets: 32 x 32 pixels)
 WORK_LEVELS = 256  # work is compared up to this many iterations (more sorts as the most)
@@ -65,19 +64,3 @@ def packet_work(lane_work: UInt32, packet_lanes: int, order: UInt32 | None) -> U
     in_tile_order = dr.empty(UInt32, dr.width(work))
     dr.scatter(in_tile_order, work, order)
     return in_tile_order
-
-
-def permute_packets(rays: Any, order: UInt32, packet_rays: int) -> Any:
-    """Rays (a ``camera.Rays``) with whole packets of ``packet_rays`` consecutive rays
-    moved to the positions ``order`` gives (see ``packet_order``)."""
-    lane = dr.arange(UInt32, dr.width(rays.d))
-    size = dr.opaque(UInt32, packet_rays)
-    packet = lane // size
-    source = dr.gather(UInt32, order, packet) * size + (lane - packet * size)
-    return replace(
-        rays,
-        o=dr.gather(Array3f, rays.o, source),
-        d=dr.gather(Array3f, rays.d, source),
-        pixel=dr.gather(UInt32, rays.pixel, source),
-        valid=dr.gather(Bool, rays.valid, source),
-    )
