@@ -1,5 +1,5 @@
 """The viewer without a browser: checks of page values, the page camera, the render thread
-(progressive stages, stale requests dropped, accumulated shadow passes) and cgt-view.
+(progressive stages, stale requests dropped, accumulated shadow and AO passes) and cgt-view.
 
 The viewer's frames come from ``render()``; here they are compared bit for bit with
 ``render()`` on the same camera and settings, and the page camera's hits with the float64
@@ -15,18 +15,20 @@ import sys
 import threading
 import time
 import urllib.request
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from hit_checks import compare_with_reference
 
+from cgt_drjit.ambient_occlusion import AOAccumulator
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.io import write_npz
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Settings, render
 from cgt_drjit.shading import auto_rectangle_light
-from cgt_drjit.viewer.camera_sync import camera_from_pose, image_size, quaternion_matrix
+from cgt_drjit.viewer.camera_sync import camera_from_pose, image_size, quaternion_matrix, resized
 from cgt_drjit.viewer.frames import RenderLoop, Stage
 from cgt_drjit.viewer.scene import SceneSource
 from cgt_drjit.viewer.state import Limits, ViewError, ViewSettings
@@ -49,7 +51,11 @@ LIMITS = Limits({"temperature": (0.0, 1000.0), "speed": (0.0, 1.0)}, steps=3)
      ("step", 3), ("step", -1), ("light", 1), ("progressive", "yes"), ("colormap", "jet"),
      ("colormap", "../../etc/passwd"), ("attribute", "__class__"), ("attribute", "mass"),
      ("value_range", (1.0, 0.0)), ("value_range", (0.0, math.inf)), ("value_range", "ab"),
-     ("value_range", (math.nan, 1.0)), ("cmd", "rm -rf /")],
+     ("value_range", (math.nan, 1.0)), ("cmd", "rm -rf /"), ("ao", 9), ("ao", -1),
+     ("ao", 1.5), ("ao", True), ("ao", "2"), ("ao_distance", 0.0), ("ao_distance", -1.0),
+     ("ao_distance", 0.2), ("ao_distance", 33.0), ("ao_distance", math.inf),
+     ("ao_distance", math.nan), ("ao_distance", "1"), ("ao_distance", None),
+     ("ao_distance", False)],
 )  # fmt: skip
 def test_01_refused_values(name, value):
     """Every out-of-range or mistyped value is refused with a message naming the field."""
@@ -70,6 +76,25 @@ def test_02_accepted_values_and_culling():
             s.with_cull("temperature", bad, LIMITS)
     with pytest.raises(ViewError, match="no attribute"):
         s.with_cull("mass", (0.0, 1.0), LIMITS)
+
+
+def test_02b_ao_values_follow_the_mean_radius():
+    """AO N is 0..MAX_AO; the AO distance is a finite number within 0.25..32 mean radii of
+    the data (a slider's end rounded by the page is taken as the end)."""
+    limits = Limits({"speed": (0.0, 1.0)}, mean_radius=0.3)
+    assert limits.ao_distance_range == pytest.approx((0.075, 9.6))
+    assert limits.default_ao_distance == pytest.approx(1.2)  # the renderer's default
+    s = ViewSettings().with_value("ao", 8, limits).with_value("ao", 0, limits)
+    assert s.ao == 0
+    for value in (0.075, 1.2, 9.6):
+        assert s.with_value("ao_distance", value, limits).ao_distance == value
+    assert s.with_value("ao_distance", 9.6 * (1 + 1e-9), limits).ao_distance == 9.6
+    for bad in (0.07, 9.7, 20.0):  # fine for a data set ten times larger, not for this one
+        with pytest.raises(ViewError, match="ao_distance: .* out of range 0.075..9.6"):
+            s.with_value("ao_distance", bad, limits)
+    scene = SceneSource.single(particles(10), "t")
+    assert scene.limits.mean_radius == pytest.approx(0.3)
+    scene.close()
 
 
 # -- 2. the page camera -------------------------------------------------------------------
@@ -188,6 +213,57 @@ def test_05_progressive_stages_and_render_equality(source):
         loop.stop()
 
 
+def test_05b_ao_passes_equal_render_and_the_accumulator(source):
+    """AO at rest: a reduced and a full frame without AO (as without shadows), then the AO
+    passes, whose running mean equals render() of AO sample sets 0..K-1 averaged, K frames
+    of AOAccumulator and one frame of K sets, within 1e-6 (float rounding of the means).
+    With the headlight and ambient 1 the image is base colour x AO, so every AO sample
+    shows. Then AO with the area light and its shadows: one pass traces both."""
+    got = Collector()
+    lo, hi = source.bounds
+    home = Camera.auto_frame(lo, hi, 48, 48)
+    light = auto_rectangle_light(lo, hi, home.origin)
+    loop = RenderLoop(source, Settings(ambient=1.0), light, got, rest_s=0.05)
+    loop.start()
+    try:
+        view = ViewSettings(attribute="temperature", ao=2, ao_distance=1.5, passes=3, size=48,
+                            reduce=2)  # fmt: skip
+        loop.add_page(1, view)
+        loop.update(1, camera=home)
+        final = got.wait_final()
+        assert [f.stage for f in got.frames] == [Stage.REDUCED, Stage.FULL, Stage.PASS,
+                                                 Stage.PASS + 1, Stage.PASS + 2]  # fmt: skip
+        grid = source.grid(0).grid
+        plain = Settings(ambient=1.0, attribute="temperature")
+        assert np.array_equal(got.frames[0].rgb, render(grid, resized(home, 24, 24), plain).rgb)
+        assert np.array_equal(got.frames[1].rgb, render(grid, home, plain).rgb)
+        ao = replace(plain, ao=2, ao_distance=1.5)
+        sets = [render(grid, home, replace(ao, ao_set=k)) for k in range(3)]
+        assert np.allclose(final.rgb, np.mean([f.rgb for f in sets], axis=0), atol=1e-6)
+        acc = AOAccumulator()
+        for _ in range(3):
+            accumulated = acc.add(grid, home, ao)
+        assert np.allclose(final.rgb, accumulated.rgb, atol=1e-6)
+        one = render(grid, home, replace(ao, ao_sets=3))
+        assert np.allclose(final.rgb, one.rgb, atol=1e-6)
+        assert not np.array_equal(sets[0].rgb, sets[1].rgb)  # each pass has new samples
+        assert np.abs(final.rgb - got.frames[1].rgb).max() > 0.2  # AO darkens the crevices
+        assert final.final and final.passes == 3
+
+        lit = replace(view, light=True, shadows=2, passes=2)
+        got.frames.clear()
+        loop.update(1, settings=lit)
+        final = got.wait_final()
+        assert [f.stage for f in got.frames] == [Stage.REDUCED, Stage.FULL, Stage.PASS,
+                                                 Stage.PASS + 1]  # fmt: skip
+        both = [render(grid, home, replace(ao, light=light, shadows=2, shadow_seed=k, ao_set=k))
+                for k in range(2)]  # fmt: skip
+        assert np.allclose(final.rgb, np.mean([f.rgb for f in both], axis=0), atol=1e-6)
+        assert final.passes == 2
+    finally:
+        loop.stop()
+
+
 def test_06_stale_requests_are_dropped(source):
     """Sixty camera changes while the thread renders the first frame: that frame is still
     shown (the newest view there is), then one frame of the last camera; the fifty-eight
@@ -288,7 +364,9 @@ def run_view(*args: str) -> subprocess.CompletedProcess:
     "args, message",
     [(["no-such-file.npz"], "no such file"), (["cylinder", "--shadows", "99"], "shadows"),
      (["cylinder", "--attr", "mass", "--scale", "0.001"], "attribute"),
-     (["cylinder", "--port", "70000"], "--port"), (["cylinder", "--size", "700"], "--size")],
+     (["cylinder", "--port", "70000"], "--port"), (["cylinder", "--size", "700"], "--size"),
+     (["cylinder", "--ao", "9"], "ao: 9 is out of range"),
+     (["cylinder", "--ao-distance", "-1"], "ao_distance")],
 )  # fmt: skip
 def test_09_cli_bad_input_is_one_line(args, message):
     out = run_view(*args)

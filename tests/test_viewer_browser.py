@@ -2,11 +2,11 @@
 Playwright for Python, on a small three-step series served in this process.
 
 What a person does is what the tests do: load the page, wait for the first image, drag
-(mouse or finger) to orbit, drag a range slider's thumb, step the time slider, close the
-tab and come back, open two tabs, save the image and the camera. A forged message sent
-over the page's own connection (as a hostile page could) checks that the server refuses
-out-of-range values. Images are compared as the browser shows them (screenshots of the
-canvas left of the control panel).
+(mouse or finger) to orbit, drag a range slider's thumb, step the time slider and the AO
+slider, close the tab and come back, open two tabs, save the image and the camera. A
+forged message sent over the page's own connection (as a hostile page could) checks that
+the server refuses out-of-range values. Images are compared as the browser shows them
+(screenshots of the canvas left of the control panel).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from cgt_drjit.io import load_series, write_npz
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.viewer.app import Viewer, ViewerOptions
 from cgt_drjit.viewer.scene import SceneSource
-from cgt_drjit.viewer.state import ViewSettings
+from cgt_drjit.viewer.state import MAX_AO, ViewSettings
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 if CHROMIUM is None and not os.environ.get("CI"):
@@ -137,6 +137,23 @@ def page_of(viewer) -> object:
     while not viewer.pages and time.monotonic() < deadline:
         time.sleep(0.05)
     return list(viewer.pages.values())[-1]
+
+
+def settled(pg, viewer, quiet_s: float = 1.0):
+    """The page's server side once its first camera poses are rendered to the end and
+    nothing changed for ``quiet_s``, with the page showing the last frame."""
+    wait_final(pg)
+    server = page_of(viewer)
+    deadline = time.monotonic() + TIMEOUT_S
+    version, since = server.view.version, time.monotonic()
+    while time.monotonic() < deadline:
+        if server.view.version != version or not viewer.loop.idle():
+            version, since = server.view.version, time.monotonic()
+        elif time.monotonic() - since > quiet_s:
+            wait_final(pg, after=server.frames - 1)
+            return server
+        pg.wait_for_timeout(100)
+    raise AssertionError("the page's view did not settle")
 
 
 def test_01_page_loads_and_shows_the_first_image(page):
@@ -304,3 +321,29 @@ def test_08_touch_drag_orbits(browser, viewer):
         assert changed(before, shot(pg)) > 0.05
     finally:
         context.close()
+
+
+def test_09_ao_rays_change_the_image(page, viewer):
+    """A click near the low end of the AO slider (N = 1 or 2): the passes at rest now
+    carry ambient occlusion, which darkens the crevices between particles in the image
+    the browser shows (the headlight's ambient term is 0.15: a few levels of 255 each)."""
+    server = settled(page, viewer)
+    before, camera, plain = shot(page), server.view.camera, server.view.last.rgb
+    # a click on the slider's track (arrow keys would also turn viser's camera)
+    box = page.locator(f"[id='{widget_id(page, 'AO rays N')}']").bounding_box()
+    page.mouse.click(box["x"] + box["width"] * 1.2 / MAX_AO, box["y"] + box["height"] / 2)
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline:  # the server has rendered the last AO pass
+        last = server.view.last
+        if server.settings.ao > 0 and last and last.final and last.passes == server.settings.passes:
+            break
+        page.wait_for_timeout(100)
+    else:
+        raise AssertionError(f"no final AO frame; AO N {server.settings.ao}, last {last}")
+    wait_final(page, after=server.frames - 1)  # and the page shows it
+    after = shot(page)
+    assert server.view.camera == camera  # the same view, only AO changed
+    assert np.all(last.rgb <= plain + 1e-6)  # AO only takes light away ...
+    darker = (before - after).max(axis=-1)
+    assert (darker > 8).mean() > 0.04  # ... 9 % of the pixels by over 8/255 when measured
+    assert (darker < -8).mean() < 0.005  # (JPEG noise aside)

@@ -31,7 +31,16 @@ from ..shading import Headlight, Light, auto_rectangle_light
 from .camera_sync import camera_from_pose, vertical_fov
 from .frames import FrameResult, RenderLoop
 from .scene import SceneSource
-from .state import MAX_PASSES, MAX_REDUCE, MAX_SHADOWS, NO_ATTRIBUTE, SIZES, ViewError, ViewSettings
+from .state import (
+    MAX_AO,
+    MAX_PASSES,
+    MAX_REDUCE,
+    MAX_SHADOWS,
+    NO_ATTRIBUTE,
+    SIZES,
+    ViewError,
+    ViewSettings,
+)
 
 JPEG_QUALITY = 90
 
@@ -65,6 +74,8 @@ class Viewer:
             defaults = replace(defaults, attribute=scene.limits.attribute_names[0])
         if isinstance(light, Headlight):
             defaults = replace(defaults, light=False)
+        if defaults.ao_distance is None:  # what the AO distance slider shows is what renders
+            defaults = replace(defaults, ao_distance=scene.limits.default_ao_distance)
         self.defaults = defaults
         self.refused: list[str] = []  # every refused value, for the log and the tests
         self.sent: deque[dict] = deque(maxlen=1000)  # the last frames sent (benchmarks)
@@ -187,7 +198,11 @@ class _Page:
         with gui.add_folder("Light"):
             self._input("light", gui.add_checkbox("Area light", s.light))
             self._input("shadows", gui.add_slider("Shadow rays N", 0, MAX_SHADOWS, 1, s.shadows))
-            self._input("passes", gui.add_slider("Shadow passes", 1, MAX_PASSES, 1, s.passes))
+            self._input("ao", gui.add_slider("AO rays N", 0, MAX_AO, 1, s.ao))
+            lo, hi = lim.ao_distance_range
+            distance, step = s.ao_distance or lim.default_ao_distance, 0.05 * lim.mean_radius
+            self._input("ao_distance", gui.add_slider("AO distance", lo, hi, step, distance))
+            self._input("passes", gui.add_slider("Passes at rest", 1, MAX_PASSES, 1, s.passes))
         with gui.add_folder("Image"):
             self._input(
                 "size",
@@ -251,6 +266,8 @@ class _Page:
             self.widgets[name].value = old.value_range or self._attribute_bounds(old.attribute)
         elif name == "attribute":
             self.widgets[name].value = old.attribute or NO_ATTRIBUTE
+        elif name == "ao_distance":
+            self.widgets[name].value = old.ao_distance or self.limits.default_ao_distance
         else:
             self.set_widget(name, getattr(old, name))
         self.client.add_notification("Value refused", str(exc), color="red", auto_close_seconds=8)

@@ -21,7 +21,8 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .state import MAX_SHADOWS, SIZES
+    from ..ambient_occlusion import AO_DISTANCE_RADII
+    from .state import AO_DISTANCE_RADII_RANGE, MAX_AO, MAX_SHADOWS, SIZES
 
     p = _Parser(prog="cgt-view", description="Interactive particle viewer in the browser "
                 "(frames ray traced on this machine with coherent grid traversal).")  # fmt: skip
@@ -38,6 +39,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "light above the data)")  # fmt: skip
     p.add_argument("--light-on", action="store_true", help="start with the light on")
     p.add_argument("--shadows", type=int, default=2, help=f"shadow rays N, 0..{MAX_SHADOWS}")
+    p.add_argument("--ao", type=int, default=0, help=f"ambient-occlusion rays N, 0..{MAX_AO}")
+    lo, hi = AO_DISTANCE_RADII_RANGE
+    p.add_argument("--ao-distance", type=float, help=f"reach of the AO rays (world units), "
+                   f"{lo:g} to {hi:g} mean radii (default {AO_DISTANCE_RADII:g})")  # fmt: skip
     p.add_argument("--size", type=int, default=768, choices=SIZES, help="longest image side")
     p.add_argument("--reduce", type=int, default=2, help="resolution divisor while moving")
     p.add_argument("--no-progressive", action="store_true",
@@ -89,6 +94,9 @@ def make_viewer(args: argparse.Namespace):
             settings = settings.with_value(name, value, source.limits)
         if args.attr is not None:
             settings = settings.with_value("attribute", args.attr, source.limits)
+        settings = settings.with_value("ao", args.ao, source.limits)
+        if args.ao_distance is not None:
+            settings = settings.with_value("ao_distance", args.ao_distance, source.limits)
     except ViewError as exc:
         raise UsageError(str(exc)) from None
     options = ViewerOptions(host=args.host, port=args.port, settings=settings, light=light)

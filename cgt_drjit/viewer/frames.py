@@ -12,14 +12,20 @@ of one version, in order:
 ==========  =============================================================================
 stage       frame
 ==========  =============================================================================
-REDUCED     while the camera or a setting moves: ``size / reduce`` pixels, no shadows
-FULL        once nothing changed for ``rest_s``: full size (shadows only when the view is
-            not progressive, as pass 1)
-PASS k      at rest, with the light on and shadows N > 0: full size, N x N shadow rays
-            with jitter seed k, averaged with the passes before (``passes`` in all)
+REDUCED     while the camera or a setting moves: ``size / reduce`` pixels, no shadows, no
+            ambient occlusion
+FULL        once nothing changed for ``rest_s``: full size (shadows and AO only when the
+            view is not progressive, as pass 1)
+PASS k      at rest, with the light on and shadows N > 0, or AO N > 0: full size, N x N
+            shadow rays with jitter seed k and N x N AO rays of sample set k, averaged
+            with the passes before (``passes`` in all)
 ==========  =============================================================================
 
-A time step change (the slider, or playing) starts at FULL: the camera is at rest. All
+The passes are one running mean for shadows and AO together: the shading is linear in
+both visibility and AO, so after K passes the image is one frame of K shadow seeds
+averaged and of K AO sample sets (``Settings.ao_sets = K``, what ``AOAccumulator`` gives),
+within float rounding. A time step change (the slider, or playing) starts at FULL: the
+camera is at rest. While a series plays there are no passes (no shadows, no AO). All
 Dr.Jit work happens on the render thread.
 """
 
@@ -48,7 +54,7 @@ class Stage(IntEnum):
     NONE = 0
     REDUCED = 1
     FULL = 2
-    PASS = 3  # PASS + k - 1 is shadow pass k (k >= 1)
+    PASS = 3  # PASS + k - 1 is shadow / AO pass k (k >= 1)
 
 
 @dataclass
@@ -63,7 +69,7 @@ class FrameResult:
     hit_pixels: int
     render_ms: float
     build_ms: float
-    passes: int  # shadow passes averaged in rgb (0: no shadows)
+    passes: int  # shadow / AO passes averaged in rgb (0: neither)
     final: bool  # nothing more to render for this version
     changed_at: float = 0.0  # perf_counter time of the change this frame shows
 
@@ -245,11 +251,11 @@ class RenderLoop:
             return Stage.REDUCED if s.progressive and page.moving else Stage.FULL
         if done == Stage.REDUCED:
             return Stage.FULL
-        shadowed = s.light and s.shadows > 0 and not s.playing
+        refined = has_passes(s)
         passes_done = 0 if done == Stage.FULL and s.progressive else done - Stage.PASS + 1
         if done == Stage.FULL and not s.progressive:
-            passes_done = 1 if shadowed else 0
-        if shadowed and passes_done < s.passes:
+            passes_done = 1 if refined else 0
+        if refined and passes_done < s.passes:
             return Stage.PASS + passes_done
         return None
 
@@ -281,20 +287,18 @@ class RenderLoop:
     ) -> FrameResult:
         step_grid: StepGrid = self.scene.grid(view.step)
         width, height = image_size(view.size, camera.aspect)
-        shadows = 0
-        seed = 0
+        shadows = ao = seed = 0
         if stage == Stage.REDUCED:
             width, height = max(1, width // view.reduce), max(1, height // view.reduce)
-        elif view.light and view.shadows and not view.playing:
-            if stage >= Stage.PASS:
-                shadows, seed = view.shadows, stage - Stage.PASS
-            elif not view.progressive:
-                shadows = view.shadows
+        elif has_passes(view) and (stage >= Stage.PASS or not view.progressive):
+            seed = stage - Stage.PASS if stage >= Stage.PASS else 0
+            shadows = view.shadows if view.light else 0
+            ao = view.ao
         cam = resized(camera, width, height)
-        frame: Frame = render(step_grid.grid, cam, self.settings(view, shadows, seed))
+        frame: Frame = render(step_grid.grid, cam, self.settings(view, shadows, seed, ao))
         rgb = frame.rgb
         passes = 0
-        if shadows:
+        if shadows or ao:
             passes = seed + 1
             if seed > 0 and page.accum is not None and page.accum.shape == rgb.shape:
                 rgb = page.accum + (rgb - page.accum) / passes
@@ -303,8 +307,10 @@ class RenderLoop:
                            hit_pixels=int(frame.hit.sum()), render_ms=frame.render_ms,
                            build_ms=step_grid.build_ms, passes=passes, final=False)  # fmt: skip
 
-    def settings(self, view: ViewSettings, shadows: int = 0, seed: int = 0) -> Settings:
-        """The render Settings of a view (``shadows`` rays, jitter ``seed``)."""
+    def settings(self, view: ViewSettings, shadows: int = 0, seed: int = 0, ao: int = 0
+                 ) -> Settings:  # fmt: skip
+        """The render Settings of a view: ``shadows`` rays with jitter ``seed``, ``ao`` rays
+        of AO sample set ``seed`` (pass ``seed + 1``)."""
         lit = view.light
         return replace(
             self.base,
@@ -315,4 +321,14 @@ class RenderLoop:
             light=self.light if lit else None,
             shadows=shadows if lit else 0,
             shadow_seed=seed,
+            ao=ao,
+            ao_distance=view.ao_distance,
+            ao_sets=1,
+            ao_set=seed,
         )
+
+
+def has_passes(view: ViewSettings) -> bool:
+    """Whether the view refines at rest: the light on with shadows, or AO (not while a
+    series plays)."""
+    return not view.playing and ((view.light and view.shadows > 0) or view.ao > 0)

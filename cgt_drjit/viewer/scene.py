@@ -4,8 +4,9 @@ A step's sphere-center grid is built the first time a frame of that step is rend
 kept while the step is on screen (a small LRU, so that two tabs on two steps do not
 rebuild each other's grid every frame); changing the camera, colours, ranges or lights
 never rebuilds it. While a series plays, the next step is loaded on a background thread.
-The attribute bounds, the bounding box and the auto-placed area light come from the first
-step, so a colour and a slider position mean the same value on every step.
+The attribute bounds, the mean radius (the scale of the AO distance), the bounding box
+and the auto-placed area light come from the first step, so a colour and a slider
+position mean the same value on every step.
 """
 
 from __future__ import annotations
@@ -53,7 +54,9 @@ class SceneSource:
         first = series[0]
         self.bounds = tuple(np.asarray(b, dtype=float) for b in first.bounds)
         self.limits = Limits(
-            {n: _bounds(first.attribute(n)) for n in first.attribute_names}, len(series)
+            {n: _bounds(first.attribute(n)) for n in first.attribute_names},
+            len(series),
+            _mean_radius(first),
         )
         self.first_count = first.n
         self._grids: OrderedDict[int, StepGrid] = OrderedDict()
@@ -110,3 +113,10 @@ class SceneSource:
 def _bounds(values: np.ndarray) -> tuple[float, float]:
     lo, hi = float(np.min(values)), float(np.max(values))
     return (lo, hi) if hi > lo else (lo, lo + 1.0)
+
+
+def _mean_radius(particles: ParticleSet) -> float:
+    """Mean radius in float64 (1 for a step without particles)."""
+    if particles.n == 0:
+        return 1.0
+    return float(np.mean(np.asarray(particles.radii, dtype=np.float64)))

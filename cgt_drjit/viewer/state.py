@@ -17,7 +17,13 @@ cull           {name: (lo, hi)}  {}           run-time range culling: keep lo <=
 light          bool              False        area light (or the --light file) on; off:
                                               headlight
 shadows        int               2            shadow rays N (N x N per hit), 0..MAX_SHADOWS
-passes         int               8            shadow passes accumulated at rest, 1..MAX_PASSES
+ao             int               0            ambient-occlusion rays N (N x N per hit and
+                                              pass), 0 (off)..MAX_AO
+ao_distance    float or None     4 radii      reach D of the AO rays (world units), within
+                                              AO_DISTANCE_RADII x the data's mean radius
+                                              (None: the renderer's default for the step)
+passes         int               8            shadow / AO passes accumulated at rest,
+                                              1..MAX_PASSES
 size           int               768          longest image side in pixels, SIZES
 reduce         int               2            reduced-resolution divisor while moving, 1..4
 progressive    bool              True         reduced frames while moving, full at rest
@@ -32,9 +38,12 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from ..ambient_occlusion import AO_DISTANCE_RADII
 from ..colormaps import colormap_names
 
 MAX_SHADOWS = 8  # N x N shadow rays per hit in the viewer (cgt-render allows 64)
+MAX_AO = 8  # N x N AO rays per hit and pass in the viewer (cgt-render allows 64)
+AO_DISTANCE_RADII_RANGE = (0.25, 32.0)  # AO distance D in the viewer, in mean radii
 MAX_PASSES = 32
 MAX_REDUCE = 4
 SIZES = (256, 384, 512, 640, 768, 1024, 1280, 1536)
@@ -47,14 +56,27 @@ class ViewError(ValueError):
 
 @dataclass(frozen=True)
 class Limits:
-    """What the data allows: attribute names with their [min, max], and the step count."""
+    """What the data allows: attribute names with their [min, max], the step count and
+    the mean particle radius (the scale of the AO distance)."""
 
     attribute_bounds: dict[str, tuple[float, float]]
     steps: int = 1
+    mean_radius: float = 1.0
 
     @property
     def attribute_names(self) -> tuple[str, ...]:
         return tuple(self.attribute_bounds)
+
+    @property
+    def ao_distance_range(self) -> tuple[float, float]:
+        """The AO distances a page may ask for: AO_DISTANCE_RADII_RANGE mean radii."""
+        lo, hi = AO_DISTANCE_RADII_RANGE
+        return lo * self.mean_radius, hi * self.mean_radius
+
+    @property
+    def default_ao_distance(self) -> float:
+        """The renderer's default AO distance (AO_DISTANCE_RADII mean radii)."""
+        return AO_DISTANCE_RADII * self.mean_radius
 
 
 @dataclass(frozen=True)
@@ -67,6 +89,8 @@ class ViewSettings:
     cull: dict[str, tuple[float, float]] = field(default_factory=dict)
     light: bool = False
     shadows: int = 2
+    ao: int = 0
+    ao_distance: float | None = None
     passes: int = 8
     size: int = 768
     reduce: int = 2
@@ -116,6 +140,18 @@ def _int(value: Any, name: str, lo: int, hi: int) -> int:
     return int(value)
 
 
+def _float(value: Any, name: str, lo: float, hi: float) -> float:
+    what = f"{name}: {value!r} is not a number in {lo:.6g}..{hi:.6g}"
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ViewError(what)
+    if not math.isfinite(value):
+        raise ViewError(what)
+    slack = 1e-6 * (hi - lo)  # a slider's end, rounded by the page
+    if not lo - slack <= value <= hi + slack:
+        raise ViewError(f"{name}: {value:.6g} is out of range {lo:.6g}..{hi:.6g}")
+    return min(max(float(value), lo), hi)
+
+
 def _bool(value: Any, name: str) -> bool:
     if not isinstance(value, bool):
         raise ViewError(f"{name}: {value!r} is not true or false")
@@ -147,12 +183,19 @@ def _check_size(value: Any, limits: Limits, _: ViewSettings) -> int:
     return size
 
 
+def _check_ao_distance(value: Any, limits: Limits, _: ViewSettings) -> float:
+    lo, hi = limits.ao_distance_range
+    return _float(value, "ao_distance", lo, hi)
+
+
 _CHECKS = {
     "attribute": _check_attribute,
     "colormap": _check_colormap,
     "value_range": _check_value_range,
     "light": lambda v, limits, s: _bool(v, "light"),
     "shadows": lambda v, limits, s: _int(v, "shadows", 0, MAX_SHADOWS),
+    "ao": lambda v, limits, s: _int(v, "ao", 0, MAX_AO),
+    "ao_distance": _check_ao_distance,
     "passes": lambda v, limits, s: _int(v, "passes", 1, MAX_PASSES),
     "size": _check_size,
     "reduce": lambda v, limits, s: _int(v, "reduce", 1, MAX_REDUCE),
