@@ -25,6 +25,7 @@ from common import (
     REPEATS,
     TABLES,
     interleave,
+    jit_history,
     machine_info,
     machine_markdown,
     markdown_table,
@@ -47,14 +48,7 @@ REACHES = (1.0, 2.0, 4.0, 8.0)  # in mean radii
 
 def compiled_after_warmup(run: Callable[[], object]) -> int:
     """Kernels a further run compiled (0 expected: every per-frame value is opaque)."""
-    dr.set_flag(dr.JitFlag.KernelHistory, True)
-    try:
-        dr.kernel_history()
-        dr.eval(run())
-        dr.sync_thread()
-        history = dr.kernel_history((dr.KernelType.JIT,))
-    finally:
-        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    _, history = jit_history(lambda: dr.eval(run()))
     return sum(1 for k in history if not k.get("cache_hit") or k.get("cache_disk"))
 
 

@@ -159,8 +159,8 @@ def within_noise(a: float, b: float) -> bool:
     return lo_a <= hi_b and lo_b <= hi_a
 
 
-def with_kernel_history(call: Callable[[], Any]) -> tuple[Any, float, int]:
-    """(result, JIT codegen + backend ms, kernels launched) of one call of ``call``."""
+def jit_history(call: Callable[[], Any]) -> tuple[Any, list[dict]]:
+    """(result, the JIT kernels it launched) of one call of ``call`` (Dr.Jit's history)."""
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     try:
         dr.kernel_history()
@@ -169,6 +169,12 @@ def with_kernel_history(call: Callable[[], Any]) -> tuple[Any, float, int]:
         history = dr.kernel_history((dr.KernelType.JIT,))
     finally:
         dr.set_flag(dr.JitFlag.KernelHistory, False)
+    return result, history
+
+
+def with_kernel_history(call: Callable[[], Any]) -> tuple[Any, float, int]:
+    """(result, JIT codegen + backend ms, kernels launched) of one call of ``call``."""
+    result, history = jit_history(call)
     ms = sum(k.get("codegen_time", 0.0) + k.get("backend_time", 0.0) for k in history)
     return result, ms, len(history)
 
