@@ -123,18 +123,18 @@ def bench_config(grids, camera, label, method, packet, unroll, culling, order="t
         r = ordered_rays()
         return sort_ms + timed(lambda: ordered_trace(r))()
 
-    run = timed(frame)
+    def ordered_frame():  # sort, rays, trace in one call: the compile check's frame
+        sort()
+        return ordered_trace(ordered_rays())
+
+    run, one_frame = timed(frame), frame
     if order == "work":
         first = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=True)
         last["work"] = packet_work(first.lane_work, lanes, None)
-        run = ordered_run
-
-        def frame():  # noqa: F811 (an ordered frame, for the compile check)
-            sort()
-            return ordered_trace(ordered_rays())
+        run, one_frame = ordered_run, ordered_frame
 
     def describe(timing: Spread) -> dict:
-        second_compile_ms, _ = compile_ms(frame)
+        second_compile_ms, _ = compile_ms(one_frame)
         stats_settings = Settings(**{**vars(settings), "stats": True})
         stats = trace(grid, rays.o, rays.d, rays.valid, stats_settings).stats
         n = camera.width * camera.height
