@@ -231,8 +231,8 @@ def first_pass(
             )
         retry = dr.gather(Bool, ~handled, lane_of_ray) & active
     else:
-        retry = dr.zeros(Bool, n_rays)  # a lane of one ray always agrees with itself
-    dr.make_opaque(t, record, retry)
+        retry = Bool(False)  # a lane of one ray always agrees with itself
+    dr.eval(t, record, retry)
     return FirstPass(t=t, record=record, retry=retry, counters=counters)
 
 
