@@ -15,7 +15,8 @@ import sys
 import time
 from pathlib import Path
 
-from ..cli import EXIT_BAD_INPUT, UsageError, _Parser, user_errors
+from ..cli import EXIT_BAD_INPUT, UsageError, user_errors
+from ..cli.parser import _Parser
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
