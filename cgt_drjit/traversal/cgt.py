@@ -16,7 +16,7 @@ forms only arrange the same named steps.
 
 Per packet, in the paper's order:
 
-1. set-up (``_lane_setup``): major axis K, frustum slopes, slab of slices
+1. set-up (``lane_setup``): major axis K, frustum slopes, slab of slices
    (``frustum.py``); the sphere-center grid enlarges the frustum by r_max, since
    spheres are filed by centre only; the standard grid needs no enlargement; both add
    the float32 slack of the cell and eye coordinates (``rounding_margin``,
@@ -34,7 +34,7 @@ Per packet, in the paper's order:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import drjit as dr
 from drjit.llvm import Array3f, Array4f, Bool, Float, Int32, UInt32
@@ -42,31 +42,32 @@ from drjit.llvm import Array3f, Array4f, Bool, Float, Int32, UInt32
 from ..grid.layout import GridParams
 from ..grid.sphere_center import SphereCenterGrid
 from ..grid.standard import StandardGrid
+from .counters import STAT_NAMES, WORK, count, new_counters
 from .frustum import (
     PacketFrustum,
     axis_component,
-    cross_axes,
     eye_margin,
-    grid_upper,
-    major_axis,
-    ray_box_interval,
     setup_packets,
 )
 from .hits import NO_HIT, Hits, finish_hits
 from .intersect import MAILBOX_SLOTS, Mailbox, keep_nearest
 from .kernel_grid import KernelGrid, kernel_grid
-
-STAT_NAMES = (
-    "slices",
-    "slab_skips",
-    "cells",
-    "macrocell_skips",
-    "sphere_visits",
-    "culled",
-    "ray_sphere_tests",
-    "mailbox_skips",
+from .lane_frame import (
+    LaneFrame,
+    LaneRays,
+    gather_lane_rays,
+    lane_setup,
+    no_packet_frustum,
+    rays_of_lanes,
 )
-WORK = "work"  # per lane: slices entered + cell runs + sphere visits (its loop iterations)
+from .macrocell_skip import (
+    MacrocellSkip,
+    in_range,
+    macro_of,
+    macro_skipped,
+    skip_test,
+    slab_is_empty,
+)
 
 
 def trace_cgt(
@@ -180,34 +181,17 @@ def first_pass(
     # The frustum's shift: r_max on the sphere-center grid (spheres are filed by centre),
     # plus on either grid the float32 slack of the cell coordinates and of the eye's.
     enlarge = view.frustum_shift + eye_margin(o)
-    lane = dr.arange(UInt32, n_rays // rays_per_lane)
     if packet_lanes > 1:
         frustum = setup_packets(o, d, active, packet_rays, g, enlarge)
         dr.eval(frustum)
+        lane = dr.arange(UInt32, n_rays // rays_per_lane)
         packet = dr.gather(type(frustum), frustum, lane // dr.opaque(UInt32, packet_lanes))
     else:  # a lane is a whole packet: its own-ray frustum (computed in the kernel) is exact
-        packet = _no_packet_frustum()
-    first_ray = lane * dr.opaque(UInt32, rays_per_lane)
-    ray_of = [first_ray + q for q in range(rays_per_lane)]
-    lane_enlarge = dr.gather(Float, enlarge, first_ray)
-    origins = None
-    if options.parallel:
-        origins = tuple(dr.gather(Array3f, o, r) for r in ray_of)
-        for r in ray_of[1:]:
-            lane_enlarge = dr.maximum(lane_enlarge, dr.gather(Float, enlarge, r))
-    rays = _LaneRays(
-        o=dr.gather(Array3f, o, first_ray),  # the rays of a lane share an origin
-        d=tuple(dr.gather(Array3f, d, r) for r in ray_of),
-        active=tuple(dr.gather(Bool, active, r) for r in ray_of),
-        t_max=tuple(Float(dr.inf) if t_max is None else dr.gather(Float, t_max, r)
-                    for r in ray_of),
-        ignore=tuple(None if ignore is None else dr.gather(UInt32, ignore, r) for r in ray_of),
-        enlarge=lane_enlarge,
-        origins=origins,
-    )  # fmt: skip
+        packet = no_packet_frustum()
+    rays = gather_lane_rays(o, d, active, t_max, ignore, enlarge, rays_per_lane, options.parallel)
     scene = _Scene(
         g=g, records=view.records, cell_start=view.cell_start, refs=view.refs,
-        skip=_skip_test(view, options.ranges, options.range_macrocells),
+        skip=skip_test(view, options.ranges, options.range_macrocells),
         culling=dr.opaque(Bool, options.culling),
         mailbox=options.mailbox if view.standard else 0,
     )  # fmt: skip
@@ -217,21 +201,7 @@ def first_pass(
     )  # fmt: skip
     # One kernel for the traversal loop and all its outputs, then rays back in their order.
     dr.eval(nearest, handled, counters)
-    t, record, retry = nearest.t[0], nearest.record[0], ~handled & rays.active[0]
-    if rays_per_lane > 1:
-        ray = dr.arange(UInt32, n_rays)
-        lane_of_ray = ray // dr.opaque(UInt32, rays_per_lane)
-        q_of_ray = ray - lane_of_ray * dr.opaque(UInt32, rays_per_lane)
-        t = dr.gather(Float, nearest.t[0], lane_of_ray)
-        record = dr.gather(UInt32, nearest.record[0], lane_of_ray)
-        for q in range(1, rays_per_lane):
-            t = dr.select(q_of_ray == q, dr.gather(Float, nearest.t[q], lane_of_ray), t)
-            record = dr.select(
-                q_of_ray == q, dr.gather(UInt32, nearest.record[q], lane_of_ray), record
-            )
-        retry = dr.gather(Bool, ~handled, lane_of_ray) & active
-    else:
-        retry = Bool(False)  # a lane of one ray always agrees with itself
+    t, record, retry = rays_of_lanes(nearest.t, nearest.record, handled, active, n_rays)
     dr.eval(t, record, retry)
     return FirstPass(t=t, record=record, retry=retry, counters=counters)
 
@@ -272,20 +242,6 @@ def complete_hits(
 
 
 @dataclass
-class _LaneRays:
-    """The rays one lane traces: a shared origin, and per ray its direction, whether it is
-    real, how far it may go (``t_max``) and which record it must not report (``ignore``)."""
-
-    o: Array3f
-    d: tuple
-    active: tuple
-    t_max: tuple
-    ignore: tuple
-    enlarge: Float  # the frustum's shift for this lane (r_max + float32 slack)
-    origins: tuple | None = None  # parallel rays: each ray's own origin (``o``: the first's)
-
-
-@dataclass
 class _Scene:
     """What every lane reads: grid parameters, records, CSR cell starts, the standard
     grid's references, the macrocell skip test, the cull switch and the mailbox size."""
@@ -294,7 +250,7 @@ class _Scene:
     records: Float
     cell_start: UInt32
     refs: UInt32 | None
-    skip: _Skip
+    skip: MacrocellSkip
     culling: Bool
     mailbox: int
 
@@ -327,159 +283,6 @@ class _SliceCells:
     cb1: Int32
 
 
-def _counters(stats: bool, lane_work: bool) -> dict[str, UInt32]:
-    """Statistics counters by name; empty (so compiled to nothing) when nothing is counted."""
-    names = (STAT_NAMES if stats else ()) + ((WORK,) if lane_work else ())
-    return {name: UInt32(0) for name in names}
-
-
-def _count(counters: dict[str, UInt32], **increments: Bool | UInt32) -> dict[str, UInt32]:
-    """The counters with ``increments`` added (those not counted are dropped)."""
-    return {
-        name: c + UInt32(increments[name]) if name in increments else c
-        for name, c in counters.items()
-    }
-
-
-def _skip_test(
-    view: KernelGrid, ranges: tuple[tuple[int, float, float], ...], range_macrocells: bool = True
-) -> _Skip:
-    """Macrocell skip inputs, with the attribute ranges as opaque kernel inputs
-    (``range_macrocells=False``: the ranges reach the particles only, not the macrocells)."""
-    lo, hi = [-dr.inf] * 4, [dr.inf] * 4
-    for slot, a, b in ranges:
-        if not 0 <= slot < 4:
-            raise ValueError(f"range culling: attribute slot {slot} is not in 0..3")
-        if not a <= b:
-            raise ValueError(f"range culling: empty range [{a}, {b}] for attribute {slot}")
-        lo[slot], hi[slot] = float(a), float(b)
-    return _Skip(
-        count=view.macro_count,
-        bounds=view.macro_bounds,
-        lo=dr.opaque(Array4f, lo),
-        hi=dr.opaque(Array4f, hi),
-        on=dr.opaque(Bool, bool(ranges)),
-        macro_on=dr.opaque(Bool, bool(ranges) and range_macrocells),
-        compiled_in=bool(ranges),
-    )
-
-
-def _no_packet_frustum() -> PacketFrustum:
-    """Placeholder frustum marked incoherent, so that every lane uses its own rays'."""
-    zero = Float(0.0)
-    return PacketFrustum(UInt32(0), zero, Bool(False), zero, zero, zero, zero, zero, zero)
-
-
-@dataclass
-class _Origins:
-    """Parallel rays from their own origins, relative to the lane's first: the frustum's
-    lines a = ia + s tk cross the first origin's K plane at [ia0, ia1] x [ib0, ib1], and
-    each ray starts ``dk`` further along K (a hit's travel coordinate is dk + t d_K)."""
-
-    ia0: Float
-    ia1: Float
-    ib0: Float
-    ib1: Float
-    dk: tuple
-
-
-def _lane_frustum(rays: _LaneRays, g: GridParams) -> tuple[PacketFrustum, _Origins | None]:
-    """Frustum of one lane's own rays (the fallback of an incoherent packet), and where
-    parallel rays start relative to the lane's first origin (None: one shared origin)."""
-    o, enlarge = rays.o, rays.enlarge
-    mean = rays.d[0]
-    for dq in rays.d[1:]:
-        mean = mean + dq
-    k = major_axis(mean)
-    sgn = dr.select(axis_component(mean, k) >= 0, Float(1.0), Float(-1.0))
-    ka, kb = cross_axes(k)
-    coherent = Bool(True)
-    big = Float(dr.inf)
-    sa0, sa1, sb0, sb1 = Float(big), Float(-big), Float(big), Float(-big)
-    tk0, tk1 = Float(big), Float(-big)
-    ia0, ia1, ib0, ib1, dks = Float(big), Float(-big), Float(big), Float(-big), []
-    for q, (dq, aq) in enumerate(zip(rays.d, rays.active, strict=True)):
-        d_k = axis_component(dq, k) * sgn
-        coherent &= (d_k > 0) | ~aq
-        inv = dr.rcp(dr.maximum(d_k, 1e-30))
-        s_a, s_b = axis_component(dq, ka) * inv, axis_component(dq, kb) * inv
-        sa0, sa1 = (
-            dr.select(aq, dr.minimum(sa0, s_a), sa0),
-            dr.select(aq, dr.maximum(sa1, s_a), sa1),
-        )
-        sb0, sb1 = (
-            dr.select(aq, dr.minimum(sb0, s_b), sb0),
-            dr.select(aq, dr.maximum(sb1, s_b), sb1),
-        )
-        oq, dk = o, None
-        if rays.origins is not None:  # the ray's own origin, relative to the lane's first
-            oq = rays.origins[q]
-            delta = oq - o
-            dk = axis_component(delta, k) * sgn
-            ia = axis_component(delta, ka) - s_a * dk
-            ib = axis_component(delta, kb) - s_b * dk
-            ia0, ia1 = (
-                dr.select(aq, dr.minimum(ia0, ia), ia0),
-                dr.select(aq, dr.maximum(ia1, ia), ia1),
-            )
-            ib0, ib1 = (
-                dr.select(aq, dr.minimum(ib0, ib), ib0),
-                dr.select(aq, dr.maximum(ib1, ib), ib1),
-            )
-            dks.append(dk)
-        t_in, t_out = ray_box_interval(oq, dq, g.lo - enlarge, grid_upper(g) + enlarge)
-        t_in = dr.maximum(t_in, 0.0)
-        meets = aq & (t_in <= t_out)
-        tk_in, tk_out = t_in * d_k, t_out * d_k  # travel coordinates: from the first origin
-        if dk is not None:
-            tk_in, tk_out = dk + tk_in, dk + tk_out
-        tk0 = dr.select(meets, dr.minimum(tk0, tk_in - enlarge), tk0)
-        tk1 = dr.select(meets, dr.maximum(tk1, tk_out + enlarge), tk1)
-    frustum = PacketFrustum(k, sgn, coherent, sa0, sa1, sb0, sb1, tk0, tk1)
-    if rays.origins is None:
-        return frustum, None
-    return frustum, _Origins(ia0=ia0, ia1=ia1, ib0=ib0, ib1=ib1, dk=tuple(dks))
-
-
-def _choose(mask: Bool, a: PacketFrustum, b: PacketFrustum) -> PacketFrustum:
-    """Frustum ``a`` where ``mask``, else ``b`` (field by field)."""
-    return PacketFrustum(
-        *(dr.select(mask, getattr(a, f.name), getattr(b, f.name)) for f in fields(a))
-    )
-
-
-def _macro_of(c: Int32, inv_m: Float) -> Int32:
-    """Macrocell coordinate of a cell coordinate, by a float multiply instead of a division."""
-    return Int32(dr.floor((Float(c) + 0.5) * inv_m))
-
-
-@dr.syntax
-def _slab_is_empty(
-    range_a: tuple[Int32, Int32],
-    range_b: tuple[Int32, Int32],
-    slab_macro: Int32,
-    mstride_a: Int32,
-    mstride_b: Int32,
-    inv_m: Float,
-    skip: _Skip,
-    check: Bool,
-) -> Bool:
-    """Whether every macrocell of a slab that the cell ranges touch can be passed over
-    (always False where ``check`` is off)."""
-    ma0, ma1 = _macro_of(range_a[0], inv_m), _macro_of(range_a[1], inv_m)
-    mb0, mb1 = _macro_of(range_b[0], inv_m), _macro_of(range_b[1], inv_m)
-    empty = Bool(check)
-    ma = Int32(ma0)
-    mb = dr.select(~check | (range_a[1] < range_a[0]), mb1 + 1, mb0)
-    while empty & (mb <= mb1):
-        macro = UInt32(slab_macro + ma * mstride_a + mb * mstride_b)
-        empty = _macro_skipped(skip, macro)
-        wrap = ma >= ma1
-        ma = dr.select(wrap, ma0, ma + 1)
-        mb = dr.select(wrap, mb + 1, mb)
-    return empty
-
-
 def _cell_range(
     s_min: Float,
     s_max: Float,
@@ -502,157 +305,7 @@ def _cell_range(
     return dr.maximum(c0, 0), dr.minimum(c1, Int32(n_axis) - 1)
 
 
-@dataclass
-class _Skip:
-    """What lets a traversal pass over a macrocell: no particles, or (run-time parameter
-    range culling, when ``on``) an attribute [min, max] that misses its valid [lo, hi].
-    Attributes without a range have lo = -inf, hi = +inf."""
-
-    count: UInt32
-    bounds: Float  # vmin[0..3], vmax[0..3] per macrocell
-    lo: Array4f
-    hi: Array4f
-    on: Bool
-    macro_on: Bool  # the range test of whole macrocells (off: particle by particle only)
-    compiled_in: bool  # False: no range code in the kernel at all (culling off costs nothing)
-
-
-@dr.syntax
-def _macro_skipped(skip: _Skip, macro: UInt32) -> Bool:
-    """Whether macrocell ``macro`` holds nothing a ray could be shown."""
-    empty = dr.gather(UInt32, skip.count, macro) == 0
-    if dr.hint(skip.compiled_in, mode="scalar"):
-        check = Bool(skip.macro_on)
-        while check:  # runs at most once, and not at all while no range is set
-            vmin = dr.gather(Array4f, skip.bounds, macro * 2)
-            vmax = dr.gather(Array4f, skip.bounds, macro * 2 + 1)
-            empty |= dr.any((vmax < skip.lo) | (vmin > skip.hi))
-            check = Bool(False)
-    return empty
-
-
-@dr.syntax
-def _in_range(records: Float, rec: UInt32, skip: _Skip, active: Bool) -> Bool:
-    """Whether a particle's attributes all lie in their valid ranges (range culling)."""
-    ok = Bool(True)
-    if dr.hint(skip.compiled_in, mode="scalar"):
-        check = skip.on & active
-        while check:  # runs at most once, and not at all while no range is set
-            values = dr.gather(Array4f, records, rec * 2 + 1)
-            ok = dr.all((values >= skip.lo) & (values <= skip.hi))
-            check = Bool(False)
-    return ok
-
-
-@dataclass
-class _Lane:
-    """A lane's frustum frame: packet axes, origin, slopes, cull normals, grid strides."""
-
-    k: UInt32
-    ka: UInt32
-    kb: UInt32
-    sgn: Float
-    o_k: Float
-    o_a0: Float  # where the frustum's lower and upper A bounds cross the origin's K plane
-    o_a1: Float
-    o_b0: Float
-    o_b1: Float
-    dk: tuple | None  # parallel rays: each ray's start along K (None: a shared origin)
-    lo_k: Float
-    lo_a: Float
-    lo_b: Float
-    n_a: Float
-    n_b: Float
-    sa0: Float
-    sa1: Float
-    sb0: Float
-    sb1: Float
-    na0: Float
-    na1: Float
-    nb0: Float
-    nb1: Float
-    stride_k: Int32
-    stride_a: Int32
-    stride_b: Int32
-    mstride_k: Int32
-    mstride_a: Int32
-    mstride_b: Int32
-    contiguous: Bool
-    j_first: Int32
-    j_last: Int32
-    step: Int32
-    m: Int32
-    inv_m: Float
-    enlarge: Float
-    h: Float
-    inv_h: Float
-
-
-def _lane_setup(rays: _LaneRays, packet: PacketFrustum, g: GridParams):
-    """Per-lane packet set-up: an incoherent packet falls back to the lane's own rays.
-
-    Returns the lane frame, the travel speed of each ray, the slice count and whether
-    the lane can trace its rays (not if its own rays disagree in sign on its axis).
-    """
-    own, origins = _lane_frustum(rays, g)
-    active = _any(rays.active)
-    coherent = packet.coherent & active
-    handled = coherent | own.coherent
-    active &= handled
-    f = _choose(coherent, packet, own)
-    k, sgn = f.axis, f.sign
-    sa0, sa1, sb0, sb1 = f.s_u_min, f.s_u_max, f.s_v_min, f.s_v_max
-    ka, kb = cross_axes(k)
-    # Travel speed along K of every ray (> 0); inactive rays never hold the lane back.
-    d_k = _travel_speeds(rays.d, rays.active, k, sgn)
-    o = rays.o
-    o_k, lo_k = axis_component(o, k), axis_component(g.lo, k)
-    o_a, o_b = axis_component(o, ka), axis_component(o, kb)
-    # Where the frustum's four bounding lines leave the first origin's K plane: the
-    # origin itself, unless parallel rays start from origins of their own.
-    o_a0, o_a1, o_b0, o_b1 = o_a, o_a, o_b, o_b
-    if origins is not None:
-        o_a0, o_a1, o_b0, o_b1 = (
-            o_a + origins.ia0,
-            o_a + origins.ia1,
-            o_b + origins.ib0,
-            o_b + origins.ib1,
-        )
-    dims = Array3f(g.dims)
-    n_k = axis_component(dims, k)
-    strides = Array3f(1.0, dims.x, dims.x * dims.y)
-    mdims = Array3f(g.macro_dims)
-    mstrides = Array3f(1.0, mdims.x, mdims.x * mdims.y)
-    stride_a = Int32(axis_component(strides, ka))
-    # Slices j_first .. j_last along K in the direction of travel.
-    j_first = Int32(dr.clip(dr.floor((o_k + sgn * f.tk_start - lo_k) * g.inv_h), 0.0, n_k - 1))
-    j_last = Int32(dr.clip(dr.floor((o_k + sgn * f.tk_end - lo_k) * g.inv_h), 0.0, n_k - 1))
-    step = Int32(sgn)
-    n_slices = dr.select(active & (f.tk_start <= f.tk_end), (j_last - j_first) * step + 1, 0)
-    lane = _Lane(
-        k=k, ka=ka, kb=kb, sgn=sgn,
-        o_k=o_k, o_a0=o_a0, o_a1=o_a1, o_b0=o_b0, o_b1=o_b1,
-        dk=None if origins is None else origins.dk,
-        lo_k=lo_k, lo_a=axis_component(g.lo, ka), lo_b=axis_component(g.lo, kb),
-        n_a=axis_component(dims, ka), n_b=axis_component(dims, kb),
-        sa0=sa0, sa1=sa1, sb0=sb0, sb1=sb1,
-        # Cull planes a - s * tk = 0 with unit normals: keep a sphere within r of the inside.
-        na0=dr.rsqrt(dr.fma(sa0, sa0, 1.0)), na1=dr.rsqrt(dr.fma(sa1, sa1, 1.0)),
-        nb0=dr.rsqrt(dr.fma(sb0, sb0, 1.0)), nb1=dr.rsqrt(dr.fma(sb1, sb1, 1.0)),
-        stride_k=Int32(axis_component(strides, k)), stride_a=stride_a,
-        stride_b=Int32(axis_component(strides, kb)),
-        mstride_k=Int32(axis_component(mstrides, k)),
-        mstride_a=Int32(axis_component(mstrides, ka)),
-        mstride_b=Int32(axis_component(mstrides, kb)),
-        contiguous=stride_a == 1,  # cells along A are consecutive: a run is one range
-        j_first=j_first, j_last=j_last, step=step,
-        m=Int32(g.macrocell), inv_m=dr.rcp(Float(g.macrocell)),
-        enlarge=rays.enlarge, h=g.h, inv_h=g.inv_h,
-    )  # fmt: skip
-    return lane, d_k, n_slices, handled
-
-
-def _slice(lane: _Lane, i: Int32, skip_test: _Skip, check_slab: Bool):
+def _slice(lane: LaneFrame, i: Int32, skip_test: MacrocellSkip, check_slab: Bool):
     """Slice ``i`` of a lane: its index j, near plane ta, cell ranges, and the slab test.
 
     On entering a slab of M slices (one macrocell layer) with ``check_slab``, the
@@ -662,7 +315,7 @@ def _slice(lane: _Lane, i: Int32, skip_test: _Skip, check_slab: Bool):
     j = lane.j_first + lane.step * i
     k0 = dr.fma(Float(j), lane.h, lane.lo_k)
     ta = dr.minimum((k0 - lane.o_k) * lane.sgn, (k0 + lane.h - lane.o_k) * lane.sgn)
-    mk = _macro_of(j, lane.inv_m)
+    mk = macro_of(j, lane.inv_m)
     j_slab = dr.select(
         lane.step > 0,
         dr.minimum((mk + 1) * lane.m - 1, lane.j_last),
@@ -670,7 +323,7 @@ def _slice(lane: _Lane, i: Int32, skip_test: _Skip, check_slab: Bool):
     )
     slab_slices = (j_slab - j) * lane.step + 1
     tb_slab = ta + Float(slab_slices) * lane.h
-    skip = _slab_is_empty(
+    skip = slab_is_empty(
         _cell_range(lane.sa0, lane.sa1, ta, tb_slab, lane.o_a0, lane.o_a1, lane.enlarge, lane.lo_a,
                     lane.inv_h, lane.n_a),
         _cell_range(lane.sb0, lane.sb1, ta, tb_slab, lane.o_b0, lane.o_b1, lane.enlarge, lane.lo_b,
@@ -686,18 +339,18 @@ def _slice(lane: _Lane, i: Int32, skip_test: _Skip, check_slab: Bool):
     return j, ta, skip, slab_slices, ca0, ca1, cb0, cb1, mk
 
 
-def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1: Int32,
-         skip_test: _Skip, cell_start: UInt32):  # fmt: skip
+def _run(lane: LaneFrame, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1: Int32,
+         skip_test: MacrocellSkip, cell_start: UInt32):  # fmt: skip
     """The run of cells from (ca, cb) along A to the end of its macrocell (or of the range).
 
     Returns its particle range [p, p_end) (empty if the macrocell is), the cell where the
     next run starts (the next row at the end of this one), and the cells the run covered
     and macrocells it skipped (for the statistics).
     """
-    ma = _macro_of(ca, lane.inv_m)
+    ma = macro_of(ca, lane.inv_m)
     run_end = dr.select(lane.contiguous, dr.minimum((ma + 1) * lane.m, ca1 + 1), ca + 1)
-    macro = mk * lane.mstride_k + ma * lane.mstride_a + _macro_of(cb, lane.inv_m) * lane.mstride_b
-    macro_empty = _macro_skipped(skip_test, UInt32(macro))
+    macro = mk * lane.mstride_k + ma * lane.mstride_a + macro_of(cb, lane.inv_m) * lane.mstride_b
+    macro_empty = macro_skipped(skip_test, UInt32(macro))
     cell = UInt32(j * lane.stride_k + ca * lane.stride_a + cb * lane.stride_b)
     p = dr.gather(UInt32, cell_start, cell)
     p_end = dr.gather(UInt32, cell_start, cell + UInt32(run_end - ca), ~macro_empty)
@@ -710,7 +363,7 @@ def _run(lane: _Lane, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1
 
 
 def _next_run(
-    lane: _Lane,
+    lane: LaneFrame,
     cells: _SliceCells,
     ca: Int32,
     cb: Int32,
@@ -720,12 +373,13 @@ def _next_run(
     """The run of cells starting at (ca, cb): its spheres [p, p_end) and the next run's cell."""
     p, p_end, ca, cb, n_cells, skipped = _run(lane, cells.j, cells.mk, ca, cb, cells.ca0,
                                               cells.ca1, scene.skip, scene.cell_start)  # fmt: skip
-    counters = _count(counters, cells=n_cells, macrocell_skips=skipped, work=Bool(True))
+    counters = count(counters, cells=n_cells, macrocell_skips=skipped, work=Bool(True))
     return p, p_end, ca, cb, counters
 
 
 def _fetch_and_cull(
-    lane: _Lane, p: UInt32, refs, records: Float, culling: Bool, skip: _Skip, active=True,
+    lane: LaneFrame, p: UInt32, refs, records: Float, culling: Bool, skip: MacrocellSkip,
+    active=True,
     box: tuple = (),
 ):  # fmt: skip
     """Sphere ``p`` of the current range, and the cull mask: keep it unless its centre
@@ -736,7 +390,7 @@ def _fetch_and_cull(
     seen = Mailbox.holds(box, rec)
     active = Bool(active) & ~seen
     sphere = dr.gather(Array4f, records, rec * 2, active)
-    in_range = _in_range(records, rec, skip, active)
+    wanted = in_range(records, rec, skip, active)
     center = Array3f(sphere.x, sphere.y, sphere.z)
     r = sphere.w
     tc = (axis_component(center, lane.k) - lane.o_k) * lane.sgn
@@ -747,12 +401,12 @@ def _fetch_and_cull(
         & ((bc - lane.o_b0 - lane.sb0 * tc) * lane.nb0 >= -r)
         & ((lane.sb1 * tc - (bc - lane.o_b1)) * lane.nb1 >= -r)
     )
-    return rec, center, r, (inside | ~culling) & in_range & ~seen, seen
+    return rec, center, r, (inside | ~culling) & wanted & ~seen, seen
 
 
 @dr.syntax
 def _traverse(
-    rays: _LaneRays,
+    rays: LaneRays,
     packet: PacketFrustum,
     scene: _Scene,
     *,
@@ -774,10 +428,10 @@ def _traverse(
     Returns per ray the nearest t and record, the counters by name, and whether the lane
     could trace its rays.
     """
-    lane, d_k, n_slices, handled = _lane_setup(rays, packet, scene.g)
+    lane, d_k, n_slices, handled = lane_setup(rays, packet, scene.g)
     nearest = _Nearest(t=tuple(Float(tq) for tq in rays.t_max),
                        record=tuple(UInt32(NO_HIT) for _ in rays.d))  # fmt: skip
-    counters = _counters(stats, lane_work)
+    counters = new_counters(stats, lane_work)
     box = Mailbox.empty(scene.mailbox)  # records the lane dealt with last (standard grid)
     walk = _SliceWalk(i=Int32(0), slab_next=Int32(0))
     # No slice entered yet: an empty cell range, so the first step enters slice 0.
@@ -822,7 +476,7 @@ def _traverse(
 
 
 def _enter_slice(
-    lane: _Lane,
+    lane: LaneFrame,
     walk: _SliceWalk,
     scene: _Scene,
     nearest: _Nearest,
@@ -846,7 +500,7 @@ def _enter_slice(
     )
     skip &= ~done
     slab_next = dr.select(~done & check_slab, i + slab_slices, walk.slab_next)
-    counters = _count(counters, slices=~done & ~skip, slab_skips=skip, work=~done)
+    counters = count(counters, slices=~done & ~skip, slab_skips=skip, work=~done)
     walk = _SliceWalk(i=dr.select(done, n_slices, dr.select(skip, slab_next, i + 1)),
                       slab_next=slab_next)  # fmt: skip
     cells = _SliceCells(j=j, mk=mk, ca0=ca0, ca1=ca1, cb1=cb1)
@@ -856,8 +510,8 @@ def _enter_slice(
 
 @dr.syntax
 def _visit_sphere(
-    lane: _Lane,
-    rays: _LaneRays,
+    lane: LaneFrame,
+    rays: LaneRays,
     scene: _Scene,
     p: UInt32,
     nearest: _Nearest,
@@ -876,7 +530,7 @@ def _visit_sphere(
         nearest = _intersect_rays(rays, center, r, rec, nearest, scene.refs is not None)
         test = Bool(False)
     box = Mailbox.push(box, rec, pending & ~seen)
-    counters = _count(
+    counters = count(
         counters,
         sphere_visits=pending & ~seen,
         culled=pending & ~keep & ~seen,
@@ -885,21 +539,6 @@ def _visit_sphere(
         work=pending,
     )
     return nearest, box, counters
-
-
-def _any(masks: tuple) -> Bool:
-    out = Bool(False)
-    for m in masks:
-        out |= m
-    return out
-
-
-def _travel_speeds(ds: tuple, actives: tuple, k: UInt32, sgn: Float) -> tuple:
-    """|d_K| of each ray along the direction of travel; +inf for inactive rays."""
-    return tuple(
-        dr.select(aq, axis_component(dq, k) * sgn, dr.inf)
-        for dq, aq in zip(ds, actives, strict=True)
-    )
 
 
 def _all_done(
@@ -922,7 +561,7 @@ def _all_done(
 
 
 def _intersect_rays(
-    rays: _LaneRays,
+    rays: LaneRays,
     center: Array3f,
     r: Float,
     rec: UInt32,

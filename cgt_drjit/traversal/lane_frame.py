@@ -1,0 +1,292 @@
+"""A CGT lane's frame: its rays, the frustum it traces (its packet's, or its own rays'
+when the packet is incoherent) and the per-lane set-up of axes, slopes, cull normals,
+strides and the slices to walk."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import drjit as dr
+from drjit.llvm import Array3f, Bool, Float, Int32, UInt32
+
+from ..grid.layout import GridParams
+from .frustum import (
+    PacketFrustum,
+    axis_component,
+    cross_axes,
+    grid_upper,
+    major_axis,
+    ray_box_interval,
+)
+
+
+@dataclass
+class LaneRays:
+    """The rays one lane traces: a shared origin, and per ray its direction, whether it is
+    real, how far it may go (``t_max``) and which record it must not report (``ignore``)."""
+
+    o: Array3f
+    d: tuple
+    active: tuple
+    t_max: tuple
+    ignore: tuple
+    enlarge: Float  # the frustum's shift for this lane (r_max + float32 slack)
+    origins: tuple | None = None  # parallel rays: each ray's own origin (``o``: the first's)
+
+
+@dataclass
+class ParallelOrigins:
+    """Parallel rays from their own origins, relative to the lane's first: the frustum's
+    lines a = ia + s tk cross the first origin's K plane at [ia0, ia1] x [ib0, ib1], and
+    each ray starts ``dk`` further along K (a hit's travel coordinate is dk + t d_K)."""
+
+    ia0: Float
+    ia1: Float
+    ib0: Float
+    ib1: Float
+    dk: tuple
+
+
+def no_packet_frustum() -> PacketFrustum:
+    """Placeholder frustum marked incoherent, so that every lane uses its own rays'."""
+    zero = Float(0.0)
+    return PacketFrustum(UInt32(0), zero, Bool(False), zero, zero, zero, zero, zero, zero)
+
+
+def lane_frustum(rays: LaneRays, g: GridParams) -> tuple[PacketFrustum, ParallelOrigins | None]:
+    """Frustum of one lane's own rays (the fallback of an incoherent packet), and where
+    parallel rays start relative to the lane's first origin (None: one shared origin)."""
+    o, enlarge = rays.o, rays.enlarge
+    mean = rays.d[0]
+    for dq in rays.d[1:]:
+        mean = mean + dq
+    k = major_axis(mean)
+    sgn = dr.select(axis_component(mean, k) >= 0, Float(1.0), Float(-1.0))
+    ka, kb = cross_axes(k)
+    coherent = Bool(True)
+    big = Float(dr.inf)
+    sa0, sa1, sb0, sb1 = Float(big), Float(-big), Float(big), Float(-big)
+    tk0, tk1 = Float(big), Float(-big)
+    ia0, ia1, ib0, ib1, dks = Float(big), Float(-big), Float(big), Float(-big), []
+    for q, (dq, aq) in enumerate(zip(rays.d, rays.active, strict=True)):
+        d_k = axis_component(dq, k) * sgn
+        coherent &= (d_k > 0) | ~aq
+        inv = dr.rcp(dr.maximum(d_k, 1e-30))
+        s_a, s_b = axis_component(dq, ka) * inv, axis_component(dq, kb) * inv
+        sa0, sa1 = (
+            dr.select(aq, dr.minimum(sa0, s_a), sa0),
+            dr.select(aq, dr.maximum(sa1, s_a), sa1),
+        )
+        sb0, sb1 = (
+            dr.select(aq, dr.minimum(sb0, s_b), sb0),
+            dr.select(aq, dr.maximum(sb1, s_b), sb1),
+        )
+        oq, dk = o, None
+        if rays.origins is not None:  # the ray's own origin, relative to the lane's first
+            oq = rays.origins[q]
+            delta = oq - o
+            dk = axis_component(delta, k) * sgn
+            ia = axis_component(delta, ka) - s_a * dk
+            ib = axis_component(delta, kb) - s_b * dk
+            ia0, ia1 = (
+                dr.select(aq, dr.minimum(ia0, ia), ia0),
+                dr.select(aq, dr.maximum(ia1, ia), ia1),
+            )
+            ib0, ib1 = (
+                dr.select(aq, dr.minimum(ib0, ib), ib0),
+                dr.select(aq, dr.maximum(ib1, ib), ib1),
+            )
+            dks.append(dk)
+        t_in, t_out = ray_box_interval(oq, dq, g.lo - enlarge, grid_upper(g) + enlarge)
+        t_in = dr.maximum(t_in, 0.0)
+        meets = aq & (t_in <= t_out)
+        tk_in, tk_out = t_in * d_k, t_out * d_k  # travel coordinates: from the first origin
+        if dk is not None:
+            tk_in, tk_out = dk + tk_in, dk + tk_out
+        tk0 = dr.select(meets, dr.minimum(tk0, tk_in - enlarge), tk0)
+        tk1 = dr.select(meets, dr.maximum(tk1, tk_out + enlarge), tk1)
+    frustum = PacketFrustum(k, sgn, coherent, sa0, sa1, sb0, sb1, tk0, tk1)
+    if rays.origins is None:
+        return frustum, None
+    return frustum, ParallelOrigins(ia0=ia0, ia1=ia1, ib0=ib0, ib1=ib1, dk=tuple(dks))
+
+
+def choose_frustum(mask: Bool, a: PacketFrustum, b: PacketFrustum) -> PacketFrustum:
+    """Frustum ``a`` where ``mask``, else ``b`` (field by field)."""
+    return PacketFrustum(
+        *(dr.select(mask, getattr(a, f.name), getattr(b, f.name)) for f in fields(a))
+    )
+
+
+@dataclass
+class LaneFrame:
+    """A lane's frustum frame: packet axes, origin, slopes, cull normals, grid strides."""
+
+    k: UInt32
+    ka: UInt32
+    kb: UInt32
+    sgn: Float
+    o_k: Float
+    o_a0: Float  # where the frustum's lower and upper A bounds cross the origin's K plane
+    o_a1: Float
+    o_b0: Float
+    o_b1: Float
+    dk: tuple | None  # parallel rays: each ray's start along K (None: a shared origin)
+    lo_k: Float
+    lo_a: Float
+    lo_b: Float
+    n_a: Float
+    n_b: Float
+    sa0: Float
+    sa1: Float
+    sb0: Float
+    sb1: Float
+    na0: Float
+    na1: Float
+    nb0: Float
+    nb1: Float
+    stride_k: Int32
+    stride_a: Int32
+    stride_b: Int32
+    mstride_k: Int32
+    mstride_a: Int32
+    mstride_b: Int32
+    contiguous: Bool
+    j_first: Int32
+    j_last: Int32
+    step: Int32
+    m: Int32
+    inv_m: Float
+    enlarge: Float
+    h: Float
+    inv_h: Float
+
+
+def lane_setup(rays: LaneRays, packet: PacketFrustum, g: GridParams):
+    """Per-lane packet set-up: an incoherent packet falls back to the lane's own rays.
+
+    Returns the lane frame, the travel speed of each ray, the slice count and whether
+    the lane can trace its rays (not if its own rays disagree in sign on its axis).
+    """
+    own, origins = lane_frustum(rays, g)
+    active = any_of(rays.active)
+    coherent = packet.coherent & active
+    handled = coherent | own.coherent
+    active &= handled
+    f = choose_frustum(coherent, packet, own)
+    k, sgn = f.axis, f.sign
+    sa0, sa1, sb0, sb1 = f.s_u_min, f.s_u_max, f.s_v_min, f.s_v_max
+    ka, kb = cross_axes(k)
+    # Travel speed along K of every ray (> 0); inactive rays never hold the lane back.
+    d_k = travel_speeds(rays.d, rays.active, k, sgn)
+    o = rays.o
+    o_k, lo_k = axis_component(o, k), axis_component(g.lo, k)
+    o_a, o_b = axis_component(o, ka), axis_component(o, kb)
+    # Where the frustum's four bounding lines leave the first origin's K plane: the
+    # origin itself, unless parallel rays start from origins of their own.
+    o_a0, o_a1, o_b0, o_b1 = o_a, o_a, o_b, o_b
+    if origins is not None:
+        o_a0, o_a1, o_b0, o_b1 = (
+            o_a + origins.ia0,
+            o_a + origins.ia1,
+            o_b + origins.ib0,
+            o_b + origins.ib1,
+        )
+    dims = Array3f(g.dims)
+    n_k = axis_component(dims, k)
+    strides = Array3f(1.0, dims.x, dims.x * dims.y)
+    mdims = Array3f(g.macro_dims)
+    mstrides = Array3f(1.0, mdims.x, mdims.x * mdims.y)
+    stride_a = Int32(axis_component(strides, ka))
+    # Slices j_first .. j_last along K in the direction of travel.
+    j_first = Int32(dr.clip(dr.floor((o_k + sgn * f.tk_start - lo_k) * g.inv_h), 0.0, n_k - 1))
+    j_last = Int32(dr.clip(dr.floor((o_k + sgn * f.tk_end - lo_k) * g.inv_h), 0.0, n_k - 1))
+    step = Int32(sgn)
+    n_slices = dr.select(active & (f.tk_start <= f.tk_end), (j_last - j_first) * step + 1, 0)
+    lane = LaneFrame(
+        k=k, ka=ka, kb=kb, sgn=sgn,
+        o_k=o_k, o_a0=o_a0, o_a1=o_a1, o_b0=o_b0, o_b1=o_b1,
+        dk=None if origins is None else origins.dk,
+        lo_k=lo_k, lo_a=axis_component(g.lo, ka), lo_b=axis_component(g.lo, kb),
+        n_a=axis_component(dims, ka), n_b=axis_component(dims, kb),
+        sa0=sa0, sa1=sa1, sb0=sb0, sb1=sb1,
+        # Cull planes a - s * tk = 0 with unit normals: keep a sphere within r of the inside.
+        na0=dr.rsqrt(dr.fma(sa0, sa0, 1.0)), na1=dr.rsqrt(dr.fma(sa1, sa1, 1.0)),
+        nb0=dr.rsqrt(dr.fma(sb0, sb0, 1.0)), nb1=dr.rsqrt(dr.fma(sb1, sb1, 1.0)),
+        stride_k=Int32(axis_component(strides, k)), stride_a=stride_a,
+        stride_b=Int32(axis_component(strides, kb)),
+        mstride_k=Int32(axis_component(mstrides, k)),
+        mstride_a=Int32(axis_component(mstrides, ka)),
+        mstride_b=Int32(axis_component(mstrides, kb)),
+        contiguous=stride_a == 1,  # cells along A are consecutive: a run is one range
+        j_first=j_first, j_last=j_last, step=step,
+        m=Int32(g.macrocell), inv_m=dr.rcp(Float(g.macrocell)),
+        enlarge=rays.enlarge, h=g.h, inv_h=g.inv_h,
+    )  # fmt: skip
+    return lane, d_k, n_slices, handled
+
+
+def any_of(masks: tuple) -> Bool:
+    out = Bool(False)
+    for m in masks:
+        out |= m
+    return out
+
+
+def travel_speeds(ds: tuple, actives: tuple, k: UInt32, sgn: Float) -> tuple:
+    """|d_K| of each ray along the direction of travel; +inf for inactive rays."""
+    return tuple(
+        dr.select(aq, axis_component(dq, k) * sgn, dr.inf)
+        for dq, aq in zip(ds, actives, strict=True)
+    )
+
+
+def gather_lane_rays(
+    o: Array3f,
+    d: Array3f,
+    active: Bool,
+    t_max: Float | None,
+    ignore: UInt32 | None,
+    enlarge: Float,
+    rays_per_lane: int,
+    parallel: bool,
+) -> LaneRays:
+    """Each lane's ``rays_per_lane`` consecutive rays (parallel rays keep their origins)."""
+    n_lanes = dr.width(d) // rays_per_lane
+    first_ray = dr.arange(UInt32, n_lanes) * dr.opaque(UInt32, rays_per_lane)
+    ray_of = [first_ray + q for q in range(rays_per_lane)]
+    lane_enlarge = dr.gather(Float, enlarge, first_ray)
+    origins = None
+    if parallel:
+        origins = tuple(dr.gather(Array3f, o, r) for r in ray_of)
+        for r in ray_of[1:]:
+            lane_enlarge = dr.maximum(lane_enlarge, dr.gather(Float, enlarge, r))
+    return LaneRays(
+        o=dr.gather(Array3f, o, first_ray),  # the rays of a lane share an origin
+        d=tuple(dr.gather(Array3f, d, r) for r in ray_of),
+        active=tuple(dr.gather(Bool, active, r) for r in ray_of),
+        t_max=tuple(Float(dr.inf) if t_max is None else dr.gather(Float, t_max, r)
+                    for r in ray_of),
+        ignore=tuple(None if ignore is None else dr.gather(UInt32, ignore, r) for r in ray_of),
+        enlarge=lane_enlarge,
+        origins=origins,
+    )  # fmt: skip
+
+
+def rays_of_lanes(
+    t: tuple, record: tuple, handled: Bool, active: Bool, n_rays: int
+) -> tuple[Float, UInt32, Bool]:
+    """Lane results back in ray order: each ray's t and record, and whether it must be
+    traced again (its lane's own rays disagreed in sign on the major axis)."""
+    rays_per_lane = len(t)
+    if rays_per_lane == 1:  # a lane of one ray always agrees with itself
+        return t[0], record[0], Bool(False)
+    ray = dr.arange(UInt32, n_rays)
+    lane_of_ray = ray // dr.opaque(UInt32, rays_per_lane)
+    q_of_ray = ray - lane_of_ray * dr.opaque(UInt32, rays_per_lane)
+    t_ray = dr.gather(Float, t[0], lane_of_ray)
+    record_ray = dr.gather(UInt32, record[0], lane_of_ray)
+    for q in range(1, rays_per_lane):
+        t_ray = dr.select(q_of_ray == q, dr.gather(Float, t[q], lane_of_ray), t_ray)
+        record_ray = dr.select(q_of_ray == q, dr.gather(UInt32, record[q], lane_of_ray), record_ray)
+    return t_ray, record_ray, dr.gather(Bool, ~handled, lane_of_ray) & active
