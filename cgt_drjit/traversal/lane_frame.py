@@ -73,14 +73,8 @@ def lane_frustum(rays: LaneRays, g: GridParams) -> tuple[PacketFrustum, Parallel
         coherent &= (d_k > 0) | ~aq
         inv = dr.rcp(dr.maximum(d_k, 1e-30))
         s_a, s_b = axis_component(dq, ka) * inv, axis_component(dq, kb) * inv
-        sa0, sa1 = (
-            dr.select(aq, dr.minimum(sa0, s_a), sa0),
-            dr.select(aq, dr.maximum(sa1, s_a), sa1),
-        )
-        sb0, sb1 = (
-            dr.select(aq, dr.minimum(sb0, s_b), sb0),
-            dr.select(aq, dr.maximum(sb1, s_b), sb1),
-        )
+        sa0, sa1 = _widen(sa0, sa1, s_a, aq)
+        sb0, sb1 = _widen(sb0, sb1, s_b, aq)
         oq, dk = o, None
         if rays.origins is not None:  # the ray's own origin, relative to the lane's first
             oq = rays.origins[q]
@@ -88,14 +82,8 @@ def lane_frustum(rays: LaneRays, g: GridParams) -> tuple[PacketFrustum, Parallel
             dk = axis_component(delta, k) * sgn
             ia = axis_component(delta, ka) - s_a * dk
             ib = axis_component(delta, kb) - s_b * dk
-            ia0, ia1 = (
-                dr.select(aq, dr.minimum(ia0, ia), ia0),
-                dr.select(aq, dr.maximum(ia1, ia), ia1),
-            )
-            ib0, ib1 = (
-                dr.select(aq, dr.minimum(ib0, ib), ib0),
-                dr.select(aq, dr.maximum(ib1, ib), ib1),
-            )
+            ia0, ia1 = _widen(ia0, ia1, ia, aq)
+            ib0, ib1 = _widen(ib0, ib1, ib, aq)
             dks.append(dk)
         t_in, t_out = ray_box_interval(oq, dq, g.lo - enlarge, grid_upper(g) + enlarge)
         t_in = dr.maximum(t_in, 0.0)
@@ -109,6 +97,11 @@ def lane_frustum(rays: LaneRays, g: GridParams) -> tuple[PacketFrustum, Parallel
     if rays.origins is None:
         return frustum, None
     return frustum, ParallelOrigins(ia0=ia0, ia1=ia1, ib0=ib0, ib1=ib1, dk=tuple(dks))
+
+
+def _widen(lo: Float, hi: Float, value: Float, mask: Bool) -> tuple[Float, Float]:
+    """[lo, hi] grown to hold ``value`` where ``mask`` (an inactive ray widens nothing)."""
+    return dr.select(mask, dr.minimum(lo, value), lo), dr.select(mask, dr.maximum(hi, value), hi)
 
 
 def choose_frustum(mask: Bool, a: PacketFrustum, b: PacketFrustum) -> PacketFrustum:
