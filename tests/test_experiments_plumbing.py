@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
-sys.path.insert(0, str(EXPERIMENTS))
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # the experiments package, as `python -m experiments...` sees it
 
-import common  # noqa: E402
-import run_all  # noqa: E402
+from experiments import run_all  # noqa: E402
+from experiments.lib import common  # noqa: E402
 
 
 def test_01_spread_median_range_and_json_summary():

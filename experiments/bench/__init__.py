@@ -1,0 +1,1 @@
+"""Benchmarks, the CGT profile, the agreement with Mitsuba 3 and the ablations."""

@@ -1,0 +1,92 @@
+"""Feature benchmark: soft-shadow cost and run-time parameter range culling on the JP8 analog.
+
+* frame time at 1024^2 with no shadows and 2x2 / 4x4 / 8x8 shadow rays per pixel
+  (area light at 5 % of the data's solid angle, ``--light auto``);
+* range culling keeping ~40 % of the particles (a temperature range), during
+  traversal, against rendering a grid built from only the kept particles.
+Median (min-max) of ``--repeats`` frames after a warm-up, each section's frames timed
+round-robin in one loop, all cores. Writes
+paper_tables/bench_features.{json,md}.
+
+Goals (issue "Visualization features"): 4x4 shadows <= 6x the unshadowed frame (the paper:
+3.8-9.6x); range culling within 1.4x of the preprocessed set (the paper: 1.38-2.28x).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from cgt_drjit.camera import Camera
+from cgt_drjit.datasets import make_dataset
+from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.render import Settings
+from cgt_drjit.shading import auto_rectangle_light
+from experiments.lib.common import (
+    REPEATS,
+    TABLES,
+    machine_info,
+    machine_markdown,
+    markdown_table,
+    ratio,
+    timing_note,
+    write_json,
+)
+from experiments.lib.tables import frames_ms
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument("--quick", action="store_true", help="small scene and image")
+    args = parser.parse_args()
+    scale, size = (0.05, 256) if args.quick else (1.0, 1024)
+    ps = make_dataset("jp8", scale=scale)
+    grid = SphereCenterGrid.build(ps)
+    cam = Camera.auto_frame(*ps.bounds, size, size)
+    light = auto_rectangle_light(*ps.bounds, cam.origin, cam.up)
+
+    times, _ = frames_ms({n: (grid, cam, Settings(light=light, shadows=n))
+                          for n in (0, 2, 4, 8)}, args.repeats)  # fmt: skip
+    shadows = [{"shadows": n, "rays_per_hit": n * n, "frame_ms": ms,
+                "cost_vs_unshadowed": ratio(ms, times[0])} for n, ms in times.items()]  # fmt: skip
+
+    temperature = ps.attribute("temperature")
+    lo, hi = (float(v) for v in np.quantile(temperature, [0.0, 0.40]))
+    keep = (temperature >= np.float32(lo)) & (temperature <= np.float32(hi))
+    subset_grid = SphereCenterGrid.build(ps.subset(keep))
+    times, _ = frames_ms({"culled": (grid, cam, Settings(cull=(("temperature", lo, hi),))),
+                          "pre": (subset_grid, cam, Settings()),
+                          "full": (grid, cam, Settings())}, args.repeats)  # fmt: skip
+    culled_ms, pre_ms = times["culled"], times["pre"]
+    culling = {"attribute": "temperature", "range": [lo, hi], "kept_fraction": float(keep.mean()),
+               "culled_frame_ms": culled_ms, "preprocessed_frame_ms": pre_ms,
+               "full_frame_ms": times["full"],
+               "culled_vs_preprocessed": ratio(culled_ms, pre_ms)}  # fmt: skip
+
+    info = machine_info()
+    payload = {"machine": info, "particles": ps.n, "size": size, "shadows": shadows,
+               "range_culling": culling}  # fmt: skip
+    write_json(TABLES / "bench_features.json", payload)
+    md = ["# Feature benchmark (JP8 analog)", "", machine_markdown(info), "",
+          f"{ps.n:,} particles, {size}x{size}, default traversal; each section's frames "
+          "interleaved in one loop.", "", timing_note(args.repeats), "",
+          "## Soft shadows (area light, 5 % solid angle)", "",
+          markdown_table(["shadow rays per hit", "frame ms", "x unshadowed"],
+                         [[f"{r['shadows']}x{r['shadows']}" if r["shadows"] else "none",
+                           r["frame_ms"], r["cost_vs_unshadowed"]] for r in shadows]),
+          "", "Goal: 4x4 <= 6x the unshadowed frame (paper: 3.8-9.6x).", "",
+          "## Run-time parameter range culling", "",
+          markdown_table(["kept", "culled during traversal ms", "preprocessed ms",
+                          "culled / preprocessed", "all particles ms"],
+                         [[f"{100 * culling['kept_fraction']:.1f} %", culled_ms, pre_ms,
+                           culling["culled_vs_preprocessed"], times["full"]]]),
+          "", f"Range: temperature in [{lo:.1f}, {hi:.1f}]. Goal: within 1.4x of the "
+          "preprocessed set (paper: 1.38-2.28x)."]  # fmt: skip
+    (TABLES / "bench_features.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md[-12:]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Figure scripts (figures/*.png) and the colour-map export."""

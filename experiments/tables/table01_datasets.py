@@ -1,0 +1,60 @@
+"""Table I: each dataset's particles, data size, grid and frame rate at 1024^2.
+
+All cores; our fastest traversal (2x2 packets unrolled in one lane) and the paper's 8x8
+packets, Lambertian headlight, the two timed round-robin in one loop. Data size counts the
+32-byte particle records as the paper does; bytes are everything the traversal reads
+(records, cell starts, id map, macrocells).
+"""
+
+from __future__ import annotations
+
+from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.render import Settings
+from experiments.lib.common import within_noise
+from experiments.lib.paper_values import TABLE_I
+from experiments.lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, write_table
+
+
+def main() -> None:
+    mode = parse_mode(__doc__.splitlines()[0])
+    rows = []
+    for name, ps in datasets(mode):
+        grid = SphereCenterGrid.build(ps)
+        cam = camera_for(ps, mode.size)
+        configs = {"best": (grid, cam, Settings()), "8x8": (grid, cam, Settings(packet=8))}
+        times, _ = frames_ms(configs, mode.repeats)
+        best_ms, paper8_ms = times["best"], times["8x8"]
+        p_count, p_size, p_fps = TABLE_I[name]
+        rows.append([name, ps.n, p_count, f"{32 * ps.n / 2**20:.2f} MB", p_size,
+                     "x".join(map(str, grid.layout.dims)), grid.memory_bytes / ps.n,
+                     fps(best_ms), fps(paper8_ms), p_fps])  # fmt: skip
+        print(name, f"{fps(best_ms):.1f} fps", flush=True)
+        del grid
+    header = ["dataset", "particles", "paper particles", "data size", "paper data size",
+              "grid", "bytes/particle", "fps (2x2 unrolled)", "fps (8x8)", "paper fps"]  # fmt: skip
+    by_rate = sorted(rows, key=lambda r: r[7])
+    slowest, fastest = by_rate[0], by_rate[-1]
+    torso, foam = (next(r for r in rows if r[0] == n) for n in ("BulletTorso", "Foam"))
+    reading = (
+        "Particle counts match the paper's by construction (procedural analogs of its MPM "
+        "data; the geometry is ours). The paper's rates come from 16 Opteron cores, ours "
+        "from 2 cores with 16-wide AVX-512, so absolute fps do not compare directly. "
+        f"Our rates span {slowest[7]:.1f} fps ({slowest[0]}) to {fastest[7]:.1f} fps "
+        f"({fastest[0]}) with our fastest traversal; the paper's 8x8 packets run at "
+        f"{min(r[8] for r in rows):.1f}-{max(r[8] for r in rows):.1f} fps here. "
+        f"BulletTorso (34.9 M) renders at {torso[7]:.1f} fps against Foam's (7.2 M) "
+        f"{foam[7]:.1f}: "
+        + ("within noise (their ranges overlap). " if within_noise(torso[7], foam[7]) else "")
+        + ("faster, as in the paper (depth complexity, not particle count, sets the cost)."
+           if torso[7] > foam[7] else
+           "not faster, unlike the paper: our torso analog is a dense solid seen face-on, "
+           f"with {torso[1] / foam[1]:.1f}x Foam's particles.")
+    )  # fmt: skip
+    write_table(1, "datasets and frame rates", header, rows, mode,
+                {"image": f"{mode.size}^2", "packets": "2x2 unrolled (ours) and 8x8",
+                 "shading": "Lambertian headlight", "lambda": 1, "macrocell": 6}, reading,
+                "all cores")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

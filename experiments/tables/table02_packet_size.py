@@ -1,0 +1,148 @@
+"""Table II: frame rate against packet size (2x2 ... 16x16), single thread.
+
+For each packet edge P our two kernel mappings: ray lanes (unroll 1, one SIMD lane per
+ray, a P x P packet spans P^2 lanes) and unrolled (unroll 2, 2x2 rays in each lane),
+beside the paper's single-thread rates. The paper's 4-wide SSE favoured 8x8 packets;
+our 16-wide AVX-512 vectors hold several small packets at once.
+"""
+
+from __future__ import annotations
+
+from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.render import Settings
+from experiments.lib.common import within_noise
+from experiments.lib.paper_values import TABLE_II, TABLE_II_PACKETS
+from experiments.lib.tables import (
+    camera_for,
+    datasets,
+    fps,
+    frames_ms,
+    parse_mode,
+    threads,
+    write_table,
+)
+
+MAPPINGS = {"lanes": 1, "unrolled": 2}  # label -> unroll
+
+
+def label(p: int) -> str:
+    return f"{p}x{p}"
+
+
+def argmax(rates: dict[int, float]) -> int:
+    return max(rates, key=rates.__getitem__)
+
+
+def main() -> None:
+    mode = parse_mode(__doc__.splitlines()[0])
+    # dataset -> "lanes" | "unrolled" | "paper" -> packet -> fps
+    results: dict[str, dict[str, dict[int, float]]] = {}
+    with threads(1):
+        for name, ps in datasets(mode):
+            grid = SphereCenterGrid.build(ps)
+            cam = camera_for(ps, mode.size)
+            res = {"paper": dict(zip(TABLE_II_PACKETS, TABLE_II[name], strict=True))}
+            configs = {
+                (mapping, p): (grid, cam, Settings(packet=p, unroll=unroll))
+                for mapping, unroll in MAPPINGS.items()
+                for p in TABLE_II_PACKETS
+            }
+            times, _ = frames_ms(configs, mode.repeats)  # all eight interleaved
+            for mapping in MAPPINGS:
+                res[mapping] = {p: fps(times[mapping, p]) for p in TABLE_II_PACKETS}
+            results[name] = res
+            print(name, {k: label(argmax(v)) for k, v in res.items()}, flush=True)
+            del grid, ps
+        header = ["dataset"]
+        for p in TABLE_II_PACKETS:
+            header += [f"{label(p)} lanes", f"{label(p)} unrolled", f"{label(p)} paper"]
+        header += ["best lanes", "best unrolled", "best paper"]
+        rows: list[list[object]] = []
+        for name, res in results.items():
+            row: list[object] = [name]
+            for p in TABLE_II_PACKETS:
+                row += [res["lanes"][p], res["unrolled"][p], res["paper"][p]]
+            row += [label(argmax(res[k])) for k in ("lanes", "unrolled", "paper")]
+            rows.append(row)
+        best = {d: {k: argmax(v) for k, v in res.items()} for d, res in results.items()}
+        # packets whose fps range overlaps the best one's: not distinguishable from it
+        ties = {
+            d: {
+                k: [p for p in TABLE_II_PACKETS if within_noise(v[p], v[argmax(v)])]
+                for k, v in res.items()
+                if k in MAPPINGS
+            }
+            for d, res in results.items()
+        }
+        write_table(
+            2,
+            "packet size, single thread",
+            header,
+            rows,
+            mode,
+            {
+                "image": f"{mode.size}^2",
+                "method": "cgt (sphere-center grid)",
+                "packets": ", ".join(map(label, TABLE_II_PACKETS)),
+                "mappings": "lanes = unroll 1, unrolled = unroll 2 (2x2 rays per lane)",
+                "culling": "on",
+                "shading": "Lambertian headlight",
+                "lambda": 1,
+                "macrocell": 6,
+                "frames": "all eight of a dataset interleaved",
+            },
+            reading(results),
+            "1 (single thread)",
+            {
+                "best_packet": best,
+                "within_noise_of_best": ties,
+                "default": {"packet": Settings().packet, "unroll": Settings().unroll},
+            },
+        )
+
+
+def reading(results: dict[str, dict[str, dict[int, float]]]) -> str:
+    """Two to four sentences computed from the measured rates."""
+    n = len(results)
+    ours = {d: argmax(r["unrolled"]) for d, r in results.items()}
+    paper = {d: argmax(r["paper"]) for d, r in results.items()}
+    agree = [d for d in results if ours[d] == paper[d]]
+    lanes_agree = sum(argmax(r["lanes"]) == paper[d] for d, r in results.items())
+    smaller = sum(ours[d] < paper[d] for d in results)
+    larger = sum(ours[d] > paper[d] for d in results)
+    ratios = {p: [r["unrolled"][p] / r["lanes"][p] for r in results.values()]
+              for p in TABLE_II_PACKETS}  # fmt: skip
+    lo, hi = min(map(min, ratios.values())), max(map(max, ratios.values()))
+    faster_at = [label(p) for p, v in ratios.items() if min(v) > 1.0]
+    big = TABLE_II_PACKETS[-1]
+    drop = sum(r["unrolled"][big] < max(r["unrolled"].values()) for r in results.values())
+    paper_drop = sum(r["paper"][big] < max(r["paper"].values()) for r in results.values())
+    text = (
+        "Best packet, ours (unrolled) vs the paper's: "
+        + ", ".join(f"{d} {label(ours[d])} vs {label(paper[d])}" for d in results)
+        + f"; the optimum matches for {len(agree)} of {n} datasets, ours is smaller for "
+        f"{smaller} and larger for {larger} (with the ray-lanes mapping it matches for "
+        f"{lanes_agree} of {n}). "
+        f"The unrolled mapping runs at {lo:.2f}-{hi:.2f}x the ray-lanes mapping over all "
+        "packets and datasets"
+        + (f" (faster for every dataset at {', '.join(faster_at)})" if faster_at else "")
+        + ". "
+        f"{label(big)} packets are slower than the best packet for {drop} of {n} datasets "
+        f"with us and {paper_drop} of {n} in the paper (wide frusta visit more cells and "
+        "cull less). "
+    )
+    if smaller > n // 2:
+        text += (
+            "The shift to smaller packets is what 16-wide AVX-512 predicts against the "
+            "paper's 4-wide SSE: one small packet per lane already fills the vector."
+        )
+    else:
+        text += (
+            "The paper's 8x8 optimum came from 4-wide SSE; with our 16-wide AVX-512 "
+            "mapping the optimum did not move to smaller packets for most datasets here."
+        )
+    return text
+
+
+if __name__ == "__main__":
+    main()

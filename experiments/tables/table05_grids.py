@@ -1,0 +1,117 @@
+"""Table V: the standard grid against the sphere-center grid, single thread.
+
+CGT over a standard grid (each particle referenced by every cell its sphere overlaps)
+and over the sphere-center grid (each particle in the one cell holding its centre, cells
+searched one sphere radius beyond the frustum), at the paper's 8x8 packets and at our
+best configuration (2x2 packets, each unrolled in one lane); speed-up = sphere-center
+fps / standard fps. Both grids are alive at once, and the four frames of a dataset are
+timed round-robin in one loop, so each speed-up is a median (min-max) of per-round ratios.
+"""
+
+from __future__ import annotations
+
+from statistics import geometric_mean
+
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from cgt_drjit.render import Settings
+from experiments.lib.common import ratio, spread_range
+from experiments.lib.paper_values import TABLE_V
+from experiments.lib.tables import (
+    camera_for,
+    datasets,
+    fps,
+    frames_ms,
+    parse_mode,
+    threads,
+    write_table,
+)
+
+CONFIGS = {"8x8": (8, 2), "2x2 unrolled": (2, 2)}  # label -> (packet, unroll)
+GRIDS = {"standard": StandardGrid, "cgt": SphereCenterGrid}  # method -> grid class
+
+
+def main() -> None:
+    mode = parse_mode(__doc__.splitlines()[0])
+    rows: list[list[object]] = []
+    speedups: dict[str, dict[str, float]] = {}  # dataset -> config label | "paper" -> x
+    refs: dict[str, float] = {}  # dataset -> standard-grid references per particle
+    with threads(1):
+        for name, ps in datasets(mode):
+            cam = camera_for(ps, mode.size)
+            grids = {method: cls.build(ps) for method, cls in GRIDS.items()}
+            refs[name] = grids["standard"].n_refs / ps.n
+            configs = {}
+            for method in GRIDS:
+                for label, (packet, unroll) in CONFIGS.items():
+                    settings = Settings(method=method, packet=packet, unroll=unroll)
+                    configs[method, label] = (grids[method], cam, settings)
+            times, _ = frames_ms(configs, mode.repeats)
+            rate = {key: fps(ms) for key, ms in times.items()}
+            del grids, configs
+            paper_std, paper_sc, paper_x = TABLE_V[name]
+            speedups[name] = {lb: ratio(rate["cgt", lb], rate["standard", lb]) for lb in CONFIGS}
+            speedups[name]["paper"] = paper_x
+            row: list[object] = [name, refs[name]]
+            for label in CONFIGS:
+                row += [rate["standard", label], rate["cgt", label], speedups[name][label]]
+            rows.append([*row, paper_std, paper_sc, paper_x])
+            print(name, {k: f"{v:.2f}x" for k, v in speedups[name].items()}, flush=True)
+            del ps
+        header = ["dataset", "standard refs/particle"]
+        for label in CONFIGS:
+            header += [f"standard {label}", f"sphere-center {label}", f"speed-up {label}"]
+        header += ["paper standard", "paper sphere-center", "paper speed-up"]
+        write_table(5, "standard grid vs sphere-center grid, single thread", header, rows,
+                    mode, {"image": f"{mode.size}^2",
+                           "methods": "standard (CGT over the standard grid), cgt (sphere-center)",
+                           "configurations": "8x8 packets unroll 2 (the paper's packet); "
+                                             "2x2 packets unroll 2 (our best)",
+                           "paper": "8x8 packets", "culling": "on",
+                           "shading": "Lambertian headlight", "lambda": 1, "macrocell": 6,
+                           "frames": f"{mode.repeats} rounds, the four frames interleaved"},
+                    reading(speedups, refs), "1 (single thread)")  # fmt: skip
+
+
+def reading(speedups: dict[str, dict[str, float]], refs: dict[str, float]) -> str:
+    """Two to four sentences computed from the measured speed-ups."""
+    n = len(speedups)
+    parts = []
+    for label in (*CONFIGS, "paper"):
+        xs = [s[label] for s in speedups.values()]
+        wins = sum(spread_range(x)[0] > 1.0 for x in xs)
+        noise = sum(spread_range(x)[0] <= 1.0 <= spread_range(x)[1] for x in xs)
+        who = "the paper" if label == "paper" else f"ours at {label}"
+        parts.append(
+            f"{who} {min(xs):.2f}-{max(xs):.2f}x (geometric mean {geometric_mean(xs):.2f}x, "
+            f"sphere-center faster beyond the noise for {wins} of {n}"
+            + (f", within noise for {noise}" if noise else "")
+            + ")"
+        )
+    most = max(refs, key=refs.__getitem__)
+    rank = 1 + sorted(speedups, key=lambda d: -speedups[d]["8x8"]).index(most)
+    top_ours = max(speedups, key=lambda d: speedups[d]["8x8"])
+    top_paper = max(speedups, key=lambda d: speedups[d]["paper"])
+    mean_8 = geometric_mean([s["8x8"] for s in speedups.values()])
+    mean_2 = geometric_mean([s["2x2 unrolled"] for s in speedups.values()])
+    mean_p = geometric_mean([s["paper"] for s in speedups.values()])
+    verdict = (
+        "so the paper's finding that the sphere-center grid is faster reproduces on average"
+        if mean_8 > 1.0 and mean_2 > 1.0
+        else "so the paper's finding reproduces only in part"
+        if mean_8 > 1.0 or mean_2 > 1.0
+        else "so the paper's finding does not reproduce here"
+    )
+    return (
+        f"Speed-up of the sphere-center grid over the standard grid: {'; '.join(parts)}; "
+        f"{verdict}. "
+        f"Our gain at 8x8 is {'larger' if mean_8 > mean_p else 'smaller'} than the paper's "
+        f"on average and {'larger' if mean_2 > mean_8 else 'smaller'} with 2x2 packets than "
+        f"with 8x8; the largest gain at 8x8 is on {top_ours} (the paper's: {top_paper}). "
+        f"The standard grid holds {min(refs.values()):.2f}-{max(refs.values()):.2f} "
+        f"references per particle (every cell a sphere's box overlaps); the most, {most}, "
+        f"ranks {rank} of {n} by our 8x8 speed-up."
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,339 @@
+"""Table X: CGT beside single-ray traversal, Mitsuba 3 and OVITO, fps on the same frames.
+
+All cores; every dataset at the mode's scale, the tables' camera and image size, measured
+in one run. Rows: our CGT (default Settings(): 2x2 packets unrolled in one lane); our
+single-ray 3D-DDA over the sphere-center grid and over the standard grid; Mitsuba 3's
+``ray_intersect_preliminary`` on the same primary rays (one ``ellipsoids`` shape, extent
+1.0, Embree BVH); a full Mitsuba render (``mi.render``, 1 spp at pixel centres, ``direct``
+integrator with one emitter sample and no BSDF sample, a diffuse 0.8 grey BSDF and a point
+light at the camera: primary visibility, one shadow ray per hit, Lambertian headlight
+shading); and OVITO's Tachyon and OSPRay renderers (when the ``ovito`` package and a
+Vulkan loader are present) with anti-aliasing, shadows and ambient occlusion off.
+
+Every peer gets its best ray order: the single-ray DDA and Mitsuba's traversal run on the
+same primary rays in scanline order and in CGT's tile order (8x8 tiles of 2x2 blocks, the
+same rays reordered; Mitsuba also with and without its ``coherent`` flag), and the faster
+one enters the ratios. Three interleaved loops per dataset, each with CGT in it: (A) CGT
+and the four single-ray frames; (B) CGT, Mitsuba's four traversals and mi.render; (C) CGT
+and OVITO's two renderers. Each ratio pairs CGT with the peer of the same loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import drjit as dr
+import numpy as np
+
+from cgt_drjit.camera import Camera
+from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.mitsuba_scene import ensure_variant
+from cgt_drjit.particles import ParticleSet
+from cgt_drjit.render import Settings, grid_for_method, render
+from experiments.lib.common import interleave, ratio, timed
+from experiments.lib.paper_values import TABLE_X
+from experiments.lib.tables import (
+    Mode,
+    camera_for,
+    datasets,
+    fps,
+    parse_mode,
+    rays_frame,
+    time_builds,
+    write_table,
+)
+
+# Mitsuba's ellipsoids BVH builds at ~1 M particles/s on 2 cores, so even BulletTorso
+# (34.9 M) stays within a minute or two; above this count the Mitsuba rows are skipped.
+MITSUBA_MAX_PARTICLES = 40_000_000
+# OVITO prepares its renderer's scene in every render_image call (Tachyon: ~2 s a frame per
+# million particles on 2 cores), so BulletTorso would take minutes a frame and several GB;
+# above this count its rows are skipped.
+OVITO_MAX_PARTICLES = 10_000_000
+ABSENT = "n/a"
+
+
+def mitsuba_scene_dict(ps: ParticleSet, camera: Camera) -> dict[str, Any]:
+    """One ellipsoids shape (extent 1.0), grey diffuse BSDF, point headlight, our sensor."""
+    mi = ensure_variant()
+    data = np.zeros((ps.n, 10), dtype=np.float32)
+    data[:, 0:3] = ps.positions
+    data[:, 3:6] = np.asarray(ps.radii, dtype=np.float32)[:, None]
+    data[:, 9] = 1.0  # identity quaternion (x, y, z, w)
+    lo, hi = (np.asarray(b, dtype=np.float64) for b in ps.bounds)
+    distance2 = float(np.sum((np.asarray(camera.origin) - (lo + hi) / 2) ** 2))
+    far = 2.0 * (np.sqrt(distance2) + float(np.linalg.norm(hi - lo)))
+    return {
+        "type": "scene",
+        "particles": {
+            "type": "ellipsoids",
+            "data": mi.TensorXf(data),
+            "extent": 1.0,
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.8] * 3}},
+        },
+        "headlight": {
+            "type": "point",
+            "position": list(map(float, camera.origin)),
+            "intensity": {"type": "rgb", "value": [distance2] * 3},  # irradiance ~1 at centre
+        },
+        "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0},
+        "sensor": camera.to_mitsuba(far_clip=max(far, 1e4)),
+    }
+
+
+def mitsuba_loop(ps: ParticleSet, camera: Camera, cgt: Callable[[], float],
+                 repeats: int) -> dict[str, Any]:  # fmt: skip
+    """Loop B: CGT, Mitsuba's ray_intersect_preliminary (scanline / tile order, coherent
+    flag off / on, the same rays) and mi.render, interleaved; plus Mitsuba's scene build."""
+    if ps.n > MITSUBA_MAX_PARTICLES:
+        return {"skipped": f"{ps.n:,} particles > {MITSUBA_MAX_PARTICLES:,}"}
+    mi = ensure_variant()
+    start = time.perf_counter()
+    scene = mi.load_dict(mitsuba_scene_dict(ps, camera))
+    build_ms = (time.perf_counter() - start) * 1e3
+    best = Settings()
+    orders = {"scanline": camera.generate_rays("scanline"),
+              "tile": camera.generate_rays("tile", best.ray_tile, best.unroll)}  # fmt: skip
+    runs: dict[str, Callable[[], float]] = {"cgt": cgt}
+    for order, rays in orders.items():
+        ray = mi.Ray3f(mi.Point3f(*(mi.Float(rays.o[i]) for i in range(3))),
+                       mi.Vector3f(*(mi.Float(rays.d[i]) for i in range(3))))  # fmt: skip
+        valid = mi.Bool(rays.valid)
+        dr.eval(ray, valid)
+        for coherent in (False, True):
+
+            def intersect(ray=ray, valid=valid, coherent=coherent) -> tuple:
+                pi = scene.ray_intersect_preliminary(ray, coherent=coherent, active=valid)
+                return pi.t, pi.prim_index
+
+            runs[f"preliminary_{order}{'_coherent' if coherent else ''}"] = timed(intersect)
+        if order == "scanline":
+            t = scene.ray_intersect_preliminary(ray).t
+            hit_pixels = int(dr.count(dr.isfinite(t))[0])
+    runs["render"] = timed(lambda: mi.render(scene, spp=1))
+    times = interleave(runs, repeats)
+    prelim = {k: v for k, v in times.items() if k.startswith("preliminary_")}
+    best_order = min(prelim, key=prelim.__getitem__)
+    return {"build_ms": build_ms, "hit_pixels": hit_pixels, **times,
+            "best_preliminary": best_order, "preliminary": times[best_order]}  # fmt: skip
+
+
+def ovito_status() -> tuple[bool, str]:
+    """(usable, why not): whether OVITO imports and a Vulkan loader is found."""
+    try:
+        import ovito
+    except ImportError as exc:
+        return False, f"the ovito package is not installed ({exc}); `pip install ovito`"
+    try:
+        from ovito.vis import TachyonRenderer, Viewport
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "the scene to be rendered is empty"
+            Viewport(type=Viewport.Type.Perspective).render_image(
+                size=(8, 8), renderer=TachyonRenderer(antialiasing=False)
+            )
+    except Exception as exc:  # OVITO raises RuntimeError without a Vulkan loader
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        return False, f"ovito {ovito.version_string} cannot render headless: {first}"
+    return True, f"ovito {ovito.version_string}"
+
+
+def ovito_loop(ps: ParticleSet, camera: Camera, cgt: Callable[[], float],
+               repeats: int) -> dict[str, Any]:  # fmt: skip
+    """Loop C: CGT and Viewport.render_image with Tachyon and OSPRay, interleaved (wall ms
+    of the whole call, OVITO's per-call scene preparation included)."""
+    if ps.n > OVITO_MAX_PARTICLES:
+        return {"skipped": f"{ps.n:,} particles > {OVITO_MAX_PARTICLES:,}"}
+    from ovito.data import DataCollection
+    from ovito.pipeline import Pipeline, StaticSource
+    from ovito.vis import OSPRayRenderer, TachyonRenderer, Viewport
+
+    data = DataCollection()
+    particles = data.create_particles(count=ps.n)
+    particles.create_property("Position", data=ps.positions)
+    particles.create_property("Radius", data=np.asarray(ps.radii, dtype=np.float32))
+    particles.create_property("Color", data=np.full((ps.n, 3), 0.8, dtype=np.float32))
+    pipeline = Pipeline(source=StaticSource(data=data))
+    pipeline.add_to_scene()
+    direction = np.subtract(camera.target, camera.origin)
+    viewport = Viewport(type=Viewport.Type.Perspective, camera_pos=tuple(camera.origin),
+                        camera_dir=tuple(direction), camera_up=tuple(camera.up),
+                        fov=2.0 * float(np.arctan(camera.tan_half_fov()[1])))  # fmt: skip
+    renderers = {
+        "tachyon": TachyonRenderer(antialiasing=False, ambient_occlusion=False, shadows=False),
+        "ospray": OSPRayRenderer(
+            samples_per_pixel=1, refinement_iterations=1, denoising_enabled=False
+        ),  # fmt: skip
+    }
+    size = (camera.width, camera.height)
+
+    def frame(renderer: Any) -> Callable[[], float]:
+        def once() -> float:
+            start = time.perf_counter()
+            viewport.render_image(size=size, renderer=renderer, background=(1, 1, 1))
+            return (time.perf_counter() - start) * 1e3
+
+        return once
+
+    try:
+        runs = {"cgt": cgt, **{f"{name}": frame(r) for name, r in renderers.items()}}
+        return interleave(runs, repeats, warmup=1)
+    finally:
+        pipeline.remove_from_scene()
+
+
+def measure(name: str, ps: ParticleSet, mode: Mode, ovito_ok: bool) -> dict[str, Any]:
+    """Every method's frame ms for one dataset, in the three interleaved loops."""
+    camera = camera_for(ps, mode.size)
+    result: dict[str, Any] = {"dataset": name, "particles": ps.n}
+    grids = {"sc": grid_for_method("cgt").build(ps), "std": grid_for_method("standard").build(ps)}
+    best = Settings()
+    cgt = frames_run(grids["sc"], camera, best)
+    scanline = camera.generate_rays("scanline")
+    dr.eval(scanline.o, scanline.d, scanline.valid, scanline.pixel)
+    single = Settings(method="single")
+    runs = {"cgt": cgt}
+    for key, grid in grids.items():
+        runs[f"single_{key}_tile"] = frames_run(grid, camera, single)
+        runs[f"single_{key}_scanline"] = rays_frame(grid, scanline, single)
+    result["loop_a"] = interleave(runs, mode.repeats)
+    del grids["std"], runs, scanline
+    result["cgt_build"] = time_builds({"sc": SphereCenterGrid}, ps, mode.repeats)["sc"]
+    result["mitsuba"] = mitsuba_loop(ps, camera, cgt, mode.repeats)
+    ovito_repeats = mode.args.ovito_repeats or mode.repeats
+    result["ovito"] = ovito_loop(ps, camera, cgt, ovito_repeats) if ovito_ok else {}
+    return result
+
+
+def frames_run(grid: Any, camera: Camera, settings: Settings) -> Callable[[], float]:
+    """One render (tile-ordered rays, as ``render`` makes them) returning its render_ms."""
+    return lambda: render(grid, camera, settings).render_ms
+
+
+def peer_fps(loop: dict[str, Any], key: str) -> float | str:
+    return fps(loop[key]) if key in loop else ABSENT
+
+
+def peer_ratio(loop: dict[str, Any], key: str) -> float | str:
+    """CGT fps / the peer's fps, paired within the loop that timed both."""
+    return ratio(loop[key], loop["cgt"]) if key in loop and "cgt" in loop else ABSENT
+
+
+def ovito_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--ovito-repeats", type=int, default=None,
+                        help="timed OVITO frames (default: --repeats); OVITO's frames take "
+                        "seconds per million particles")  # fmt: skip
+
+
+def best_of(loop: dict[str, Any], keys: list[str]) -> str:
+    """The key (of those present) with the smallest median ms."""
+    return min((k for k in keys if k in loop), key=lambda k: loop[k])
+
+
+def main() -> None:
+    mode = parse_mode(__doc__.splitlines()[0], ovito_arguments)
+    ovito_ok, ovito_note = ovito_status()
+    print("OVITO:", ovito_note, flush=True)
+    results, rows = [], []
+    for name, ps in datasets(mode):
+        r = measure(name, ps, mode, ovito_ok)
+        results.append(r)
+        a, mit, ov = r["loop_a"], r["mitsuba"], r["ovito"]
+        singles = [k for k in a if k.startswith("single_")]
+        r["best_single"] = best_of(a, singles)
+        order = {o: best_of(mit, [f"preliminary_{o}", f"preliminary_{o}_coherent"])
+                 for o in ("scanline", "tile")} if "preliminary" in mit else {}  # fmt: skip
+        build = r["cgt_build"]["total"]
+        ovito_best = best_of(ov, ["tachyon", "ospray"]) if ov.get("tachyon") else None
+        r["ovito_best"] = ovito_best
+        with_build = ratio(ov[ovito_best], a["cgt"] + float(build)) if ovito_best else ABSENT
+        p_cgt, p_rtrt, p_gpu = TABLE_X[name]
+        rows.append([name, ps.n, fps(a["cgt"]),
+                     *(fps(a[f"single_{g}_{o}"]) for g in ("sc", "std")
+                       for o in ("tile", "scanline")),
+                     ratio(a[r["best_single"]], a["cgt"]), build,
+                     peer_fps(mit, "preliminary"),
+                     *(peer_fps(mit, order[o]) if order else ABSENT for o in ("scanline", "tile")),
+                     peer_ratio(mit, "preliminary"),
+                     peer_fps(mit, "render"), peer_ratio(mit, "render"),
+                     peer_fps(ov, "tachyon"), peer_fps(ov, "ospray"),
+                     peer_ratio(ov, "tachyon"), peer_ratio(ov, "ospray"), with_build,
+                     p_cgt, p_rtrt, p_gpu, p_cgt / p_rtrt])  # fmt: skip
+        print(name, " ".join(f"{v:.1f}" if isinstance(v, float) else str(v) for v in rows[-1]),
+              flush=True)  # fmt: skip
+    header = ["dataset", "particles", "CGT fps",
+              "single-ray fps (sphere-center grid, tile order)",
+              "single-ray fps (sphere-center grid, scanline)",
+              "single-ray fps (standard grid, tile order)",
+              "single-ray fps (standard grid, scanline)", "CGT / best single-ray",
+              "CGT build ms", "Mitsuba ray_intersect_preliminary fps (best order)",
+              "Mitsuba traversal fps (scanline)", "Mitsuba traversal fps (tile order)",
+              "CGT / Mitsuba traversal", "Mitsuba render fps", "CGT / Mitsuba render",
+              "OVITO Tachyon fps", "OVITO OSPRay fps", "CGT / OVITO Tachyon",
+              "CGT / OVITO OSPRay", "CGT build + frame / faster OVITO", "paper CGT fps",
+              "paper RTRT single-ray fps", "paper GPU impostors fps",
+              "paper CGT / RTRT"]  # fmt: skip
+    skipped = [f"{r['dataset']}: Mitsuba {r['mitsuba']['skipped']}" for r in results
+               if "skipped" in r["mitsuba"]] + [
+        f"{r['dataset']}: OVITO {r['ovito']['skipped']}" for r in results
+        if "skipped" in r.get("ovito", {})]  # fmt: skip
+    orders = {}
+    for r in results:
+        if "best_preliminary" in r["mitsuba"]:
+            orders[r["dataset"]] = r["mitsuba"]["best_preliminary"].removeprefix("preliminary_")
+    single_orders = ", ".join(f"{r['dataset']} {r['best_single'].removeprefix('single_')}"
+                              for r in results)  # fmt: skip
+    reading = (
+        "Every column renders the same particles from the same camera at the same size on "
+        "all cores. CGT and our single-ray 3D-DDA time trace + shading + image scatter "
+        "(Lambertian headlight); 'CGT / best single-ray' is the speed-up over the fastest "
+        "of the four single-ray frames (two grids, each with tile-ordered and scanline rays; "
+        f"fastest: {single_orders}), our analog of the paper's CGT over RTRT (the paper's "
+        "1.35-14.48x; its RTRT was scalar, our single-ray runs 16 or 8 rays per SIMD "
+        "vector). The CGT column is Table I's 'fps (2x2 unrolled)' configuration, timed "
+        "here in loop A with the single-ray frames (Table I times it with the 8x8 frame), "
+        "so the two differ only by when they ran. Each 'CGT / peer' ratio pairs CGT with "
+        "the peer frame by frame in the loop that timed both. Mitsuba's "
+        "ray_intersect_preliminary is its traversal alone on the same primary rays (Embree "
+        "BVH over one ellipsoids shape, extent 1.0), timed with scanline and with CGT's "
+        "tile-ordered rays, each with and without its coherent flag; the best enters the "
+        "ratio (fastest: "
+        + (", ".join(f"{k} {v}" for k, v in orders.items()) or "none")
+        + "). The Mitsuba "
+        "render is mi.render at 1 spp (pixel centres) with the direct integrator (1 emitter "
+        "sample, 0 BSDF samples), a diffuse 0.8 grey BSDF and a point light at the camera: "
+        "primary visibility plus one shadow ray per hit and film accumulation, so it does "
+        "more than our frame. OVITO: "
+        + (
+            f"{ovito_note}; Viewport.render_image with Tachyon (anti-aliasing, shadows and "
+            "ambient occlusion off, direct light on) and OSPRay (1 sample per pixel, 1 "
+            "refinement pass, denoiser off), wall ms of the whole call, which includes "
+            "OVITO's per-call scene preparation (it grows with the particle count) while "
+            "'CGT / OVITO' excludes our grid build; 'CGT build + frame / faster OVITO' "
+            "charges CGT its sphere-center build too (the 'CGT build ms' column, the median "
+            "of its own builds). The first OVITO call is discarded."
+            if ovito_ok
+            else f"absent: {ovito_note}."
+        )
+        + " The paper's GPU column is a 2006 GeForce 7800 GT impostor renderer; it cannot "
+        "be rerun, and is quoted for reference."
+        + (" Skipped: " + "; ".join(skipped) + "." if skipped else "")
+    )
+    write_table(10, "comparison with other particle renderers", header, rows, mode,
+                {"image": f"{mode.size}^2", "CGT": "Settings() (2x2 unrolled)",
+                 "single-ray": "Settings(method='single')",
+                 "Mitsuba": "llvm_ad_rgb, ellipsoids extent 1.0, direct, 1 spp",
+                 "Mitsuba rays": "scanline and tile order (8x8 tiles of 2x2), coherent off/on",
+                 "single-ray rays": "scanline and tile order",
+                 "repeats": mode.repeats,
+                 "OVITO repeats": mode.args.ovito_repeats or mode.repeats}, reading, "all cores",
+                {"results": results, "ovito": {"available": ovito_ok, "note": ovito_note},
+                 "skipped": skipped})  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
