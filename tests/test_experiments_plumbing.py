@@ -12,7 +12,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # the experiments package, as `python -m experiments...` sees it
 
 from experiments import run_all  # noqa: E402
-from experiments.lib import common  # noqa: E402
+from experiments.lib import claims, common  # noqa: E402
+from experiments.tables import table04_build, table10_comparison  # noqa: E402
 
 
 def test_01_spread_median_range_and_json_summary():
@@ -66,7 +67,7 @@ def test_05_time_ms_evaluates_a_drjit_result():
 
 @pytest.fixture
 def tables_dir(tmp_path, monkeypatch):
-    monkeypatch.setattr(run_all, "TABLES", tmp_path)
+    monkeypatch.setattr(claims, "TABLES", tmp_path)
     return tmp_path
 
 
@@ -78,12 +79,12 @@ def test_06_verdict_says_within_noise_when_every_range_spans_one(tables_dir):
     write(tables_dir, "table04", {"header": ["dataset", "source", "speed-up"],
                                   "rows": [["A", "ours", 1.6], ["A", "paper", 1.75]],
                                   "ranges": [[None, None, [0.9, 2.0]], None]})  # fmt: skip
-    verdict, evidence = run_all.claim_build()
+    verdict, evidence = table04_build.claim_build()
     assert verdict == "within noise" and "A" in evidence
     write(tables_dir, "table04", {"header": ["dataset", "source", "speed-up"],
                                   "rows": [["A", "ours", 1.6]],
                                   "ranges": [[None, None, [1.5, 1.7]]]})  # fmt: skip
-    assert run_all.claim_build()[0] == "holds"
+    assert table04_build.claim_build()[0] == "holds"
 
 
 def test_07_single_ray_verdict_counts_datasets_and_names_simd(tables_dir):
@@ -91,7 +92,7 @@ def test_07_single_ray_verdict_counts_datasets_and_names_simd(tables_dir):
                                   "rows": [["A", 2.0], ["B", 0.8]],
                                   "ranges": [[None, [1.8, 2.2]], [None, [0.7, 0.9]]],
                                   "machine": {"simd": "AVX2 (8 float lanes)"}})  # fmt: skip
-    verdict, evidence = run_all.claim_single_ray()
+    verdict, evidence = table10_comparison.claim_single_ray()
     assert verdict == "partly holds"
     assert "1 of 2 datasets" in evidence and "SIMD" in evidence and "scalar" in evidence
 
@@ -101,10 +102,10 @@ def test_08_no_verdict_is_a_fixed_string(tables_dir):
     header = ["dataset", "CGT / Mitsuba traversal"]
     write(tables_dir, "table10", {"header": header, "rows": [["A", 0.5]],
                                   "ranges": [[None, [0.4, 0.6]]]})  # fmt: skip
-    low = run_all.claim_gpu()[0]
+    low = table10_comparison.claim_gpu()[0]
     write(tables_dir, "table10", {"header": header, "rows": [["A", 2.0]],
                                   "ranges": [[None, [1.9, 2.1]]]})  # fmt: skip
-    assert run_all.claim_gpu()[0] != low
+    assert table10_comparison.claim_gpu()[0] != low
 
 
 def test_09_only_picks_scripts_by_number_or_stem():

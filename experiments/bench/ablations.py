@@ -10,6 +10,8 @@ Writes paper_tables/ablations.{md,json} and figures/ablations.png.
 
 from __future__ import annotations
 
+from typing import Any
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -17,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from cgt_drjit.grid import SphereCenterGrid  # noqa: E402
 from cgt_drjit.render import Settings  # noqa: E402
+from experiments.lib.claims import Claim, Missing, load, median, span_of  # noqa: E402
 from experiments.lib.common import (  # noqa: E402
     FIGURES,
     TABLES,
@@ -29,6 +32,8 @@ from experiments.lib.common import (  # noqa: E402
     within_noise,
     write_json,
 )
+from experiments.lib.paper_values import LAMBDA_RANGE  # noqa: E402
+from experiments.lib.paper_values import SETTINGS as PAPER  # noqa: E402
 from experiments.lib.tables import camera_for, datasets, frames_ms, parse_mode  # noqa: E402
 
 LAMBDAS = (0.25, 0.5, 1.0, 2.0, 4.0)
@@ -177,6 +182,39 @@ def plot(out: dict, size: int) -> None:
     fig.savefig(FIGURES / "ablations.png", dpi=90)
     plt.close(fig)
 
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_lambda() -> tuple[str, str]:
+    t = load("ablations")
+    lam_p, mc_p = float(PAPER["lambda"]), int(PAPER["macrocell"])
+    raw_l = {float(r["lambda"]): r["render_ms"] for r in t.data.get("lambda", [])}
+    raw_m = {int(r["macrocell"]): r["render_ms"] for r in t.data.get("macrocell", [])}
+    if lam_p not in raw_l or mc_p not in raw_m:
+        raise Missing(f"ablations.json lacks lambda = {lam_p:g} or macrocell = {mc_p}")
+    lam = {k: median(v) for k, v in raw_l.items()}
+    mc = {k: median(v) for k, v in raw_m.items()}
+    best_l, best_m = min(lam, key=lam.get), min(mc, key=mc.get)
+    l_off, m_off = lam[lam_p] / lam[best_l] - 1, mc[mc_p] / mc[best_m] - 1
+
+    def overlap(a: Any, b: Any) -> bool:
+        (a_lo, a_hi), (b_lo, b_hi) = span_of(a), span_of(b)
+        return a_lo <= b_hi and b_lo <= a_hi
+
+    l_noise = best_l != lam_p and overlap(raw_l[lam_p], raw_l[best_l])
+    m_noise = best_m != mc_p and overlap(raw_m[mc_p], raw_m[best_m])
+    verdict = ("holds" if best_l == lam_p else "holds within noise" if l_noise
+               else "holds nearly" if l_off < 0.1 else "does not hold")  # fmt: skip
+    return verdict, (f"best lambda {best_l:g} (lambda {lam_p:g} {100 * l_off:.0f} % slower"
+                     + (", within noise" if l_noise else "") + f"), best macrocell {best_m} "
+                     f"({mc_p}: {100 * m_off:.0f} % slower" + (", within noise" if m_noise else "")
+                     + "), JP8")  # fmt: skip
+
+
+CLAIMS = [Claim(f"lambda = {PAPER['lambda']:g} is best in [{LAMBDA_RANGE[0]:g}, "
+                f"{LAMBDA_RANGE[1]:g}]; {PAPER['macrocell']}^3 macrocells perform reasonably",
+                "Section IV-A", "ablations", claim_lambda)]  # fmt: skip
 
 if __name__ == "__main__":
     main()

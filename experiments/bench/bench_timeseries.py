@@ -18,6 +18,7 @@ from cgt_drjit.camera import Camera
 from cgt_drjit.datasets import JP8_STEPS, jp8_series
 from cgt_drjit.playback import play
 from cgt_drjit.render import Settings
+from experiments.lib.claims import INTERACTIVE_FPS, Claim, Missing, load, median
 from experiments.lib.common import (
     TABLES,
     Spread,
@@ -26,8 +27,9 @@ from experiments.lib.common import (
     markdown_table,
     write_json,
 )
+from experiments.lib.paper_values import column
 
-PAPER_BUILD_MS = 62.1  # sphere-center grid of one JP8 step, 8 threads (Table IV)
+PAPER_BUILD_MS = column("IV", "sc total")["JP8"]  # sphere-center grid of a JP8 step, 8 threads
 GOAL_FPS = 15.0  # the project's goal at 1024^2 (frame = build + render)
 
 
@@ -81,6 +83,33 @@ def main() -> None:
           "procedurally on the host (numpy), which competes with the renderer for the two "
           "cores."]  # fmt: skip
     (TABLES / "bench_timeseries.md").write_text("\n".join(md) + "\n")
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_timeseries() -> tuple[str, str]:
+    t = load("bench_timeseries")
+    results = t.data.get("results", [])
+    if not results:
+        raise Missing("bench_timeseries.json has no results")
+    r = max(results, key=lambda r: r["size"])
+    frame_fps, wall_fps = median(r["frames_per_s"]), median(r["wall_frames_per_s"])
+    goal = float(r.get("goal_frames_per_s", GOAL_FPS))
+    verdict = (("holds" if frame_fps >= INTERACTIVE_FPS else "partly holds")
+               + f"; {goal:g} fps goal " + ("met" if wall_fps >= goal else "missed")
+               + " at the wall rate")  # fmt: skip
+    return verdict, (
+        f"{r['size']}^2, {r['particles']:,} particles a step: build "
+        f"{median(r['build_ms']):.1f} ms + render {median(r['render_ms']):.1f} ms = "
+        f"{frame_fps:.1f} fps (build + render); wall rate {wall_fps:.1f} fps (with waiting "
+        f"for the next step's data) against the {goal:g} fps goal; interactive threshold "
+        f"{INTERACTIVE_FPS:g} fps (paper build: {r['paper_build_ms']} ms)"
+    )
+
+
+CLAIMS = [Claim(f"Grids build on the fly per time step during rendering (JP8, {JP8_STEPS} steps)",
+                "Fig. 8", "bench_timeseries", claim_timeseries)]  # fmt: skip
 
 
 if __name__ == "__main__":

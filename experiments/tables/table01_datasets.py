@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
+from experiments.lib.claims import INTERACTIVE_FPS, Claim, Missing, load
 from experiments.lib.common import within_noise
 from experiments.lib.paper_values import TABLE_I
 from experiments.lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, write_table
@@ -54,6 +55,53 @@ def main() -> None:
                 {"image": f"{mode.size}^2", "packets": "2x2 unrolled (ours) and 8x8",
                  "shading": "Lambertian headlight", "lambda": 1, "macrocell": 6}, reading,
                 "all cores")  # fmt: skip
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_interactive() -> tuple[str, str]:
+    t = load("table01")
+    best = {k: max(v, t.values("fps (8x8)").get(k, 0.0))
+            for k, v in t.values("fps (2x2").items()}  # fmt: skip
+    n = t.values("particles")
+    slowest = min(best, key=best.get)
+    verdict = "holds" if best[slowest] >= INTERACTIVE_FPS else "does not hold"
+    big = max(n, key=n.get)
+    return verdict, (f"slowest {slowest} {best[slowest]:.1f} fps; largest {big} "
+                     f"({int(n[big]):,} particles) {best[big]:.1f} fps; "
+                     f"threshold {INTERACTIVE_FPS:g} fps")  # fmt: skip
+
+
+def claim_depth_complexity() -> tuple[str, str]:
+    t = load("table01")
+    fps8 = t.values("fps (8x8)")
+    if not {"Foam", "BulletTorso"} <= fps8.keys():
+        raise Missing("table01 lacks Foam or BulletTorso")
+    spans = t.ranges("fps (8x8)")
+    verdict = "holds" if fps8["BulletTorso"] > fps8["Foam"] else "does not hold"
+    noise = ""
+    if {"Foam", "BulletTorso"} <= spans.keys():
+        (a_lo, a_hi), (b_lo, b_hi) = spans["BulletTorso"], spans["Foam"]
+        if a_lo <= b_hi and b_lo <= a_hi:
+            verdict, noise = "within noise", " (their fps ranges overlap)"
+    return verdict, (f"8x8: BulletTorso {fps8['BulletTorso']:.1f} fps, Foam "
+                     f"{fps8['Foam']:.1f} fps{noise}")  # fmt: skip
+
+
+def _millions(dataset: str) -> str:
+    return f"{TABLE_I[dataset][0] / 1e6:.1f} M"
+
+
+_LARGEST = max(TABLE_I, key=lambda d: TABLE_I[d][0])
+CLAIMS = [
+    Claim(f"Interactive rates for every dataset, up to {_millions(_LARGEST)} particles "
+          f"({_LARGEST} {TABLE_I[_LARGEST][2]:.2f} fps, 16 cores)", "Table I", "table01",
+          claim_interactive),
+    Claim("Frame rate follows visible depth complexity more than particle count: BulletTorso "
+          f"({_millions('BulletTorso')}) renders faster than Foam ({_millions('Foam')})",
+          "Table I", "table01", claim_depth_complexity),
+]  # fmt: skip
 
 
 if __name__ == "__main__":

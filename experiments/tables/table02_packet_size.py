@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
+from experiments.lib.claims import Claim, load
 from experiments.lib.common import within_noise
 from experiments.lib.paper_values import TABLE_II, TABLE_II_PACKETS
 from experiments.lib.tables import (
@@ -142,6 +143,38 @@ def reading(results: dict[str, dict[str, dict[int, float]]]) -> str:
             "mapping the optimum did not move to smaller packets for most datasets here."
         )
     return text
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_packet_size() -> tuple[str, str]:
+    """Judged on the paper's mapping (one lane per ray) and on the default one (Settings():
+    2x2 rays unrolled per lane): do 4x4 or 8x8 packets give the best rate (or one within
+    the noise of the best)?"""
+    t = load("table02")
+    ties = t.data.get("within_noise_of_best", {})
+    default = t.data.get("default", {"packet": 2, "unroll": 2})
+    parts, verdicts = [], []
+    for mapping, label in (("lanes", "paper's mapping, a lane per ray"),
+                           ("unrolled", f"default mapping, {default['unroll']}x"
+                                        f"{default['unroll']} rays per lane")):  # fmt: skip
+        best = {str(r[0]): str(r[t.col(f"best {mapping}")]) for r in t.rows()}
+        near = {d: {f"{p}x{p}" for p in ties.get(d, {}).get(mapping, [])} for d in best}
+        good = sum(b in ("4x4", "8x8") for b in best.values())
+        tied = sum(b not in ("4x4", "8x8") and bool(near[d] & {"4x4", "8x8"})
+                   for d, b in best.items())  # fmt: skip
+        v = ("holds" if good == len(best) else "holds only within noise" if good + tied == len(best)
+             else "partly holds" if good + tied else "does not hold")  # fmt: skip
+        verdicts.append(f"{mapping}: {v}")
+        parts.append(f"best ({label}): " + ", ".join(f"{k} {b}" for k, b in best.items())
+                     + f" ({good} of {len(best)} at 4x4/8x8"
+                     + (f", {tied} more within noise of one" if tied else "") + ")")  # fmt: skip
+    return "; ".join(verdicts), "; ".join(parts)
+
+
+CLAIMS = [Claim("4x4 and 8x8 packets give the best single-thread rates", "Table II", "table02",
+                claim_packet_size)]  # fmt: skip
 
 
 if __name__ == "__main__":

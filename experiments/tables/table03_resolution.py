@@ -10,8 +10,9 @@ from __future__ import annotations
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
+from experiments.lib.claims import Claim, load, noise_note, range_verdict, span
 from experiments.lib.common import ratio
-from experiments.lib.paper_values import TABLE_III
+from experiments.lib.paper_values import TABLE_III, paper_range
 from experiments.lib.tables import (
     camera_for,
     datasets,
@@ -23,6 +24,7 @@ from experiments.lib.tables import (
 )
 
 UNROLL = 2
+PAPER_RATIO = paper_range("III", "ratio")  # best 2048^2 fps / best 1024^2 fps
 
 
 def main() -> None:
@@ -93,6 +95,22 @@ def reading(ratios: dict[str, tuple[float, float]], wins: dict[str, tuple[int, i
         "particle test) and from per-frame costs that do not scale with the pixel count."
     )
     return text
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_resolution() -> tuple[str, str]:
+    ratio = load("table03").values("ratio")
+    t = load("table03")
+    verdict = range_verdict(ratio, *PAPER_RATIO, lambda v: v > 0.25)
+    return verdict, (f"best-fps ratio at 4x the pixels {span(ratio)} (linear: 0.25)"
+                     + noise_note(t, "ratio", 0.25))  # fmt: skip
+
+
+CLAIMS = [Claim("Frame rate scales sublinearly with image resolution (4x pixels: "
+                f"{PAPER_RATIO[0]:.2f}-{PAPER_RATIO[1]:.2f} of the fps)", "Table III", "table03",
+                claim_resolution)]  # fmt: skip
 
 
 if __name__ == "__main__":

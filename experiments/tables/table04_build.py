@@ -15,11 +15,13 @@ from __future__ import annotations
 import drjit as dr
 
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from experiments.lib.claims import Claim, load, noise_note, noisy_verdict, range_verdict, span
 from experiments.lib.common import ratio, spread_range
-from experiments.lib.paper_values import TABLE_IV
+from experiments.lib.paper_values import TABLE_IV, paper_range
 from experiments.lib.tables import Mode, datasets, parse_mode, threads, time_builds, write_table
 
 PHASES = ("insert", "merge", "macrocells")
+PAPER_SPEEDUP = paper_range("IV", "speed-up")  # sphere-center over standard build
 
 
 def flat(timing: dict[str, object]) -> dict[str, object]:
@@ -95,6 +97,21 @@ def main() -> None:
                  "release": "each grid freed before the next build"},
                 reading(results), f"all cores ({n_threads}; the paper: 8)",
                 {"results": results}, warmup=1)  # fmt: skip
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_build() -> tuple[str, str]:
+    t = load("table04")
+    speed = t.values("speed-up")
+    verdict = noisy_verdict(range_verdict(speed, *PAPER_SPEEDUP, lambda v: v > 1.0), t, "speed-up",
+                            len(speed))  # fmt: skip
+    return verdict, f"sphere-center over standard build {span(speed)}x" + noise_note(t, "speed-up")
+
+
+CLAIMS = [Claim(f"The sphere-center grid builds {PAPER_SPEEDUP[0]:.2f}-{PAPER_SPEEDUP[1]:.2f}x "
+                "faster than the standard grid", "Table IV", "table04", claim_build)]  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -14,8 +14,17 @@ from statistics import geometric_mean
 
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.render import Settings
+from experiments.lib.claims import (
+    Claim,
+    Missing,
+    load,
+    noise_note,
+    noisy_verdict,
+    range_verdict,
+    span,
+)
 from experiments.lib.common import ratio, spread_range
-from experiments.lib.paper_values import TABLE_V
+from experiments.lib.paper_values import TABLE_V, TORSO_REFS_PER_PARTICLE, paper_range
 from experiments.lib.tables import (
     camera_for,
     datasets,
@@ -28,6 +37,7 @@ from experiments.lib.tables import (
 
 CONFIGS = {"8x8": (8, 2), "2x2 unrolled": (2, 2)}  # label -> (packet, unroll)
 GRIDS = {"standard": StandardGrid, "cgt": SphereCenterGrid}  # method -> grid class
+PAPER_SPEEDUP = paper_range("V", "speed-up")  # sphere-center fps / standard fps
 
 
 def main() -> None:
@@ -111,6 +121,43 @@ def reading(speedups: dict[str, dict[str, float]], refs: dict[str, float]) -> st
         f"references per particle (every cell a sphere's box overlaps); the most, {most}, "
         f"ranks {rank} of {n} by our 8x8 speed-up."
     )
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_render_grid() -> tuple[str, str]:
+    t = load("table05")
+    s8 = t.values("speed-up 8x8")
+    verdict = noisy_verdict(range_verdict(s8, *PAPER_SPEEDUP, lambda v: v >= 1.0), t,
+                            "speed-up 8x8", len(s8))  # fmt: skip
+    try:
+        s2 = f"; 2x2 unrolled {span(t.values('speed-up 2x2'))}x" + noise_note(t, "speed-up 2x2")
+    except Missing:
+        s2 = ""
+    return verdict, f"sphere-center over standard, 8x8: {span(s8)}x" + noise_note(
+        t, "speed-up 8x8"
+    ) + s2
+
+
+def claim_memory() -> tuple[str, str]:
+    refs = load("table05").values("refs/particle")
+    name = "BulletTorso" if "BulletTorso" in refs else max(refs, key=refs.get)
+    ratio = (32 + 4 * refs[name]) / 32  # standard grid: records + 4-byte references
+    verdict = "holds" if ratio >= 2 else "does not hold"
+    return verdict, (
+        f"{name}: {refs[name]:.2f} cells per particle, standard grid "
+        f"{ratio:.2f}x the sphere-center grid's bytes (paper: {TORSO_REFS_PER_PARTICLE}, "
+        f"{(32 + 4 * TORSO_REFS_PER_PARTICLE) / 32:.1f}x)"
+    )
+
+
+CLAIMS = [
+    Claim(f"The sphere-center grid renders {PAPER_SPEEDUP[0]:.2f}-{PAPER_SPEEDUP[1]:.2f}x faster "
+          "than the standard grid", "Table V", "table05", claim_render_grid),
+    Claim("The sphere-center grid needs less than half a standard grid's memory",
+          "Section IV-C", "table05", claim_memory),
+]  # fmt: skip
 
 
 if __name__ == "__main__":

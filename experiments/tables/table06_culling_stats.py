@@ -14,10 +14,12 @@ import drjit as dr
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings, render
-from experiments.lib.paper_values import TABLE_VI
+from experiments.lib.claims import Claim, load, range_verdict, span
+from experiments.lib.paper_values import TABLE_VI, paper_range
 from experiments.lib.tables import camera_for, datasets, parse_mode, threads, write_table
 
 PAPER_PACKETS = 16_384  # 1024^2 / 8x8
+PAPER_CULLED = paper_range("VI", "% culled")
 
 
 def pct(part: int, whole: int) -> float:
@@ -93,6 +95,19 @@ def main() -> None:
                  "default mapping": "packet = 2, unroll = 2 (one lane per 2x2 packet; "
                  "sphere_visits / culled)", "paper frame": "1024^2, 16,384 8x8 packets"},
                 reading(results), f"all cores ({n_threads})", {"results": results})  # fmt: skip
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_cull_stats() -> tuple[str, str]:
+    culled = load("table06").values("% culled", exclude=("2x2",))
+    verdict = range_verdict(culled, *PAPER_CULLED, lambda v: v >= 20.0)
+    return verdict, f"{span(culled, '{:.1f}')} % of packet/sphere tests skipped (8x8 packets)"
+
+
+CLAIMS = [Claim(f"SIMD sphere/frustum culling skips {PAPER_CULLED[0]:.0f}-{PAPER_CULLED[1]:.0f} % "
+                "of packet/sphere tests", "Table VI", "table06", claim_cull_stats)]  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -14,8 +14,9 @@ import drjit as dr
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
+from experiments.lib.claims import Claim, load, noise_note, noisy_verdict, range_verdict, span
 from experiments.lib.common import ratio, spread_range
-from experiments.lib.paper_values import TABLE_VII
+from experiments.lib.paper_values import TABLE_VII, paper_range
 from experiments.lib.tables import (
     camera_for,
     datasets,
@@ -27,6 +28,7 @@ from experiments.lib.tables import (
 )
 
 CONFIGS = {"8x8 unrolled": (8, 2), "4x4 lanes": (4, 1)}  # label -> (packet, unroll)
+PAPER_SPEEDUP = paper_range("VII", "speed-up")  # culling fps / no-culling fps
 
 
 def main() -> None:
@@ -102,6 +104,24 @@ def reading(speedups: dict[str, dict[str, float]]) -> str:
         f"{means['paper']:.2f}x. The smallest gain at {big} is on {low_ours} (the paper's: "
         f"{low_paper})."
     )
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_cull_speed() -> tuple[str, str]:
+    t = load("table07")
+    i = t.col("speed-up")
+    speed = t.values(t.header[i])
+    verdict = noisy_verdict(range_verdict(speed, *PAPER_SPEEDUP, lambda v: v > 1.0), t,
+                            t.header[i], len(speed))  # fmt: skip
+    others = [h for h in t.header if "speed-up" in h and "paper" not in h and h != t.header[i]]
+    extra = "".join(f"; {h}: {span(t.values(h))}x{noise_note(t, h)}" for h in others)
+    return verdict, f"{t.header[i]}: {span(speed)}x{noise_note(t, t.header[i])}{extra}"
+
+
+CLAIMS = [Claim(f"Frustum culling speeds frames up {PAPER_SPEEDUP[0]:.2f}-{PAPER_SPEEDUP[1]:.2f}x",
+                "Table VII", "table07", claim_cull_speed)]  # fmt: skip
 
 
 if __name__ == "__main__":

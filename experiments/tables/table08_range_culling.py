@@ -18,7 +18,8 @@ import numpy as np
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import NO_HIT, Settings, render
-from experiments.lib.paper_values import TABLE_VIII
+from experiments.lib.claims import Claim, Missing, Table, load, range_verdict, span
+from experiments.lib.paper_values import TABLE_VIII, paper_range, ratios
 from experiments.lib.tables import (
     camera_for,
     datasets,
@@ -30,6 +31,9 @@ from experiments.lib.tables import (
     write_table,
 )
 
+# the paper's preprocessed / with-macrocells fps, and with / without macrocells
+PAPER_PRE = paper_range(ratios("VIII", "preprocessed", "with macrocells"))
+PAPER_GAIN = paper_range(ratios("VIII", "with macrocells", "without macrocells"))
 RANGES = {  # attribute, what the kept particles are
     "Thunder": ("temperature", "the hottest"),
     "BulletTorso": ("speed", "the fastest-moving"),
@@ -156,6 +160,45 @@ def main() -> None:
                  "camera": "the full data's auto-framed view for all three",
                  "without macrocells": "Settings(range_macrocells=False)"},
                 reading(results), f"all cores ({n_threads})", {"results": results})  # fmt: skip
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def _range_columns(t: Table) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
+    """(without macrocells, with macrocells, preprocessed) fps of Table VIII."""
+
+    def either(exclude: tuple[str, ...]) -> dict[str, float]:
+        try:
+            return t.values("mcell", exclude=exclude)
+        except Missing:
+            return t.values("macrocell", exclude=exclude)
+
+    without = either(("w/ ", "with "))
+    with_m = either(("w/o", "without", "no "))
+    return without, with_m, t.values("preprocessed")
+
+
+def claim_range_culling() -> tuple[str, str]:
+    _, with_m, pre = _range_columns(load("table08"))
+    ratio = {k: pre[k] / with_m[k] for k in with_m if k in pre}
+    verdict = range_verdict(ratio, *PAPER_PRE, lambda v: v <= PAPER_PRE[1])
+    return verdict, f"preprocessed / range culling with macrocells {span(ratio)}x"
+
+
+def claim_macrocell_culling() -> tuple[str, str]:
+    without, with_m, _ = _range_columns(load("table08"))
+    gain = {k: with_m[k] / without[k] for k in with_m if k in without}
+    verdict = range_verdict(gain, *PAPER_GAIN, lambda v: v > 1.0)
+    return verdict, f"with / without macrocell range culling {span(gain)}x"
+
+
+CLAIMS = [
+    Claim(f"Range culling with macrocells is within {PAPER_PRE[0]:.2f}-{PAPER_PRE[1]:.2f}x of "
+          "preprocessed data", "Table VIII", "table08", claim_range_culling),
+    Claim(f"Macrocell range culling is ~{PAPER_GAIN[0]:.1f}-{PAPER_GAIN[1]:.1f}x faster than "
+          "per-particle range culling alone", "Table VIII", "table08", claim_macrocell_culling),
+]  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -14,8 +14,9 @@ import drjit as dr
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.shading import auto_rectangle_light
+from experiments.lib.claims import Claim, Missing, load, range_verdict, span
 from experiments.lib.common import ratio
-from experiments.lib.paper_values import TABLE_IX
+from experiments.lib.paper_values import TABLE_IX, paper_range, ratios
 from experiments.lib.tables import (
     camera_for,
     datasets,
@@ -28,6 +29,8 @@ from experiments.lib.tables import (
 )
 
 SHADOW_EDGES = (2, 4, 8)
+# n -> (min, max) of the paper's slow-down with n x n shadow rays (no-shadow fps / fps)
+PAPER_COST = {n: paper_range(ratios("IX", "no shadows", f"{n}x{n}")) for n in SHADOW_EDGES}
 
 
 def reading(results: list[dict[str, object]]) -> str:
@@ -52,7 +55,7 @@ def reading(results: list[dict[str, object]]) -> str:
             "and most stop at their first occluder (any hit)."
         )
     else:
-        text += "not sublinear on every dataset, unlike the paper's at most 19.35x."
+        text += f"not sublinear on every dataset, unlike the paper's at most {max(p64):.2f}x."
     return text
 
 
@@ -94,6 +97,26 @@ def main() -> None:
                  "any hit", "no shadows": "the same light, no shadow rays", "lambda": 1,
                  "macrocell": 6},
                 reading(results), f"all cores ({n_threads})", {"results": results})  # fmt: skip
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_shadows() -> tuple[str, str]:
+    t = load("table09")
+    none = t.values("no shadow")
+    cost = {n: {k: none[k] / v for k, v in t.values(n).items() if k in none and v > 0}
+            for n in ("2x2", "4x4", "8x8")}  # fmt: skip
+    if not cost["8x8"]:
+        raise Missing("table09 has no 8x8 shadow rates")
+    verdict = range_verdict(cost["8x8"], 1.0, PAPER_COST[8][1], lambda v: v < 64.0)
+    return verdict, ("slow-down 2x2 (4 rays) " + span(cost["2x2"]) + "x, 4x4 (16) "
+                     + span(cost["4x4"]) + "x, 8x8 (64) " + span(cost["8x8"]) + "x")  # fmt: skip
+
+
+CLAIMS = [Claim("Soft shadows cost sublinearly in the shadow rays: "
+                f"{PAPER_COST[2][0]:.2f}x (4 rays) to at most {PAPER_COST[8][1]:.2f}x (64 rays)",
+                "Table IX", "table09", claim_shadows)]  # fmt: skip
 
 
 if __name__ == "__main__":

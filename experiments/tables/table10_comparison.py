@@ -34,8 +34,17 @@ from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.mitsuba_scene import ensure_variant
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Settings, grid_for_method, render
+from experiments.lib.claims import (
+    Claim,
+    Missing,
+    load,
+    noise_note,
+    noisy_verdict,
+    range_verdict,
+    span,
+)
 from experiments.lib.common import interleave, ratio, timed
-from experiments.lib.paper_values import TABLE_X
+from experiments.lib.paper_values import TABLE_X, paper_range, ratios
 from experiments.lib.tables import (
     Mode,
     camera_for,
@@ -55,6 +64,9 @@ MITSUBA_MAX_PARTICLES = 40_000_000
 # above this count its rows are skipped.
 OVITO_MAX_PARTICLES = 10_000_000
 ABSENT = "n/a"
+PAPER_SINGLE_RAY = paper_range(ratios("X", "CGT", "RTRT"))  # the paper's CGT over RTRT
+PAPER_RTRT = "{:.2f}-{:.2f}".format(*PAPER_SINGLE_RAY)
+PAPER_GPU = paper_range(ratios("X", "CGT", "GPU impostors"))
 
 
 def mitsuba_scene_dict(ps: ParticleSet, camera: Camera) -> dict[str, Any]:
@@ -293,7 +305,7 @@ def main() -> None:
         "(Lambertian headlight); 'CGT / best single-ray' is the speed-up over the fastest "
         "of the four single-ray frames (two grids, each with tile-ordered and scanline rays; "
         f"fastest: {single_orders}), our analog of the paper's CGT over RTRT (the paper's "
-        "1.35-14.48x; its RTRT was scalar, our single-ray runs 16 or 8 rays per SIMD "
+        f"{PAPER_RTRT}x; its RTRT was scalar, our single-ray runs 16 or 8 rays per SIMD "
         "vector). The CGT column is Table I's 'fps (2x2 unrolled)' configuration, timed "
         "here in loop A with the single-ray frames (Table I times it with the 8x8 frame), "
         "so the two differ only by when they ran. Each 'CGT / peer' ratio pairs CGT with "
@@ -333,6 +345,93 @@ def main() -> None:
                  "OVITO repeats": mode.args.ovito_repeats or mode.repeats}, reading, "all cores",
                 {"results": results, "ovito": {"available": ovito_ok, "note": ovito_note},
                  "skipped": skipped})  # fmt: skip
+
+
+# --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
+
+
+def claim_single_ray() -> tuple[str, str]:
+    t = load("table10")
+    speed = t.values("CGT / best single-ray")
+    lo, hi = PAPER_SINGLE_RAY
+    inside = [k for k, v in speed.items() if lo <= v <= hi]
+    verdict = noisy_verdict(range_verdict(speed, lo, hi, lambda v: v > 1.0), t,
+                            "CGT / best single-ray", len(speed))  # fmt: skip
+    machine = t.data.get("machine", {}).get("simd", "SIMD")
+    return verdict, (
+        f"CGT over the fastest of our single-ray frames (two grids, scanline and tile order) "
+        f"{span(speed)}x; {len(inside)} of {len(speed)} datasets in the paper's "
+        f"{lo:.2f}-{hi:.2f}x"
+        + (f" ({', '.join(inside)})" if inside else "")
+        + noise_note(t, "CGT / best single-ray")
+        + f". Our single-ray DDA is SIMD ({machine}, one ray per lane), the paper's RTRT "
+        "was scalar (its CGT gain includes SIMD itself; ours does not)"
+    )
+
+
+def claim_gpu() -> tuple[str, str]:
+    """The 2006 GPU cannot be rerun; the verdict counts the datasets where CGT beats modern
+    peers (beyond the noise) on the same frames."""
+    t = load("table10")
+    parts, wins, total = [], 0, 0
+    for label, needle in (("Mitsuba traversal (best ray order)", "CGT / Mitsuba traversal"),
+                          ("Mitsuba render", "CGT / Mitsuba render"),
+                          ("OVITO Tachyon, its per-call scene preparation included, our "
+                           "build excluded", "CGT / OVITO Tachyon"),
+                          ("OVITO OSPRay, the same", "CGT / OVITO OSPRay"),
+                          ("faster OVITO, our build + frame against its call",
+                           "CGT build + frame / faster OVITO")):  # fmt: skip
+        try:
+            ratio = t.values(needle)
+        except Missing:
+            continue
+        if not ratio:
+            continue
+        try:
+            spans = t.ranges(needle)
+        except Missing:
+            spans = {}
+        above = [k for k in ratio if spans.get(k, (ratio[k], ratio[k]))[0] > 1.0]
+        wins, total = wins + len(above), total + len(ratio)
+        parts.append(f"CGT / {label} {span(ratio)}x (faster beyond the noise on {len(above)} "
+                     f"of {len(ratio)})")  # fmt: skip
+    ovito = t.data.get("ovito", {})
+    if not ovito.get("available", True):
+        parts.append(f"OVITO absent: {ovito.get('note', '')}")
+    if not total:
+        raise Missing("table10 has no peer ratios")
+    verdict = (f"not reproducible (2006 GPU); against modern peers CGT is faster in {wins} of "
+               f"{total} dataset/peer pairs")  # fmt: skip
+    return verdict, "; ".join(parts)
+
+
+def check_same_configuration() -> tuple[str, str]:
+    """Table I's 'fps (2x2 unrolled)' and Table X's 'CGT fps' are one configuration (Settings(),
+    all cores, the tables' camera): do their ranges overlap per dataset?"""
+    t1, t10 = load("table01"), load("table10")
+    a, b = t1.values("fps (2x2"), t10.values("CGT fps")
+    ra, rb = t1.ranges("fps (2x2"), t10.ranges("CGT fps")
+    common = [k for k in a if k in b]
+    if not common:
+        raise Missing("no dataset in both tables")
+    apart = [k for k in common if k in ra and k in rb
+             and not (ra[k][0] <= rb[k][1] and rb[k][0] <= ra[k][1])]  # fmt: skip
+    unknown = [k for k in common if k not in ra or k not in rb]
+    verdict = ("no ranges recorded" if len(unknown) == len(common) else
+               "consistent (ranges overlap)" if not apart else
+               f"differ beyond the noise on {len(apart)} of {len(common)} (machine drift "
+               "between the runs)")  # fmt: skip
+    return verdict, "; ".join(f"{k} {a[k]:.1f} vs {b[k]:.1f} fps" for k in common)
+
+
+CLAIMS = [
+    Claim(f"CGT is {PAPER_SINGLE_RAY[0]:.2f}-{PAPER_SINGLE_RAY[1]:.2f}x faster than optimized "
+          "single-ray grid traversal", "Table X", "table10", claim_single_ray),
+    Claim(f"CGT outperforms GPU impostor rendering by about {PAPER_GPU[0]:.0f} to almost "
+          f"{PAPER_GPU[1]:.0f}x", "Table X", "table10", claim_gpu),
+]  # fmt: skip
+CHECKS = [Claim("The same configuration (Settings(), all cores) in Table I and Table X",
+                "table01, table10", "table10", check_same_configuration)]  # fmt: skip
 
 
 if __name__ == "__main__":
