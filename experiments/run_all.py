@@ -21,10 +21,10 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from experiments.bench import ablations, bench_timeseries
-from experiments.lib import claims
-from experiments.lib.claims import Claim, Missing
-from experiments.tables import (
+from .bench import ablations, bench_timeseries
+from .lib import claims
+from .lib.claims import Claim, Missing
+from .tables import (
     table01_datasets,
     table02_packet_size,
     table03_resolution,

@@ -19,8 +19,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from cgt_drjit.grid import SphereCenterGrid  # noqa: E402
 from cgt_drjit.render import Settings  # noqa: E402
-from experiments.lib.claims import Claim, Missing, load, median, span_of  # noqa: E402
-from experiments.lib.common import (  # noqa: E402
+
+from ..lib.claims import Claim, Missing, load, median, span_of  # noqa: E402
+from ..lib.common import (  # noqa: E402
     FIGURES,
     TABLES,
     Spread,
@@ -32,9 +33,9 @@ from experiments.lib.common import (  # noqa: E402
     within_noise,
     write_json,
 )
-from experiments.lib.paper_values import LAMBDA_RANGE  # noqa: E402
-from experiments.lib.paper_values import SETTINGS as PAPER  # noqa: E402
-from experiments.lib.tables import camera_for, datasets, frames_ms, parse_mode  # noqa: E402
+from ..lib.paper_values import LAMBDA_RANGE  # noqa: E402
+from ..lib.paper_values import SETTINGS as PAPER  # noqa: E402
+from ..lib.tables import camera_for, datasets, frames_ms, parse_mode  # noqa: E402
 
 LAMBDAS = (0.25, 0.5, 1.0, 2.0, 4.0)
 MACROCELLS = (2, 4, 6, 8, 12)

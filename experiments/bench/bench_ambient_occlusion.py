@@ -27,7 +27,8 @@ from cgt_drjit.camera import Camera
 from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings, render, trace
-from experiments.lib.common import (
+
+from ..lib.common import (
     REPEATS,
     TABLES,
     interleave,
@@ -40,7 +41,7 @@ from experiments.lib.common import (
     timing_note,
     write_json,
 )
-from experiments.lib.tables import frames_ms
+from ..lib.tables import frames_ms
 
 EDGES = (1, 2, 4, 8)
 REACHES = (1.0, 2.0, 4.0, 8.0)  # in mean radii

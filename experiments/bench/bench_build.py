@@ -19,7 +19,8 @@ import numpy as np
 from cgt_drjit import ParticleSet
 from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
-from experiments.lib.common import (
+
+from ..lib.common import (
     REPEATS,
     TABLES,
     machine_info,
@@ -28,7 +29,7 @@ from experiments.lib.common import (
     ratio,
     write_json,
 )
-from experiments.lib.tables import time_builds
+from ..lib.tables import time_builds
 
 
 def uniform_scene(n: int, seed: int = 0) -> ParticleSet:

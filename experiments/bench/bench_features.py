@@ -23,7 +23,8 @@ from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
 from cgt_drjit.shading import auto_rectangle_light
-from experiments.lib.common import (
+
+from ..lib.common import (
     REPEATS,
     TABLES,
     machine_info,
@@ -33,7 +34,7 @@ from experiments.lib.common import (
     timing_note,
     write_json,
 )
-from experiments.lib.tables import frames_ms
+from ..lib.tables import frames_ms
 
 
 def main() -> None:

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from cgt_drjit.io import _text, load_scene
-from experiments.lib.common import (
+
+from ..lib.common import (
     REPEATS,
     TABLES,
     Spread,

@@ -28,15 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.lib.common import (
-    REPEATS,
-    TABLES,
-    Spread,
-    machine_info,
-    machine_markdown,
-    ratio,
-    write_json,
-)
+from ..lib.common import REPEATS, TABLES, Spread, machine_info, machine_markdown, ratio, write_json
 
 FLOOR = """
 import json, sys, time

@@ -18,16 +18,10 @@ from cgt_drjit.camera import Camera
 from cgt_drjit.datasets import JP8_STEPS, jp8_series
 from cgt_drjit.playback import play
 from cgt_drjit.render import Settings
-from experiments.lib.claims import INTERACTIVE_FPS, Claim, Missing, load, median
-from experiments.lib.common import (
-    TABLES,
-    Spread,
-    machine_info,
-    machine_markdown,
-    markdown_table,
-    write_json,
-)
-from experiments.lib.paper_values import column
+
+from ..lib.claims import INTERACTIVE_FPS, Claim, Missing, load, median
+from ..lib.common import TABLES, Spread, machine_info, machine_markdown, markdown_table, write_json
+from ..lib.paper_values import column
 
 PAPER_BUILD_MS = column("IV", "sc total")["JP8"]  # sphere-center grid of a JP8 step, 8 threads
 GOAL_FPS = 15.0  # the project's goal at 1024^2 (frame = build + render)

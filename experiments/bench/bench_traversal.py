@@ -25,7 +25,8 @@ from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.mitsuba_scene import build_scene, ensure_variant
 from cgt_drjit.render import Settings, trace
 from cgt_drjit.traversal.work_order import packet_order, packet_work
-from experiments.lib.common import (
+
+from ..lib.common import (
     REPEATS,
     TABLES,
     Spread,

@@ -29,14 +29,8 @@ from cgt_drjit.datasets import make_dataset
 from cgt_drjit.viewer.app import Viewer, ViewerOptions
 from cgt_drjit.viewer.scene import SceneSource
 from cgt_drjit.viewer.state import ViewSettings
-from experiments.lib.common import (
-    TABLES,
-    Spread,
-    machine_info,
-    machine_markdown,
-    markdown_table,
-    write_json,
-)
+
+from ..lib.common import TABLES, Spread, machine_info, machine_markdown, markdown_table, write_json
 
 GOAL_MS = 100.0
 DRAG = 24  # pixels: one pointer move of a drag

@@ -30,7 +30,8 @@ from cgt_drjit.render import Settings, render
 from cgt_drjit.traversal import NO_HIT, trace_cgt
 from cgt_drjit.traversal.intersect import keep_nearest
 from cgt_drjit.traversal.work_order import packet_order, packet_work
-from experiments.lib.common import (
+
+from ..lib.common import (
     REPEATS,
     TABLES,
     Spread,

@@ -10,13 +10,8 @@ from __future__ import annotations
 
 from cgt_drjit.render import Settings
 from cgt_drjit.validation import SCENE_KINDS, validate
-from experiments.lib.common import (
-    TABLES,
-    machine_info,
-    machine_markdown,
-    markdown_table,
-    write_json,
-)
+
+from ..lib.common import TABLES, machine_info, machine_markdown, markdown_table, write_json
 
 CONFIGS = [("cgt", p, 1) for p in (2, 4, 8, 16)] + [("cgt", 2, 2), ("cgt", 8, 2)]
 CONFIGS += [("standard", 4, 1), ("standard", 8, 2), ("single", 4, 1)]

@@ -29,8 +29,9 @@ from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings, render
 from cgt_drjit.shading import auto_rectangle_light
-from experiments.lib.common import FIGURES
-from experiments.lib.plotting import frame_camera, image_panel, panel_grid
+
+from ..lib.common import FIGURES
+from ..lib.plotting import frame_camera, image_panel, panel_grid
 
 # (key, name, scale, azimuth, zoom): the eye moved towards the data's centre by ``zoom``,
 # so that particles span a few pixels and the crevices between them show.

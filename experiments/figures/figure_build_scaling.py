@@ -16,8 +16,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid  # noqa: E402
-from experiments.bench.bench_build import uniform_scene  # noqa: E402
-from experiments.lib.common import (  # noqa: E402
+
+from ..bench.bench_build import uniform_scene  # noqa: E402
+from ..lib.common import (  # noqa: E402
     FIGURES,
     REPEATS,
     TABLES,
@@ -26,7 +27,7 @@ from experiments.lib.common import (  # noqa: E402
     markdown_table,
     write_json,
 )
-from experiments.lib.tables import time_builds  # noqa: E402
+from ..lib.tables import time_builds  # noqa: E402
 
 
 def main() -> None:

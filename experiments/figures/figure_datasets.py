@@ -18,8 +18,9 @@ from pathlib import Path
 
 from cgt_drjit.datasets import DATASETS, make_dataset
 from cgt_drjit.grid import SphereCenterGrid
-from experiments.lib.common import FIGURES
-from experiments.lib.plotting import (
+
+from ..lib.common import FIGURES
+from ..lib.plotting import (
     Coloring,
     frame_camera,
     image_panel,

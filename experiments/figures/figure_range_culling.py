@@ -25,15 +25,9 @@ import numpy as np
 from cgt_drjit.datasets import DATASETS, make_dataset
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.particles import ParticleSet
-from experiments.lib.common import FIGURES
-from experiments.lib.plotting import (
-    Coloring,
-    frame_camera,
-    image_panel,
-    panel_grid,
-    render_colored,
-    save,
-)
+
+from ..lib.common import FIGURES
+from ..lib.plotting import Coloring, frame_camera, image_panel, panel_grid, render_colored, save
 
 Range = tuple[str, float, float]
 

@@ -9,15 +9,9 @@ from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings, render
 from cgt_drjit.shading import auto_rectangle_light
-from experiments.lib.common import FIGURES
-from experiments.lib.plotting import (
-    Coloring,
-    frame_camera,
-    image_panel,
-    panel_grid,
-    save,
-    value_range,
-)
+
+from ..lib.common import FIGURES
+from ..lib.plotting import Coloring, frame_camera, image_panel, panel_grid, save, value_range
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.lib.common import FIGURES, TABLES  # noqa: E402
+from ..lib.common import FIGURES, TABLES  # noqa: E402
 
 
 def load(n: int) -> dict | None:

@@ -11,8 +11,9 @@ from cgt_drjit.camera import Camera
 from cgt_drjit.datasets import JP8_STEPS, jp8_series
 from cgt_drjit.playback import play
 from cgt_drjit.render import Settings
-from experiments.lib.common import FIGURES
-from experiments.lib.plotting import Coloring, image_panel, panel_grid, save
+
+from ..lib.common import FIGURES
+from ..lib.plotting import Coloring, image_panel, panel_grid, save
 
 
 def main() -> None:

@@ -21,7 +21,8 @@ from cgt_drjit.datasets import make_dataset
 from cgt_drjit.viewer.app import Viewer, ViewerOptions
 from cgt_drjit.viewer.scene import SceneSource
 from cgt_drjit.viewer.state import ViewSettings
-from experiments.lib.common import FIGURES
+
+from ..lib.common import FIGURES
 
 FINAL = re.compile(r"frame \d+ · final")
 

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from experiments.lib.common import TABLES
+from ..lib.common import TABLES
 
 INTERACTIVE_FPS = 10.0  # the paper calls its slowest rates (14-18 fps) interactive
 

@@ -24,7 +24,8 @@ from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution
 from cgt_drjit.grid.particle_data import upload_records
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Frame, Settings, _scatter_image, render, shade_hits, trace
-from experiments.lib.common import (
+
+from ..lib.common import (
     REPEATS,
     TABLES,
     WARMUP,
@@ -36,7 +37,7 @@ from experiments.lib.common import (
     timing_note,
     write_json,
 )
-from experiments.lib.paper_values import DATASETS, PAPER_MACHINE
+from ..lib.paper_values import DATASETS, PAPER_MACHINE
 
 QUICK_SCALE = {"Cylinder": 0.05, "JP8": 0.02, "Bullet": 0.01, "Thunder": 0.01, "Foam": 0.003,
                "BulletTorso": 0.0006}  # fmt: skip

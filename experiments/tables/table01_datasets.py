@@ -10,10 +10,11 @@ from __future__ import annotations
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
-from experiments.lib.claims import INTERACTIVE_FPS, Claim, Missing, load
-from experiments.lib.common import within_noise
-from experiments.lib.paper_values import TABLE_I
-from experiments.lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, write_table
+
+from ..lib.claims import INTERACTIVE_FPS, Claim, Missing, load
+from ..lib.common import within_noise
+from ..lib.paper_values import TABLE_I
+from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, write_table
 
 
 def main() -> None:

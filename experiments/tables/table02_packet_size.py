@@ -10,18 +10,11 @@ from __future__ import annotations
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
-from experiments.lib.claims import Claim, load
-from experiments.lib.common import within_noise
-from experiments.lib.paper_values import TABLE_II, TABLE_II_PACKETS
-from experiments.lib.tables import (
-    camera_for,
-    datasets,
-    fps,
-    frames_ms,
-    parse_mode,
-    threads,
-    write_table,
-)
+
+from ..lib.claims import Claim, load
+from ..lib.common import within_noise
+from ..lib.paper_values import TABLE_II, TABLE_II_PACKETS
+from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
 
 MAPPINGS = {"lanes": 1, "unrolled": 2}  # label -> unroll
 

@@ -10,18 +10,11 @@ from __future__ import annotations
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
-from experiments.lib.claims import Claim, load, noise_note, range_verdict, span
-from experiments.lib.common import ratio
-from experiments.lib.paper_values import TABLE_III, paper_range
-from experiments.lib.tables import (
-    camera_for,
-    datasets,
-    fps,
-    frames_ms,
-    parse_mode,
-    threads,
-    write_table,
-)
+
+from ..lib.claims import Claim, load, noise_note, range_verdict, span
+from ..lib.common import ratio
+from ..lib.paper_values import TABLE_III, paper_range
+from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
 
 UNROLL = 2
 PAPER_RATIO = paper_range("III", "ratio")  # best 2048^2 fps / best 1024^2 fps

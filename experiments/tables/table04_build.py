@@ -15,10 +15,11 @@ from __future__ import annotations
 import drjit as dr
 
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
-from experiments.lib.claims import Claim, load, noise_note, noisy_verdict, range_verdict, span
-from experiments.lib.common import ratio, spread_range
-from experiments.lib.paper_values import TABLE_IV, paper_range
-from experiments.lib.tables import Mode, datasets, parse_mode, threads, time_builds, write_table
+
+from ..lib.claims import Claim, load, noise_note, noisy_verdict, range_verdict, span
+from ..lib.common import ratio, spread_range
+from ..lib.paper_values import TABLE_IV, paper_range
+from ..lib.tables import Mode, datasets, parse_mode, threads, time_builds, write_table
 
 PHASES = ("insert", "merge", "macrocells")
 PAPER_SPEEDUP = paper_range("IV", "speed-up")  # sphere-center over standard build

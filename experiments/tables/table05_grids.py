@@ -14,26 +14,11 @@ from statistics import geometric_mean
 
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.render import Settings
-from experiments.lib.claims import (
-    Claim,
-    Missing,
-    load,
-    noise_note,
-    noisy_verdict,
-    range_verdict,
-    span,
-)
-from experiments.lib.common import ratio, spread_range
-from experiments.lib.paper_values import TABLE_V, TORSO_REFS_PER_PARTICLE, paper_range
-from experiments.lib.tables import (
-    camera_for,
-    datasets,
-    fps,
-    frames_ms,
-    parse_mode,
-    threads,
-    write_table,
-)
+
+from ..lib.claims import Claim, Missing, load, noise_note, noisy_verdict, range_verdict, span
+from ..lib.common import ratio, spread_range
+from ..lib.paper_values import TABLE_V, TORSO_REFS_PER_PARTICLE, paper_range
+from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
 
 CONFIGS = {"8x8": (8, 2), "2x2 unrolled": (2, 2)}  # label -> (packet, unroll)
 GRIDS = {"standard": StandardGrid, "cgt": SphereCenterGrid}  # method -> grid class

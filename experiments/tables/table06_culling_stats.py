@@ -14,9 +14,10 @@ import drjit as dr
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings, render
-from experiments.lib.claims import Claim, load, range_verdict, span
-from experiments.lib.paper_values import TABLE_VI, paper_range
-from experiments.lib.tables import camera_for, datasets, parse_mode, threads, write_table
+
+from ..lib.claims import Claim, load, range_verdict, span
+from ..lib.paper_values import TABLE_VI, paper_range
+from ..lib.tables import camera_for, datasets, parse_mode, threads, write_table
 
 PAPER_PACKETS = 16_384  # 1024^2 / 8x8
 PAPER_CULLED = paper_range("VI", "% culled")

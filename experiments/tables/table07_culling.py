@@ -14,18 +14,11 @@ import drjit as dr
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
-from experiments.lib.claims import Claim, load, noise_note, noisy_verdict, range_verdict, span
-from experiments.lib.common import ratio, spread_range
-from experiments.lib.paper_values import TABLE_VII, paper_range
-from experiments.lib.tables import (
-    camera_for,
-    datasets,
-    fps,
-    frames_ms,
-    parse_mode,
-    threads,
-    write_table,
-)
+
+from ..lib.claims import Claim, load, noise_note, noisy_verdict, range_verdict, span
+from ..lib.common import ratio, spread_range
+from ..lib.paper_values import TABLE_VII, paper_range
+from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
 
 CONFIGS = {"8x8 unrolled": (8, 2), "4x4 lanes": (4, 1)}  # label -> (packet, unroll)
 PAPER_SPEEDUP = paper_range("VII", "speed-up")  # culling fps / no-culling fps

@@ -18,9 +18,10 @@ import numpy as np
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import NO_HIT, Settings, render
-from experiments.lib.claims import Claim, Missing, Table, load, range_verdict, span
-from experiments.lib.paper_values import TABLE_VIII, paper_range, ratios
-from experiments.lib.tables import (
+
+from ..lib.claims import Claim, Missing, Table, load, range_verdict, span
+from ..lib.paper_values import TABLE_VIII, paper_range, ratios
+from ..lib.tables import (
     camera_for,
     datasets,
     fps,

@@ -14,10 +14,11 @@ import drjit as dr
 
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.shading import auto_rectangle_light
-from experiments.lib.claims import Claim, Missing, load, range_verdict, span
-from experiments.lib.common import ratio
-from experiments.lib.paper_values import TABLE_IX, paper_range, ratios
-from experiments.lib.tables import (
+
+from ..lib.claims import Claim, Missing, load, range_verdict, span
+from ..lib.common import ratio
+from ..lib.paper_values import TABLE_IX, paper_range, ratios
+from ..lib.tables import (
     camera_for,
     datasets,
     fps,

@@ -34,18 +34,11 @@ from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.mitsuba_scene import ensure_variant
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Settings, grid_for_method, render
-from experiments.lib.claims import (
-    Claim,
-    Missing,
-    load,
-    noise_note,
-    noisy_verdict,
-    range_verdict,
-    span,
-)
-from experiments.lib.common import interleave, ratio, timed
-from experiments.lib.paper_values import TABLE_X, paper_range, ratios
-from experiments.lib.tables import (
+
+from ..lib.claims import Claim, Missing, load, noise_note, noisy_verdict, range_verdict, span
+from ..lib.common import interleave, ratio, timed
+from ..lib.paper_values import TABLE_X, paper_range, ratios
+from ..lib.tables import (
     Mode,
     camera_for,
     datasets,
