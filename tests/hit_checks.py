@@ -35,6 +35,7 @@ k over the rays, ``median_t_model`` its median.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -180,23 +181,16 @@ def classify(
     )
 
 
-def compare_with_reference(
-    ids: np.ndarray,
-    t: np.ndarray,
-    o: np.ndarray,
-    d: np.ndarray,
-    positions: np.ndarray,
-    radii: np.ndarray,
-    tie_rel: float = 1e-4,
-    graze_rel: float = 1e-5,
-    normals: np.ndarray | None = None,
-) -> Agreement:
-    """Classify every difference between (ids, t) and the oracle on the same float rays."""
+def compare_with_reference(ids: np.ndarray, t: np.ndarray, o: np.ndarray, d: np.ndarray,
+                           positions: np.ndarray, radii: np.ndarray,
+                           **tolerances: Any) -> Agreement:  # fmt: skip
+    """Classify every difference between (ids, t) and the oracle on the same float rays.
+
+    ``tolerances``: ``classify``'s ``tie_rel``, ``graze_rel`` and our ``normals`` (compared
+    with the oracle's)."""
     o = np.asarray(o, np.float64)
     d = np.asarray(d, np.float64)
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
     ref = trace_reference(o, d, (positions, radii))
-    return classify(
-        ids, t, ref.ids, ref.t, o, d, positions, radii, tie_rel, graze_rel,
-        normals, ref.normals,
-    )  # fmt: skip
+    return classify(ids, t, ref.ids, ref.t, o, d, positions, radii, ref_normals=ref.normals,
+                    **tolerances)  # fmt: skip

@@ -9,6 +9,7 @@ from hit_checks import MAX_N_MODEL, MAX_T_MODEL, MEDIAN_T_MODEL, compare_with_re
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from jit_checks import compiled_kernels
+from scenes import GRIDS, TINY_SCENES, framing, host, scene, tiny_camera, tiny_scene
 
 from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
@@ -17,35 +18,17 @@ from cgt_drjit.reference import trace_reference
 from cgt_drjit.traversal import trace_cgt
 from cgt_drjit.traversal.frustum import setup_packets
 
-GRIDS = {"sphere-center": SphereCenterGrid, "standard": StandardGrid}
 
-
-def trace(
-    grid,
-    camera: Camera,
-    packet: int,
-    culling: bool = True,
-    stats: bool = False,
-    unroll: int = 1,
-    flat: bool = True,
-):
+def trace(grid, camera: Camera, packet: int, culling: bool = True, stats: bool = False,
+          unroll: int = 1, flat: bool = True):  # fmt: skip
     """CGT with P x P packets; ``unroll`` U > 1 traces U x U rays in each lane."""
     rays = camera.generate_rays("tile", packet, unroll)
     lanes = (packet // unroll) ** 2
-    hits = trace_cgt(
-        grid,
-        rays.o,
-        rays.d,
-        rays.valid,
-        packet_lanes=lanes,
-        rays_per_lane=unroll * unroll,
-        culling=culling,
-        stats=stats,
-        flat=flat,
-    )
+    hits = trace_cgt(grid, rays.o, rays.d, rays.valid, packet_lanes=lanes,
+                     rays_per_lane=unroll * unroll, culling=culling, stats=stats,
+                     flat=flat)  # fmt: skip
     valid = rays.valid.numpy()
-    o = np.stack([rays.o[i].numpy() for i in range(3)], 1)[valid]
-    d = np.stack([rays.d[i].numpy() for i in range(3)], 1)[valid]
+    o, d = host(rays.o)[valid], host(rays.d)[valid]
     h = hits.numpy()
     return h["ids"][valid], h["t"][valid], o, d, hits
 
@@ -85,31 +68,6 @@ def check(
     return agreement
 
 
-def scene(kind: str, seed: int = 0) -> ParticleSet:
-    rng = np.random.default_rng(seed)
-    if kind == "uniform":
-        return ParticleSet(rng.random((1500, 3)) * 12, 0.35, {"a": rng.random(1500)})
-    if kind == "polydisperse":  # radii vary 10x
-        return ParticleSet(rng.random((800, 3)) * 12, rng.uniform(0.08, 0.8, 800))
-    if kind == "single":
-        return ParticleSet(np.array([[0.5, -0.2, 0.3]]), 0.7)
-    if kind == "one-cell":  # all particles in one cell (coincident-ish centres)
-        return ParticleSet(rng.normal(0, 1e-3, (40, 3)) + 2.0, rng.uniform(0.1, 0.5, 40))
-    if kind == "flat":  # a one-cell-thick grid
-        pos = np.c_[rng.random((600, 2)) * 15, np.zeros(600)]
-        return ParticleSet(pos, 0.3)
-    if kind == "lattice":  # dense MPM-like packing, exact ties between touching spheres
-        g = np.arange(10) * 0.5
-        pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-        return ParticleSet(pos, 0.25)
-    raise KeyError(kind)
-
-
-def framing(ps: ParticleSet, w: int = 40, h: int = 30, **kw) -> Camera:
-    lo, hi = ps.bounds
-    return Camera.auto_frame(lo, hi, w, h, **kw)
-
-
 @pytest.mark.parametrize("offset", [0.0, 1e3])
 def test_00_the_checker_catches_depths_3e_6_too_far(offset):
     """The oracle's own answer rounded to float32 passes ``check``'s bounds; the same answer
@@ -136,7 +94,7 @@ def test_00_the_checker_catches_depths_3e_6_too_far(offset):
 
 @pytest.mark.parametrize("grid_kind", list(GRIDS))
 @pytest.mark.parametrize(
-    "kind", ["uniform", "polydisperse", "single", "one-cell", "flat", "lattice"]
+    "kind", ["uniform", "polydisperse", "single", "coincident", "flat", "lattice"]
 )
 @pytest.mark.parametrize("packet", [1, 2, 4, 8, 16])
 def test_01_matches_oracle(grid_kind, kind, packet):
@@ -147,7 +105,7 @@ def test_01_matches_oracle(grid_kind, kind, packet):
 
 
 @pytest.mark.parametrize("grid_kind", list(GRIDS))
-@pytest.mark.parametrize("kind", ["uniform", "polydisperse", "one-cell", "flat", "lattice"])
+@pytest.mark.parametrize("kind", ["uniform", "polydisperse", "coincident", "flat", "lattice"])
 @pytest.mark.parametrize(("packet", "unroll"), [(2, 2), (4, 2), (8, 2), (16, 2), (8, 4)])
 def test_01b_unrolled_mapping_matches_oracle(grid_kind, kind, packet, unroll):
     ps = scene(kind)
@@ -155,13 +113,13 @@ def test_01b_unrolled_mapping_matches_oracle(grid_kind, kind, packet, unroll):
     check(ps, grid, framing(ps, azimuth=30, elevation=25), packet, unroll=unroll)
 
 
-@pytest.mark.parametrize("grid_kind", list(GRIDS))
-@pytest.mark.parametrize("kind", ["uniform", "polydisperse", "single", "flat", "lattice"])
 @pytest.mark.parametrize(("packet", "unroll"), [(1, 1), (4, 1), (8, 1), (2, 2), (8, 2)])
+@pytest.mark.parametrize("kind", ["uniform", "polydisperse", "single", "flat", "lattice"])
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
 def test_01c_nested_loops_match_oracle(grid_kind, kind, packet, unroll):
     ps = scene(kind)
-    grid = GRIDS[grid_kind].build(ps)
     cam = framing(ps, azimuth=30, elevation=25)
+    grid = GRIDS[grid_kind].build(ps)
     check(ps, grid, cam, packet, unroll=unroll, flat=False)
     ids_flat, t_flat, *_ = trace(grid, cam, packet, unroll=unroll, flat=True)
     ids_nested, t_nested, *_ = trace(grid, cam, packet, unroll=unroll, flat=False)
@@ -299,33 +257,13 @@ def test_10_second_frame_and_other_scene_compile_nothing():
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    n=st.integers(1, 60),
-    seed=st.integers(0, 2**16),
-    spread=st.floats(0.5, 20.0),
-    r_hi=st.floats(0.05, 2.0),
-    poly=st.booleans(),
-    azimuth=st.floats(0, 360),
-    elevation=st.floats(-89, 89),
-    packet=st.sampled_from([1, 2, 4, 8]),
-    unroll=st.sampled_from([1, 2]),
-    inside=st.booleans(),
-    grid_kind=st.sampled_from(list(GRIDS)),
-)
+@given(**TINY_SCENES, packet=st.sampled_from([1, 2, 4, 8]), unroll=st.sampled_from([1, 2]))
 def test_11_property_random_tiny_scenes(
     n, seed, spread, r_hi, poly, azimuth, elevation, packet, unroll, inside, grid_kind
 ):
-    rng = np.random.default_rng(seed)
-    pos = rng.random((n, 3)) * spread
-    radii = rng.uniform(r_hi / 10, r_hi, n) if poly else r_hi
-    ps = ParticleSet(pos, radii)
+    ps = tiny_scene(n, seed, spread, r_hi, poly)
     grid = GRIDS[grid_kind].build(ps)
-    if inside:
-        c = pos.mean(0)
-        cam = Camera(origin=tuple(c + 1e-3), target=tuple(c + [np.cos(azimuth), np.sin(azimuth),
-                     0.3]), up=(0, 0, 1), fov=100, width=16, height=12)  # fmt: skip
-    else:
-        cam = framing(ps, 16, 12, azimuth=azimuth, elevation=elevation)
+    cam = tiny_camera(ps, inside, azimuth, elevation)
     # Random eyes can sit a hair inside or outside a sphere, where the relative error of
     # every ray is ill-conditioned (raw median measured up to 1.1e-4 over 1400 draws): the
     # per-ray models bound these; max relative t measured <= 1.7e-4 (bound 1e-3, ~6x).

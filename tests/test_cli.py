@@ -79,12 +79,16 @@ def test_timing_json_fields(tmp_path, capsys, method):
     assert report["stats"].get("ray_sphere_tests", 0) > 0
 
 
+def camera_file(path, target, width: int, height: int):
+    """A camera JSON at ``path``: the eye at (30, 5, 5) looking at ``target``, 30 degrees."""
+    Camera(origin=(30.0, 5, 5), target=target, up=(0, 0, 1), fov=30, width=width,
+           height=height).save(path)  # fmt: skip
+    return path
+
+
 def test_camera_json_is_used(tmp_path, capsys):
     scene = small_scene(tmp_path)
-    cam = Camera(origin=(30.0, 5, 5), target=(5.0, 5, 5), up=(0, 0, 1), fov=30, width=20,
-                 height=10)  # fmt: skip
-    path = tmp_path / "cam.json"
-    cam.save(path)
+    path = camera_file(tmp_path / "cam.json", target=(5.0, 5, 5), width=20, height=10)
     code, text, _ = run(capsys, scene, "--camera", str(path), "--timing-json")
     assert code == 0 and json.loads(text)["rays"] == 200
 
@@ -119,10 +123,7 @@ def test_bad_files_name_the_file(tmp_path, capsys):
 
 def test_camera_looking_away_is_an_error(tmp_path, capsys):
     scene = small_scene(tmp_path)
-    cam = Camera(origin=(30.0, 5, 5), target=(60.0, 5, 5), up=(0, 0, 1), fov=30, width=8,
-                 height=8)  # fmt: skip
-    path = tmp_path / "away.json"
-    cam.save(path)
+    path = camera_file(tmp_path / "away.json", target=(60.0, 5, 5), width=8, height=8)
     code, _, err = run(capsys, scene, "--camera", str(path))
     assert code == 2 and "behind" in err
 

@@ -16,29 +16,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hit_checks import compare_with_reference
+from scenes import GRIDS, host
 
 from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
-from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.reference import trace_reference
 from cgt_drjit.traversal import NO_HIT, trace_cgt, trace_single_ray
 
 OFFSETS = [1e3, 1e5, 1e6]
 
 # (method, grid, packet P, unroll U, flat): CGT with P x P packets and U x U rays a lane.
-METHODS = [
-    ("cgt", "sphere-center", 1, 1, True),
-    ("cgt", "sphere-center", 4, 1, True),
-    ("cgt", "sphere-center", 8, 1, False),
-    ("cgt", "sphere-center", 2, 2, True),
-    ("cgt", "sphere-center", 8, 2, True),
-    ("cgt", "sphere-center", 8, 4, False),
-    ("cgt", "standard", 4, 1, True),
-    ("cgt", "standard", 8, 2, True),
-    ("single", "sphere-center", 0, 0, False),
-    ("single", "standard", 0, 0, False),
+CGT_PACKETS = {"sphere-center": [(1, 1, True), (4, 1, True), (8, 1, False), (2, 2, True),
+                                 (8, 2, True), (8, 4, False)],
+               "standard": [(4, 1, True), (8, 2, True)]}  # fmt: skip
+METHODS = [("cgt", g, *p) for g, packets in CGT_PACKETS.items() for p in packets] + [
+    ("single", g, 0, 0, False) for g in GRIDS
 ]
-GRIDS = {"sphere-center": SphereCenterGrid, "standard": StandardGrid}
 
 
 def far_scene(offset: float, seed: int = 1) -> ParticleSet:
@@ -50,10 +43,6 @@ def far_scene(offset: float, seed: int = 1) -> ParticleSet:
 def far_camera(ps: ParticleSet, w: int = 64, h: int = 48) -> Camera:
     lo, hi = ps.bounds
     return Camera.auto_frame(lo, hi, w, h, azimuth=30, elevation=25)
-
-
-def host(v) -> np.ndarray:
-    return np.stack([v[i].numpy() for i in range(3)], axis=1)
 
 
 def trace(method: str, grid, camera: Camera, packet: int, unroll: int, flat: bool):

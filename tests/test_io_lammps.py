@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
+import format_checks as checks
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
+from lammps_runs import GRANULAR_PHYSICS, granular_box, run_inputs
 
 import cgt_drjit.io.lammps as lammps_mod
 from cgt_drjit.io import (
@@ -38,16 +38,7 @@ def block(
     )
 
 
-def write(tmp_path: Path, text: str, name: str = "dump.lammpstrj") -> Path:
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
-def raises_at(path: Path, line: int | None, pattern: str):
-    """pytest.raises for a FormatError that names the file, the line and the problem."""
-    where = re.escape(f"{path}:{line}: ") if line is not None else re.escape(f"{path}: ")
-    return pytest.raises(FormatError, match="^" + where + pattern)
+write = checks.write_as("dump.lammpstrj")
 
 
 ROWS = ["1 1 1.0 2.0 3.0", "2 2 4.0 5.0 6.0", "3 1 7.0 8.0 9.0", "4 2 1.5 2.5 3.5"]
@@ -70,11 +61,7 @@ def test_round_trip_multi_step(tmp_path: Path) -> None:
     write_lammps_dump(path, steps, timesteps=[0, 500, 1000])
     series = open_lammps_series(path)
     assert len(series) == 3 and series.times == [0, 500, 1000]
-    for a, b in zip(steps, series, strict=True):
-        assert np.array_equal(a.positions, b.positions)
-        assert np.array_equal(a.radii, b.radii)
-        assert b.attribute_names == ("type", "energy")
-        assert np.array_equal(a.attributes, b.attributes)
+    checks.assert_read_back(steps, series, ("type", "energy"))
     one = read_lammps_dump(path, step=1)
     assert np.array_equal(one.positions, steps[1].positions)
     assert one.source == f"{path} (step 1, timestep 500)"
@@ -193,7 +180,7 @@ def test_chosen_attributes(tmp_path: Path) -> None:
 
 def test_unknown_attribute_requested(tmp_path: Path) -> None:
     path = write(tmp_path, block(ROWS))
-    with raises_at(path, 9, r"no column 'charge' to use as an attribute"):
+    with checks.raises_at(path, 9, r"no column 'charge' to use as an attribute"):
         read_lammps_dump(path, attributes=["charge"])
 
 
@@ -206,7 +193,7 @@ def test_too_many_attributes_requested(tmp_path: Path) -> None:
 def test_string_column_requested(tmp_path: Path) -> None:
     path = write(tmp_path, block(["1 Cu 0 0 0", "2 Au 1 1 1"], "id element x y z"))
     assert read_lammps_dump(path).attribute_names == ()
-    with raises_at(path, 10, r"column 'element' holds 'Cu', not a number"):
+    with checks.raises_at(path, 10, r"column 'element' holds 'Cu', not a number"):
         read_lammps_dump(path, attributes=["element"])
 
 
@@ -258,14 +245,7 @@ def _ten_steps(tmp_path: Path, good: int) -> Path:
 
 def test_series_loads_only_the_step_asked_for(tmp_path: Path, monkeypatch) -> None:
     path = _ten_steps(tmp_path, good=5)
-    parsed = []
-    real = lammps_mod.parse_columns
-
-    def spy(path_, data, first_line, *args, **kwargs):
-        parsed.append(first_line)
-        return real(path_, data, first_line, *args, **kwargs)
-
-    monkeypatch.setattr(lammps_mod, "parse_columns", spy)
+    parsed = checks.record_parses(monkeypatch, lammps_mod)
     series = open_lammps_series(path)  # scanning must not parse atoms: the others are garbage
     assert len(series) == 10 and series.times == list(range(0, 100, 10))
     assert parsed == []
@@ -275,21 +255,86 @@ def test_series_loads_only_the_step_asked_for(tmp_path: Path, monkeypatch) -> No
     assert parsed == [step5.atoms_line] == [5 * 13 + 10]
     raw = path.read_bytes()[step5.atoms_start : step5.atoms_end]
     assert raw.decode().splitlines() == ROWS
-    with raises_at(path, 3 * 13 + 10, r"column 'y' holds 'bad', not a number"):
+    with checks.raises_at(path, 3 * 13 + 10, r"column 'y' holds 'bad', not a number"):
         series[3]
 
 
-def test_series_checks_every_header_up_front(tmp_path: Path) -> None:
-    path = write(
-        tmp_path, block(ROWS, timestep=0) + block(ROWS, columns="id type a b c", timestep=1)
-    )
-    with raises_at(path, 22, r"'ITEM: ATOMS' has no coordinate columns"):
-        open_lammps_series(path)
+MALFORMED_DUMPS = [  # (id, the file's text, the reader, the line named or None, the message)
+    checks.case("series_checks_every_header_up_front",
+                block(ROWS, timestep=0) + block(ROWS, columns="id type a b c", timestep=1),
+                open_lammps_series, 22,
+                r"'ITEM: ATOMS' has no coordinate columns"),
+    checks.case("truncated_in_atoms", block(ROWS[:2], natoms=4), read_lammps_dump, 11,
+                r"expected 4 atoms \(ITEM: NUMBER OF ATOMS, line 4\), the file ends after 2"),
+    checks.case("truncated_in_header",
+                "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n4\nITEM: BOX BOUNDS pp pp pp\n0 1\n",
+                read_lammps_dump, 6,
+                r"the file ends inside the step that starts at line 1; expected the y line"),
+    checks.case("fewer_atoms_than_declared",
+                block(ROWS[:3], natoms=4, timestep=0) + block(ROWS, timestep=1),
+                read_lammps_dump, 13,
+                r"expected 4 atoms .*line 4\), found 3 before the next ITEM header"),
+    checks.case("more_atoms_than_declared", block(ROWS, natoms=3), read_lammps_dump, 13,
+                r"expected 3 atoms .*found more: '4 2 1.5 2.5 3.5' follows"),
+    checks.case("blank_line_between_steps",
+                block(ROWS, timestep=0) + "\n" + block(ROWS, timestep=1),
+                read_lammps_dump, 14,
+                r"blank line after the 4 atoms of the step at line 1"),
+    checks.case("blank_line_in_atoms", block([ROWS[0], "", ROWS[1], ROWS[2]]), read_lammps_dump, 11,
+                r"blank line inside a block of 4 rows"),
+    checks.case("missing_coordinates", block(["1 1 0 0"], columns="id type x y"),
+                read_lammps_dump, 9,
+                r"'ITEM: ATOMS' has no coordinate columns .*columns: id type x y"),
+    checks.case("unknown_box_format", block(ROWS, box="ITEM: BOX BOUNDS qq pp pp\n0 1\n0 1\n0 1\n"),
+                read_lammps_dump, 5,
+                r"unknown box format 'ITEM: BOX BOUNDS qq pp pp'"),
+    checks.case("missing_item_header",
+                block(ROWS).replace("ITEM: NUMBER OF ATOMS", "NUMBER OF ATOMS"),
+                read_lammps_dump, 3,
+                r"expected the header 'ITEM: NUMBER OF ATOMS', found 'NUMBER OF ATOMS'"),
+    checks.case("out_of_order_item_header", "ITEM: TIMESTEP\n0\n" + ORTHO, read_lammps_dump, 3,
+                r"expected 'ITEM: NUMBER OF ATOMS', found 'ITEM: BOX BOUNDS pp pp pp'"),
+    checks.case("unknown_item_header",
+                block(ROWS).replace("ITEM: NUMBER OF ATOMS", "ITEM: NUMBER OF BONDS"),
+                read_lammps_dump, 3,
+                r"unknown header 'ITEM: NUMBER OF BONDS'"),
+    checks.case("unknown_item_between_steps", block(ROWS) + "ITEM: BONDS\n", open_lammps_series, 14,
+                r"unknown header 'ITEM: BONDS'; expected 'ITEM: TIMESTEP' to start a new step"),
+    checks.case("not_a_dump", "hello\nworld\n", read_lammps_dump, 1,
+                r"found 'hello'; expected 'ITEM: TIMESTEP' to start a LAMMPS dump"),
+    checks.case("empty_file", "", read_lammps_dump, None,
+                r"no 'ITEM: TIMESTEP' block: the file is empty"),
+    checks.case("non_integer_timestep", block(ROWS).replace("TIMESTEP\n0", "TIMESTEP\n1.5e3"),
+                read_lammps_dump, 2,
+                r"ITEM: TIMESTEP must be followed by an integer, found '1.5e3'"),
+    checks.case("negative_atom_count", block([], natoms=-1), read_lammps_dump, 4,
+                r"ITEM: NUMBER OF ATOMS is -1; it must be >= 0"),
+    checks.case("duplicate_column", block(["1 0 0 0 0"], columns="id x y z x"), read_lammps_dump, 9,
+                r"'ITEM: ATOMS' names the column 'x' twice"),
+    checks.case("non_numeric_field", block([*ROWS[:2], "3 1 7.0 eight 9.0", ROWS[3]]),
+                read_lammps_dump, 12,
+                r"column 'y' holds 'eight', not a number"),
+    checks.case("wrong_field_count", block([ROWS[0], "2 2 4.0 5.0", *ROWS[2:]]),
+                read_lammps_dump, 11,
+                r"expected 5 fields \(id type x y z\), found 4"),
+    checks.case("box_line_with_wrong_width",
+                block(ROWS, box="ITEM: BOX BOUNDS xy xz yz pp pp pp\n0 1 0\n0 1\n0 1 0\n"),
+                read_lammps_dump, 7,
+                r"a triclinic box line holds 3 numbers, found '0 1'"),
+    checks.case("duplicate_ids", block(["1 1 0 0 0", "2 1 1 1 1", "3 1 2 2 2", "2 1 3 3 3"]),
+                read_lammps_dump, 13,
+                r"duplicate atom id 2 \(also on line 11\)"),
+]  # fmt: skip
+
+
+test_malformed_dump_names_file_line_and_problem = checks.malformed_files_test(
+    MALFORMED_DUMPS, write
+)
 
 
 def test_series_needs_increasing_timesteps(tmp_path: Path) -> None:
     path = write(tmp_path, block(ROWS, timestep=10) + block(ROWS, timestep=10))
-    with raises_at(path, 14, r"timestep 10 does not follow 10 \(line 1\)"):
+    with checks.raises_at(path, 14, r"timestep 10 does not follow 10 \(line 1\)"):
         open_lammps_series(path)
     assert read_lammps_dump(path, step=1).n == 4  # one step is still readable
 
@@ -298,165 +343,23 @@ def test_file_changed_after_indexing(tmp_path: Path) -> None:
     path = write(tmp_path, block(ROWS))
     series = open_lammps_series(path)
     path.write_text(block(ROWS + ROWS[:1]))
-    with raises_at(path, None, "the file changed after it was indexed"):
+    with checks.raises_at(path, None, "the file changed after it was indexed"):
         series[0]
 
 
 # -- errors: each names the file, the line and the problem -------------------------------------
 
 
-def test_truncated_in_atoms(tmp_path: Path) -> None:
-    path = write(tmp_path, block(ROWS[:2], natoms=4))
-    with raises_at(
-        path, 11, r"expected 4 atoms \(ITEM: NUMBER OF ATOMS, line 4\), the file ends after 2"
-    ):
-        read_lammps_dump(path)
-
-
-def test_truncated_in_header(tmp_path: Path) -> None:
-    path = write(
-        tmp_path, "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n4\nITEM: BOX BOUNDS pp pp pp\n0 1\n"
-    )
-    with raises_at(
-        path, 6, r"the file ends inside the step that starts at line 1; expected the y line"
-    ):
-        read_lammps_dump(path)
-
-
 def test_truncated_second_step_is_found_by_the_series(tmp_path: Path) -> None:
     path = write(tmp_path, block(ROWS) + "ITEM: TIMESTEP\n1\nITEM: NUMBER OF ATOMS\n")
     assert read_lammps_dump(path, step=0).n == 4  # scanning stops at the step asked for
-    with raises_at(path, 16, r"the file ends inside the step that starts at line 14"):
+    with checks.raises_at(path, 16, r"the file ends inside the step that starts at line 14"):
         open_lammps_series(path)
-
-
-def test_fewer_atoms_than_declared(tmp_path: Path) -> None:
-    path = write(tmp_path, block(ROWS[:3], natoms=4, timestep=0) + block(ROWS, timestep=1))
-    with raises_at(path, 13, r"expected 4 atoms .*line 4\), found 3 before the next ITEM header"):
-        read_lammps_dump(path)
-
-
-def test_more_atoms_than_declared(tmp_path: Path) -> None:
-    path = write(tmp_path, block(ROWS, natoms=3))
-    with raises_at(path, 13, r"expected 3 atoms .*found more: '4 2 1.5 2.5 3.5' follows"):
-        read_lammps_dump(path)
-
-
-def test_blank_line_between_steps(tmp_path: Path) -> None:
-    path = write(tmp_path, block(ROWS, timestep=0) + "\n" + block(ROWS, timestep=1))
-    with raises_at(path, 14, r"blank line after the 4 atoms of the step at line 1"):
-        read_lammps_dump(path)
-
-
-def test_non_numeric_field(tmp_path: Path) -> None:
-    rows = list(ROWS)
-    rows[2] = "3 1 7.0 eight 9.0"
-    path = write(tmp_path, block(rows))
-    with raises_at(path, 12, r"column 'y' holds 'eight', not a number"):
-        read_lammps_dump(path)
-
-
-def test_wrong_field_count(tmp_path: Path) -> None:
-    rows = list(ROWS)
-    rows[1] = "2 2 4.0 5.0"
-    path = write(tmp_path, block(rows))
-    with raises_at(path, 11, r"expected 5 fields \(id type x y z\), found 4"):
-        read_lammps_dump(path)
-
-
-def test_blank_line_in_atoms(tmp_path: Path) -> None:
-    path = write(tmp_path, block([ROWS[0], "", ROWS[1], ROWS[2]]))
-    with raises_at(path, 11, r"blank line inside a block of 4 rows"):
-        read_lammps_dump(path)
-
-
-def test_missing_coordinates(tmp_path: Path) -> None:
-    path = write(tmp_path, block(["1 1 0 0"], columns="id type x y"))
-    with raises_at(path, 9, r"'ITEM: ATOMS' has no coordinate columns .*columns: id type x y"):
-        read_lammps_dump(path)
-
-
-def test_unknown_box_format(tmp_path: Path) -> None:
-    path = write(tmp_path, block(ROWS, box="ITEM: BOX BOUNDS qq pp pp\n0 1\n0 1\n0 1\n"))
-    with raises_at(path, 5, r"unknown box format 'ITEM: BOX BOUNDS qq pp pp'"):
-        read_lammps_dump(path)
-
-
-def test_box_line_with_wrong_width(tmp_path: Path) -> None:
-    box = "ITEM: BOX BOUNDS xy xz yz pp pp pp\n0 1 0\n0 1\n0 1 0\n"
-    path = write(tmp_path, block(ROWS, box=box))
-    with raises_at(path, 7, r"a triclinic box line holds 3 numbers, found '0 1'"):
-        read_lammps_dump(path)
-
-
-def test_missing_item_header(tmp_path: Path) -> None:
-    path = write(tmp_path, block(ROWS).replace("ITEM: NUMBER OF ATOMS", "NUMBER OF ATOMS"))
-    with raises_at(
-        path, 3, r"expected the header 'ITEM: NUMBER OF ATOMS', found 'NUMBER OF ATOMS'"
-    ):
-        read_lammps_dump(path)
-
-
-def test_out_of_order_item_header(tmp_path: Path) -> None:
-    path = write(tmp_path, "ITEM: TIMESTEP\n0\n" + ORTHO)
-    with raises_at(path, 3, r"expected 'ITEM: NUMBER OF ATOMS', found 'ITEM: BOX BOUNDS pp pp pp'"):
-        read_lammps_dump(path)
-
-
-def test_unknown_item_header(tmp_path: Path) -> None:
-    path = write(tmp_path, block(ROWS).replace("ITEM: NUMBER OF ATOMS", "ITEM: NUMBER OF BONDS"))
-    with raises_at(path, 3, r"unknown header 'ITEM: NUMBER OF BONDS'"):
-        read_lammps_dump(path)
-
-
-def test_unknown_item_between_steps(tmp_path: Path) -> None:
-    path = write(tmp_path, block(ROWS) + "ITEM: BONDS\n")
-    with raises_at(
-        path, 14, r"unknown header 'ITEM: BONDS'; expected 'ITEM: TIMESTEP' to start a new step"
-    ):
-        open_lammps_series(path)
-
-
-def test_not_a_dump(tmp_path: Path) -> None:
-    path = write(tmp_path, "hello\nworld\n")
-    with raises_at(path, 1, r"found 'hello'; expected 'ITEM: TIMESTEP' to start a LAMMPS dump"):
-        read_lammps_dump(path)
-
-
-def test_empty_file(tmp_path: Path) -> None:
-    path = write(tmp_path, "")
-    with raises_at(path, None, r"no 'ITEM: TIMESTEP' block: the file is empty"):
-        read_lammps_dump(path)
-
-
-def test_non_integer_timestep(tmp_path: Path) -> None:
-    path = write(tmp_path, block(ROWS).replace("TIMESTEP\n0", "TIMESTEP\n1.5e3"))
-    with raises_at(path, 2, r"ITEM: TIMESTEP must be followed by an integer, found '1.5e3'"):
-        read_lammps_dump(path)
-
-
-def test_negative_atom_count(tmp_path: Path) -> None:
-    path = write(tmp_path, block([], natoms=-1))
-    with raises_at(path, 4, r"ITEM: NUMBER OF ATOMS is -1; it must be >= 0"):
-        read_lammps_dump(path)
-
-
-def test_duplicate_column(tmp_path: Path) -> None:
-    path = write(tmp_path, block(["1 0 0 0 0"], columns="id x y z x"))
-    with raises_at(path, 9, r"'ITEM: ATOMS' names the column 'x' twice"):
-        read_lammps_dump(path)
-
-
-def test_duplicate_ids(tmp_path: Path) -> None:
-    rows = ["1 1 0 0 0", "2 1 1 1 1", "3 1 2 2 2", "2 1 3 3 3"]
-    path = write(tmp_path, block(rows))
-    with raises_at(path, 13, r"duplicate atom id 2 \(also on line 11\)"):
-        read_lammps_dump(path)
 
 
 def test_empty_step_is_a_particle_error(tmp_path: Path) -> None:
     path = write(tmp_path, block([]))
-    with pytest.raises(ParticleDataError, match=rf"^{re.escape(str(path))} \(step 0, timestep 0\)"):
+    with checks.particle_error_in(path, "step 0, timestep 0"):
         read_lammps_dump(path)
 
 
@@ -497,27 +400,13 @@ dump scaled all custom 10 melt_s.lammpstrj id xs ys zs
 run 50
 """
 
-GRANULAR = """
-units lj
-atom_style sphere
-boundary p p fm
-comm_modify vel yes
-region box block 0 8 0 8 0 12
-create_box 2 box
-region ins block 0.5 7.5 0.5 7.5 1 11
+GRANULAR = f"""{granular_box(8, 12, types=2)}region ins block 0.5 7.5 0.5 7.5 1 11
 create_atoms 1 random 75 12345 ins overlap 1.0 maxtry 100
 create_atoms 2 random 75 54321 ins overlap 1.0 maxtry 100
 set type 1 diameter 0.8
 set type 2 diameter 0.5
 set group all density 1.0
-pair_style gran/hooke 2000.0 NULL 50.0 NULL 0.5 0
-pair_coeff * *
-neighbor 0.2 bin
-fix 1 all nve/sphere
-fix 2 all gravity 1.0 vector 0 0 -1
-fix 3 all wall/gran hooke 2000.0 NULL 50.0 NULL 0.5 0 zplane 0.0 NULL
-timestep 0.001
-dump r all custom 100 gran.lammpstrj id type x y z radius
+{GRANULAR_PHYSICS}dump r all custom 100 gran.lammpstrj id type x y z radius
 dump d all custom 100 gran_d.lammpstrj id type xs ys zs diameter
 run 300
 """
@@ -541,38 +430,11 @@ run 0
 """
 
 
-def _lmp() -> str | None:
-    import importlib.util
-    import shutil
-    import sys
-
-    if importlib.util.find_spec("lammps") is None:
-        return None
-    beside = Path(sys.executable).parent / "lmp"
-    return str(beside) if beside.exists() else shutil.which("lmp")
-
-
 @pytest.fixture(scope="module")
 def lammps_runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Run three tiny LAMMPS inputs (well under a second each) and return their folder."""
-    import subprocess
-
-    lmp = _lmp()
-    if lmp is None:
-        pytest.skip("LAMMPS not installed ('pip install lammps mpich' provides the lmp binary)")
-    folder = tmp_path_factory.mktemp("lammps")
-    for name, script in (("melt", MELT), ("gran", GRANULAR), ("tri", TRICLINIC)):
-        (folder / f"in.{name}").write_text(script)
-        run = subprocess.run(
-            [lmp, "-in", f"in.{name}", "-log", "none", "-screen", "none", "-nocite"],
-            cwd=folder,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        if run.returncode != 0:
-            pytest.skip(f"lmp failed on in.{name} (rc {run.returncode}): {run.stderr[-300:]}")
-    return folder
+    scripts = {"melt": MELT, "gran": GRANULAR, "tri": TRICLINIC}
+    return run_inputs(tmp_path_factory.mktemp("lammps"), scripts)
 
 
 def test_lammps_lj_melt(lammps_runs: Path) -> None:
@@ -623,15 +485,11 @@ def test_lammps_triclinic_boxes(lammps_runs: Path) -> None:
     assert restricted.matrix[0, 1] < 0 and restricted.matrix[1, 2] < 0  # negative tilts covered
 
 
-_BIG = float(np.float32(3e38))
-finite32 = st.floats(-_BIG, _BIG, width=32, allow_nan=False, allow_infinity=False)
-
-
 @settings(max_examples=25, deadline=None)
 @given(
-    positions=st.lists(st.tuples(finite32, finite32, finite32), min_size=1, max_size=20),
-    radius=st.floats(float(np.float32(1e-30)), float(np.float32(1e30)), width=32),
-    extra=finite32,
+    positions=checks.FLOAT32_POSITIONS,
+    radius=checks.FLOAT32_RADII,
+    extra=checks.FINITE32,
 )
 def test_round_trip_is_exact_for_any_float32(positions, radius, extra) -> None:
     import tempfile

@@ -2,30 +2,19 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
+import format_checks as checks
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
 
-import cgt_drjit.io.xyz as xyz_mod
-from cgt_drjit.io import FormatError, open_xyz_series, read_xyz, scan_xyz, write_xyz
+from cgt_drjit.io import open_xyz_series, read_xyz, scan_xyz, write_xyz
+from cgt_drjit.io import xyz as xyz_mod
 from cgt_drjit.io.xyz import parse_comment
-from cgt_drjit.particles import ParticleDataError, ParticleSet
+from cgt_drjit.particles import ParticleSet
 
-
-def write(tmp_path: Path, text: str, name: str = "atoms.xyz") -> Path:
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
-def raises_at(path: Path, line: int | None, pattern: str):
-    """pytest.raises for a FormatError that names the file, the line and the problem."""
-    where = re.escape(f"{path}:{line}: ") if line is not None else re.escape(f"{path}: ")
-    return pytest.raises(FormatError, match="^" + where + pattern)
+write = checks.write_as("atoms.xyz")
 
 
 WATER = "3\nwater\nO 0.0 0.0 0.0\nH 0.76 0.59 0.0\nH -0.76 0.59 0.0\n"
@@ -104,7 +93,7 @@ def test_parse_comment_quotes() -> None:
 
 def test_unknown_attribute_requested(tmp_path: Path) -> None:
     path = write(tmp_path, WATER)
-    with raises_at(path, 2, r"no column 'charge' to use as an attribute"):
+    with checks.raises_at(path, 2, r"no column 'charge' to use as an attribute"):
         read_xyz(path, attributes=["charge"])
 
 
@@ -143,11 +132,7 @@ def test_round_trip_extended(tmp_path: Path) -> None:
     write_xyz(path, frames)
     series = open_xyz_series(path)
     assert len(series) == 3 and series.times == [0, 1, 2]
-    for a, b in zip(frames, series, strict=True):
-        assert np.array_equal(a.positions, b.positions)
-        assert np.array_equal(a.radii, b.radii)
-        assert b.attribute_names == ("speed", "type")
-        assert np.array_equal(a.attributes, b.attributes)
+    checks.assert_read_back(frames, series, ("speed", "type"))
 
 
 def test_round_trip_plain(tmp_path: Path) -> None:
@@ -171,14 +156,7 @@ def test_writer_rejects_bad_property_names(tmp_path: Path) -> None:
 def test_series_loads_only_the_frame_asked_for(tmp_path: Path, monkeypatch) -> None:
     text = "".join(WATER if k == 5 else WATER.replace("0.59", "bad") for k in range(10))
     path = write(tmp_path, text)
-    parsed = []
-    real = xyz_mod.parse_columns
-
-    def spy(path_, data, first_line, *args, **kwargs):
-        parsed.append(first_line)
-        return real(path_, data, first_line, *args, **kwargs)
-
-    monkeypatch.setattr(xyz_mod, "parse_columns", spy)
+    parsed = checks.record_parses(monkeypatch, xyz_mod)
     series = open_xyz_series(path)
     assert len(series) == 10 and parsed == []
     assert series[5].positions[1].tolist() == pytest.approx([0.76, 0.59, 0])
@@ -187,7 +165,7 @@ def test_series_loads_only_the_frame_asked_for(tmp_path: Path, monkeypatch) -> N
     assert (
         path.read_bytes()[frame5.atoms_start : frame5.atoms_end] == WATER.split("\n", 2)[2].encode()
     )
-    with raises_at(path, 3 * 5 + 4, r"column 'pos\[1\]' holds 'bad', not a number"):
+    with checks.raises_at(path, 3 * 5 + 4, r"column 'pos\[1\]' holds 'bad', not a number"):
         series[3]
 
 
@@ -195,59 +173,45 @@ def test_file_changed_after_indexing(tmp_path: Path) -> None:
     path = write(tmp_path, WATER)
     series = open_xyz_series(path)
     path.write_text(WATER + WATER)
-    with raises_at(path, None, "the file changed after it was indexed"):
+    with checks.raises_at(path, None, "the file changed after it was indexed"):
         series[0]
 
 
 # -- errors: each names the file, the line and the problem -------------------------------------
 
 
-def test_truncated_in_atoms(tmp_path: Path) -> None:
-    path = write(tmp_path, "4\ncomment\nH 0 0 0\nH 1 1 1\n")
-    with raises_at(path, 4, r"expected 4 atoms \(count on line 1\), the file ends after 2"):
-        read_xyz(path)
-
-
-def test_truncated_before_comment(tmp_path: Path) -> None:
-    path = write(tmp_path, WATER + "3\n")
-    with raises_at(path, 6, r"the file ends after the atom count of frame 1; expected a comment"):
-        open_xyz_series(path)
-
-
-def test_more_atoms_than_declared(tmp_path: Path) -> None:
-    path = write(tmp_path, WATER.replace("3\n", "2\n", 1))
-    with raises_at(
-        path,
-        5,
-        r"expected the atom count of frame 1 \(an integer\), found 'H -0.76 0.59 0.0'; "
-        r"frame 0 \(line 1\) declares 2 atoms",
-    ):
-        open_xyz_series(path)
-
-
-def test_fewer_atoms_than_declared(tmp_path: Path) -> None:
-    path = write(tmp_path, WATER.replace("3\n", "4\n", 1) + WATER)
+MALFORMED_XYZ = [  # (id, the file's text, the reader, the line named or None, the message)
+    checks.case("truncated_in_atoms", "4\ncomment\nH 0 0 0\nH 1 1 1\n", read_xyz, 4,
+                r"expected 4 atoms \(count on line 1\), the file ends after 2"),
+    checks.case("truncated_before_comment", WATER + "3\n", open_xyz_series, 6,
+                r"the file ends after the atom count of frame 1; expected a comment"),
+    checks.case("more_atoms_than_declared", WATER.replace("3\n", "2\n", 1), open_xyz_series, 5,
+                r"expected the atom count of frame 1 \(an integer\), found 'H -0.76 0.59 0.0'; "
+                r"frame 0 \(line 1\) declares 2 atoms"),
     # the count swallows the next frame's count line, which then fails as an atom line
-    with raises_at(path, 6, r"expected at least 4 fields \(species pos\[0\] pos\[1\] pos\[2\]\), "):
-        read_xyz(path)
+    checks.case("fewer_atoms_than_declared", WATER.replace("3\n", "4\n", 1) + WATER, read_xyz, 6,
+                r"expected at least 4 fields \(species pos\[0\] pos\[1\] pos\[2\]\), "),
+    checks.case("non_numeric_field", WATER.replace("0.76 0.59", "0.76 O.59"), read_xyz, 4,
+                r"column 'pos\[1\]' holds 'O.59', not a number"),
+    checks.case("wrong_field_count_extended",
+                "2\nProperties=species:S:1:pos:R:3:q:R:1\nH 0 0 0 1\nH 1 1 1\n",
+                read_xyz, 4,
+                r"expected 5 fields \(species pos\[0\] pos\[1\] pos\[2\] q\), found 4"),
+    checks.case("missing_pos", "1\nProperties=species:S:1:position:R:3\nH 0 0 0\n", read_xyz, 2,
+                r"Properties='species:S:1:position:R:3' has no 'pos' property"),
+    checks.case("count_not_an_integer", "three\nwater\n", read_xyz, 1,
+                r"expected the atom count of frame 0 \(an integer\), found 'three'$"),
+    checks.case("negative_count", "-1\nnothing\n", read_xyz, 1,
+                r"atom count -1 of frame 0 is negative"),
+    checks.case("bad_logical", "2\nProperties=pos:R:3:fixed:L:1\n0 0 0 T\n1 1 1 maybe\n",
+                read_xyz, 4,
+                r"column 'fixed' holds 'maybe', not a logical \(T or F\)"),
+    checks.case("empty_file", "", read_xyz, None,
+                "no frame: the file is empty"),
+]  # fmt: skip
 
 
-def test_non_numeric_field(tmp_path: Path) -> None:
-    path = write(tmp_path, WATER.replace("0.76 0.59", "0.76 O.59"))
-    with raises_at(path, 4, r"column 'pos\[1\]' holds 'O.59', not a number"):
-        read_xyz(path)
-
-
-def test_wrong_field_count_extended(tmp_path: Path) -> None:
-    path = write(tmp_path, "2\nProperties=species:S:1:pos:R:3:q:R:1\nH 0 0 0 1\nH 1 1 1\n")
-    with raises_at(path, 4, r"expected 5 fields \(species pos\[0\] pos\[1\] pos\[2\] q\), found 4"):
-        read_xyz(path)
-
-
-def test_missing_pos(tmp_path: Path) -> None:
-    path = write(tmp_path, "1\nProperties=species:S:1:position:R:3\nH 0 0 0\n")
-    with raises_at(path, 2, r"Properties='species:S:1:position:R:3' has no 'pos' property"):
-        read_xyz(path)
+test_malformed_xyz_names_file_line_and_problem = checks.malformed_files_test(MALFORMED_XYZ, write)
 
 
 @pytest.mark.parametrize(
@@ -265,48 +229,20 @@ def test_missing_pos(tmp_path: Path) -> None:
 )
 def test_malformed_properties(tmp_path: Path, spec: str, problem: str) -> None:
     path = write(tmp_path, f"1\nProperties={spec}\n0 0 0 0 0 0\n")
-    with raises_at(path, 2, problem):
-        read_xyz(path)
-
-
-def test_count_not_an_integer(tmp_path: Path) -> None:
-    path = write(tmp_path, "three\nwater\n")
-    with raises_at(path, 1, r"expected the atom count of frame 0 \(an integer\), found 'three'$"):
-        read_xyz(path)
-
-
-def test_negative_count(tmp_path: Path) -> None:
-    path = write(tmp_path, "-1\nnothing\n")
-    with raises_at(path, 1, r"atom count -1 of frame 0 is negative"):
-        read_xyz(path)
-
-
-def test_bad_logical(tmp_path: Path) -> None:
-    path = write(tmp_path, "2\nProperties=pos:R:3:fixed:L:1\n0 0 0 T\n1 1 1 maybe\n")
-    with raises_at(path, 4, r"column 'fixed' holds 'maybe', not a logical \(T or F\)"):
-        read_xyz(path)
-
-
-def test_empty_file(tmp_path: Path) -> None:
-    path = write(tmp_path, "")
-    with raises_at(path, None, "no frame: the file is empty"):
+    with checks.raises_at(path, 2, problem):
         read_xyz(path)
 
 
 def test_empty_frame_is_a_particle_error(tmp_path: Path) -> None:
     path = write(tmp_path, "0\nempty\n")
-    with pytest.raises(ParticleDataError, match=rf"^{re.escape(str(path))} \(frame 0\)"):
+    with checks.particle_error_in(path, "frame 0"):
         read_xyz(path)
-
-
-_BIG = float(np.float32(3e38))
-finite32 = st.floats(-_BIG, _BIG, width=32, allow_nan=False, allow_infinity=False)
 
 
 @settings(max_examples=25, deadline=None)
 @given(
-    positions=st.lists(st.tuples(finite32, finite32, finite32), min_size=1, max_size=20),
-    radius=st.floats(float(np.float32(1e-30)), float(np.float32(1e30)), width=32),
+    positions=checks.FLOAT32_POSITIONS,
+    radius=checks.FLOAT32_RADII,
 )
 def test_round_trip_is_exact_for_any_float32(positions, radius) -> None:
     import tempfile

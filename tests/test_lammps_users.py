@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 
 import numpy as np
 import pytest
-from test_io_lammps import _lmp
+from lammps_runs import GRANULAR_PHYSICS, granular_box, run_inputs
 
 from cgt_drjit.cli import main
 from cgt_drjit.io import load_scene
@@ -37,41 +36,16 @@ dump d all custom 20 melt.lammpstrj id type x y z vx vy vz c_pe c_ke
 run 40
 """
 
-POUR = """
-units lj
-atom_style sphere
-boundary p p fm
-comm_modify vel yes
-region box block 0 10 0 10 0 12
-create_box 1 box
-region ins block 1 9 1 9 6 11
+POUR = f"""{granular_box(10, 12, types=1)}region ins block 1 9 1 9 6 11
 fix ins all pour 60 1 4767548 region ins diam one 0.8
-pair_style gran/hooke 2000.0 NULL 50.0 NULL 0.5 0
-pair_coeff * *
-neighbor 0.2 bin
-fix 1 all nve/sphere
-fix 2 all gravity 1.0 vector 0 0 -1
-fix 3 all wall/gran hooke 2000.0 NULL 50.0 NULL 0.5 0 zplane 0.0 NULL
-timestep 0.001
-dump d all custom 200 pour.lammpstrj id type x y z diameter
+{GRANULAR_PHYSICS}dump d all custom 200 pour.lammpstrj id type x y z diameter
 run 600
 """
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    lmp = _lmp()
-    if lmp is None:
-        pytest.skip("LAMMPS not installed ('pip install lammps mpich' provides the lmp binary)")
-    folder = tmp_path_factory.mktemp("lammps_users")
-    for name, script in (("melt", MELT), ("pour", POUR)):
-        (folder / f"in.{name}").write_text(script)
-        run = subprocess.run([lmp, "-in", f"in.{name}", "-log", "none", "-screen", "none",
-                              "-nocite"], cwd=folder, capture_output=True, text=True,
-                             timeout=120)  # fmt: skip
-        if run.returncode != 0:
-            pytest.skip(f"lmp failed on in.{name} (rc {run.returncode}): {run.stderr[-300:]}")
-    return folder
+    return run_inputs(tmp_path_factory.mktemp("lammps_users"), {"melt": MELT, "pour": POUR})
 
 
 def call(capsys, *argv):

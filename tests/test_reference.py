@@ -216,6 +216,20 @@ def _classified(ref: ReferenceHits, theirs, o, d, ps: ParticleSet):
     )  # fmt: skip
 
 
+def _agrees(label: str, ref: ReferenceHits, theirs, o, d, ps: ParticleSet,
+            median_rel: float, max_rel: float):  # fmt: skip
+    """(metrics, classification) of ``theirs`` against ``ref``, asserted: every difference a
+    float32 tie or graze, hit mask and same id >= 99.9 %, relative t median <= ``median_rel``
+    and max <= ``max_rel``."""
+    m = _agreement(ref, theirs)
+    a = _classified(ref, theirs, o, d, ps)
+    print(label, m, a)
+    assert a.errors == 0, a
+    assert m["hit_agreement"] >= 0.999 and m["same_id"] >= 0.999
+    assert m["median_rel_t"] <= median_rel and m["max_rel_t"] <= max_rel, m
+    return m, a
+
+
 def test_reference_vs_mitsuba_spheres(small_scene, sphere_scene) -> None:
     """Metric: every hit/id difference a float32 tie or graze (hit_checks; measured: none,
     100 % agreement), hit mask and same id >= 99.9 %; over the same ids relative t median
@@ -225,12 +239,7 @@ def test_reference_vs_mitsuba_spheres(small_scene, sphere_scene) -> None:
     ps, o, d, ref = small_scene
     assert 0.2 < ref.hit.mean() < 0.5
     mitsuba = trace_mitsuba(sphere_scene, o, d, normals=True)
-    m = _agreement(ref, mitsuba)
-    a = _classified(ref, mitsuba, o, d, ps)
-    print("reference vs Mitsuba sphere shapes:", m, a)
-    assert a.errors == 0, a
-    assert m["hit_agreement"] >= 0.999 and m["same_id"] >= 0.999
-    assert m["median_rel_t"] <= 2e-7 and m["max_rel_t"] <= 1e-6, m
+    m, a = _agrees("reference vs Mitsuba sphere shapes:", ref, mitsuba, o, d, ps, 2e-7, 1e-6)
     assert a.max_t_model <= MAX_T_MODEL, a
     assert m["median_normal"] <= 6e-6 and m["max_normal"] <= 7e-5, m
 
@@ -244,12 +253,8 @@ def test_ellipsoids_vs_spheres(small_scene, sphere_scene, ellipsoids_scene) -> N
     spheres = trace_mitsuba(sphere_scene, o, d)
     ellipsoids = trace_mitsuba(ellipsoids_scene, o, d, origin_shift=True)
     as_ref = ReferenceHits(spheres.t, spheres.ids, np.zeros((len(o), 3)))
-    m = _agreement(as_ref, ellipsoids)
-    a = _classified(as_ref, ellipsoids, o, d, ps)
-    print("Mitsuba ellipsoids (shifted) vs sphere shapes:", m, a)
-    assert a.errors == 0, a
-    assert m["hit_agreement"] >= 0.999 and m["same_id"] >= 0.999
-    assert m["median_rel_t"] <= 1e-5 and m["max_rel_t"] <= 2.5e-3, m
+    _agrees("Mitsuba ellipsoids (shifted) vs sphere shapes:", as_ref, ellipsoids, o, d, ps,
+            1e-5, 2.5e-3)  # fmt: skip
 
 
 def test_origin_shift_on_far_camera(small_scene, sphere_scene, ellipsoids_scene) -> None:

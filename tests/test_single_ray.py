@@ -11,14 +11,17 @@ and per ray t and normal within the hit_checks error models; normals also within
 
 from __future__ import annotations
 
+from functools import partial
+
 import drjit as dr
 import numpy as np
 import pytest
 from drjit.llvm import Array3f, Bool, Float
 from hit_checks import MAX_N_MODEL, MAX_T_MODEL, MEDIAN_T_MODEL, classify, compare_with_reference
 from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 from jit_checks import compiled_kernels
+from scenes import GRIDS, TINY_SCENES, framing, host, tiny_camera, tiny_scene
+from scenes import scene as shared_scene
 
 from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
@@ -26,34 +29,9 @@ from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.grid.particle_data import upload_records
 from cgt_drjit.traversal import NO_HIT, trace_cgt, trace_single_ray
 
-GRIDS = {"sphere-center": SphereCenterGrid, "standard": StandardGrid}
-
-
-def scene(kind: str, seed: int = 0) -> ParticleSet:
-    rng = np.random.default_rng(seed)
-    if kind == "uniform":
-        return ParticleSet(rng.random((1200, 3)) * 12, 0.35)
-    if kind == "polydisperse":  # radii vary 10x, so r_max spans several cells
-        return ParticleSet(rng.random((800, 3)) * 12, rng.uniform(0.08, 0.8, 800))
-    if kind == "single":
-        return ParticleSet(np.array([[0.5, -0.2, 0.3]]), 0.7)
-    if kind == "coincident":  # centres within 1e-3 of each other
-        return ParticleSet(rng.normal(0, 1e-3, (40, 3)) + 2.0, rng.uniform(0.1, 0.5, 40))
-    if kind == "flat":  # a one-cell-thick grid
-        return ParticleSet(np.c_[rng.random((600, 2)) * 15, np.zeros(600)], 0.3)
-    if kind == "lattice":  # touching spheres: exact ties at the contact points
-        g = np.arange(8) * 0.5
-        return ParticleSet(np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3), 0.25)
-    raise KeyError(kind)
-
-
-def framing(ps: ParticleSet, w: int = 48, h: int = 32, **kw) -> Camera:
-    lo, hi = ps.bounds
-    return Camera.auto_frame(lo, hi, w, h, **kw)
-
-
-def host(v: Array3f) -> np.ndarray:
-    return np.stack([v[i].numpy() for i in range(3)], axis=1)
+# This file's scenes: 1,200 uniform spheres (test 10 needs its grid's dims to differ from
+# the polydisperse scene's) and the 8^3 lattice (test 04's bounds were measured on it).
+scene = partial(shared_scene, n_uniform=1200, lattice_edge=8)
 
 
 def check_rays(
@@ -305,32 +283,13 @@ def _rays(cam: Camera) -> tuple[Array3f, Array3f, Bool]:
 
 
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    n=st.integers(1, 60),
-    seed=st.integers(0, 2**16),
-    spread=st.floats(0.5, 20.0),
-    r_hi=st.floats(0.05, 2.0),
-    poly=st.booleans(),
-    azimuth=st.floats(0, 360),
-    elevation=st.floats(-89, 89),
-    inside=st.booleans(),
-    grid_kind=st.sampled_from(list(GRIDS)),
-)
+@given(**TINY_SCENES)
 def test_11_property_random_tiny_scenes(
     n, seed, spread, r_hi, poly, azimuth, elevation, inside, grid_kind
 ):
-    rng = np.random.default_rng(seed)
-    pos = rng.random((n, 3)) * spread
-    radii = rng.uniform(r_hi / 10, r_hi, n) if poly else r_hi
-    ps = ParticleSet(pos, radii)
+    ps = tiny_scene(n, seed, spread, r_hi, poly)
     grid = GRIDS[grid_kind].build(ps)
-    if inside:
-        c = pos.mean(0)
-        a = np.radians(azimuth)
-        cam = Camera(origin=tuple(c + 1e-3), target=tuple(c + [np.cos(a), np.sin(a), 0.3]),
-                     up=(0, 0, 1), fov=100, width=16, height=12)  # fmt: skip
-    else:
-        cam = framing(ps, 16, 12, azimuth=azimuth, elevation=elevation)
+    cam = tiny_camera(ps, inside, azimuth, elevation)
     # Random eyes can sit a hair from a sphere's surface, where every ray's relative error
     # is ill-conditioned (raw median measured up to 2.2e-5 over 1400 draws): the per-ray
     # models bound these; max relative t measured <= 1.7e-4 (bound 1e-3, ~6x).

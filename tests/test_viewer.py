@@ -24,7 +24,7 @@ from hit_checks import compare_with_reference
 from cgt_drjit.ambient_occlusion import AOAccumulator
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid
-from cgt_drjit.io import write_npz
+from cgt_drjit.io import load_series, write_npz
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Settings, render
 from cgt_drjit.shading import auto_rectangle_light
@@ -186,6 +186,18 @@ def make_loop(source, collector, rest_s=0.05):
     return loop, home
 
 
+def three_passes(loop: RenderLoop, got: Collector, camera: Camera, **fields):
+    """(view, final frame) of a 48^2 page at rest with three passes and ``fields``, after
+    checking its stages: the reduced (24^2) frame, the full one, then the three passes."""
+    view = ViewSettings(passes=3, size=48, reduce=2, **fields)
+    loop.add_page(1, view)
+    loop.update(1, camera=camera)
+    final = got.wait_final()
+    assert [f.stage for f in got.frames] == [Stage.REDUCED, Stage.FULL, Stage.PASS,
+                                             Stage.PASS + 1, Stage.PASS + 2]  # fmt: skip
+    return view, final
+
+
 def test_05_progressive_stages_and_render_equality(source):
     """Moving: a reduced frame, then full size, then the shadow passes, each the frame
     render() gives for the same camera and settings (passes: the running mean of the
@@ -193,13 +205,8 @@ def test_05_progressive_stages_and_render_equality(source):
     got = Collector()
     loop, home = make_loop(source, got)
     try:
-        view = ViewSettings(attribute="temperature", light=True, shadows=2, passes=3, size=48,
-                            reduce=2)  # fmt: skip
-        loop.add_page(1, view)
-        loop.update(1, camera=home)
-        final = got.wait_final()
-        assert [f.stage for f in got.frames] == [Stage.REDUCED, Stage.FULL, Stage.PASS,
-                                                 Stage.PASS + 1, Stage.PASS + 2]  # fmt: skip
+        view, final = three_passes(loop, got, home, attribute="temperature", light=True,
+                                   shadows=2)  # fmt: skip
         assert got.frames[0].rgb.shape == (24, 24, 3) and final.rgb.shape == (48, 48, 3)
         grid = source.grid(0).grid
         full = render(grid, home, loop.settings(view))
@@ -226,13 +233,8 @@ def test_05b_ao_passes_equal_render_and_the_accumulator(source):
     loop = RenderLoop(source, Settings(ambient=1.0), light, got, rest_s=0.05)
     loop.start()
     try:
-        view = ViewSettings(attribute="temperature", ao=2, ao_distance=1.5, passes=3, size=48,
-                            reduce=2)  # fmt: skip
-        loop.add_page(1, view)
-        loop.update(1, camera=home)
-        final = got.wait_final()
-        assert [f.stage for f in got.frames] == [Stage.REDUCED, Stage.FULL, Stage.PASS,
-                                                 Stage.PASS + 1, Stage.PASS + 2]  # fmt: skip
+        view, final = three_passes(loop, got, home, attribute="temperature", ao=2,
+                                   ao_distance=1.5)  # fmt: skip
         grid = source.grid(0).grid
         plain = Settings(ambient=1.0, attribute="temperature")
         assert np.array_equal(got.frames[0].rgb, render(grid, resized(home, 24, 24), plain).rgb)
@@ -300,13 +302,16 @@ def test_06_stale_requests_are_dropped(source):
         loop.stop()
 
 
+def series_source(folder, n: int, shift: float, steps: int = 3) -> SceneSource:
+    """A viewer source over a folder series of ``steps`` steps, step k shifted by k * shift."""
+    for k in range(steps):
+        write_npz(folder / f"step{k}.npz", particles(n, seed=k, shift=shift * k))
+    return SceneSource(load_series(folder), "series")
+
+
 def test_07_range_culling_and_time_steps(tmp_path):
     """A cull range shows fewer hit pixels; a new step builds that step's grid once."""
-    for k in range(3):
-        write_npz(tmp_path / f"step{k}.npz", particles(2000, seed=k, shift=4.0 * k))
-    from cgt_drjit.io import load_series
-
-    source = SceneSource(load_series(tmp_path), "series")
+    source = series_source(tmp_path, 2000, 4.0)
     got = Collector()
     loop, home = make_loop(source, got)
     try:
@@ -331,11 +336,7 @@ def test_07_range_culling_and_time_steps(tmp_path):
 
 
 def test_08_playing_advances_the_steps(tmp_path):
-    for k in range(3):
-        write_npz(tmp_path / f"s{k}.npz", particles(500, seed=k, shift=2.0 * k))
-    from cgt_drjit.io import load_series
-
-    source = SceneSource(load_series(tmp_path), "series")
+    source = series_source(tmp_path, 500, 2.0)
     got = Collector()
     steps = []
     loop, home = make_loop(source, got)
