@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import re
 import zipfile
 from pathlib import Path
 
@@ -144,17 +145,19 @@ def _npy_bytes(array: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def test_garbage_file(tmp_path: Path) -> None:
-    path = tmp_path / "garbage.npz"
-    path.write_bytes(b"this is not a zip archive at all")
-    with pytest.raises(FormatError, match=r"garbage\.npz: not a readable \.npz archive"):
-        read_npz(path)
-
-
-def test_npy_instead_of_npz(tmp_path: Path) -> None:
-    path = tmp_path / "single.npz"
-    path.write_bytes(_npy_bytes(np.zeros((3, 3))))
-    with pytest.raises(FormatError, match=r"single\.npz: holds a single \.npy array"):
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("garbage.npz", b"this is not a zip archive at all", r"not a readable \.npz archive"),
+        ("single.npz", _npy_bytes(np.zeros((3, 3))), r"holds a single \.npy array"),
+    ],
+    ids=["garbage_file", "npy_instead_of_npz"],
+)
+def test_unreadable_file_is_named(tmp_path: Path, name: str, content: bytes, message: str) -> None:
+    """A file that is not an .npz archive fails with a FormatError naming it."""
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(FormatError, match=re.escape(name) + ": " + message):
         read_npz(path)
 
 

@@ -17,31 +17,15 @@ an AO ray cheaper than a primary ray.
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable
 
 import drjit as dr
 
 from cgt_drjit.ambient_occlusion import AO_DISTANCE_RADII, ambient_occlusion, mean_radius
-from cgt_drjit.camera import Camera
-from cgt_drjit.datasets import make_dataset
-from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings, render, trace
 
-from ..lib.common import (
-    REPEATS,
-    TABLES,
-    interleave,
-    jit_history,
-    machine_info,
-    machine_markdown,
-    markdown_table,
-    ratio,
-    timed,
-    timing_note,
-    write_json,
-)
-from ..lib.tables import frames_ms
+from ..lib import common
+from ..lib.tables import bench_scene, frames_ms
 
 EDGES = (1, 2, 4, 8)
 REACHES = (1.0, 2.0, 4.0, 8.0)  # in mean radii
@@ -49,19 +33,13 @@ REACHES = (1.0, 2.0, 4.0, 8.0)  # in mean radii
 
 def compiled_after_warmup(run: Callable[[], object]) -> int:
     """Kernels a further run compiled (0 expected: every per-frame value is opaque)."""
-    _, history = jit_history(lambda: dr.eval(run()))
+    _, history = common.jit_history(lambda: dr.eval(run()))
     return sum(1 for k in history if not k.get("cache_hit") or k.get("cache_disk"))
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=REPEATS)
-    parser.add_argument("--quick", action="store_true", help="small scene and image")
-    args = parser.parse_args()
-    scale, size = (0.05, 256) if args.quick else (1.0, 1024)
-    ps = make_dataset("jp8", scale=scale)
-    grid = SphereCenterGrid.build(ps)
-    cam = Camera.auto_frame(*ps.bounds, size, size)
+    args, ps, grid, cam = bench_scene(__doc__)
+    size = args.size
     r_mean = mean_radius(grid)
     d_default = AO_DISTANCE_RADII * r_mean
 
@@ -73,7 +51,7 @@ def main() -> None:
     hit_pixels = int(last["no AO"].hit.sum())
     ao_values = last["AO 4x4"].ao[last["AO 4x4"].hit]
     frames = {"no_ao_ms": times["no AO"], "ao_4x4_ms": times["AO 4x4"],
-              "ao_cost_vs_no_ao": ratio(times["AO 4x4"], times["no AO"]),
+              "ao_cost_vs_no_ao": common.ratio(times["AO 4x4"], times["no AO"]),
               "compile_ms": {k: v.compile_ms for k, v in times.items()},
               "kernels_compiled_after_warmup": frame_recompiles,
               "mean_ao_of_hits": float(ao_values.mean())}  # fmt: skip
@@ -96,7 +74,7 @@ def main() -> None:
         return lambda: ambient_occlusion(grid, hits, rays.o, rays.d, n, reach, **extra)
 
     def sweep(runs: dict[str, Callable[[], object]]) -> dict:
-        spreads = interleave({k: timed(f) for k, f in runs.items()}, args.repeats)
+        spreads = common.interleave({k: common.timed(f) for k, f in runs.items()}, args.repeats)
         recompiles = {k: compiled_after_warmup(f) for k, f in runs.items()}
         return spreads, recompiles
 
@@ -112,7 +90,7 @@ def main() -> None:
         ms = spreads[key]
         edge_rows.append({"n": n, "distance": d_default, "rays": ao_rays_count, "pass_ms": ms,
                           "ns_per_ray": ms.map(lambda v, c=ao_rays_count: v * 1e6 / c),
-                          "vs_primary_ray": ratio(ms, primary_ms).map(
+                          "vs_primary_ray": common.ratio(ms, primary_ms).map(
                               lambda v, c=ao_rays_count: v * n_primary / c),
                           "compile_ms": ms.compile_ms,
                           "kernels_compiled_after_warmup": recompiles[key]})  # fmt: skip
@@ -134,18 +112,18 @@ def main() -> None:
     spreads_m, recompiles_m = sweep({"1 a lane": ao_pass(4, d_default, 1),
                                      "4 a lane": ao_pass(4, d_default, 4)})  # fmt: skip
     mapping = {"one_a_lane_ms": spreads_m["1 a lane"], "four_a_lane_ms": spreads_m["4 a lane"],
-               "four_over_one": ratio(spreads_m["4 a lane"], spreads_m["1 a lane"]),
+               "four_over_one": common.ratio(spreads_m["4 a lane"], spreads_m["1 a lane"]),
                "kernels_compiled_after_warmup": recompiles_m}  # fmt: skip
     print(f"mapping: 4 a lane / 1 a lane = {mapping['four_over_one']:.2f}", flush=True)
 
-    info = machine_info()
+    info = common.machine_info()
     payload = {"machine": info, "shared_machine": True, "particles": ps.n, "size": size,
                "hit_pixels": hit_pixels, "mean_radius": r_mean, "default_distance": d_default,
                "frames": frames, "primary_pass_ms": primary_ms,
                "primary_ns_per_ray": per_primary_ns, "primary_ns_per_hit_ray": per_hit_primary_ns,
                "by_samples": edge_rows, "by_distance": reach_rows, "mapping": mapping,
                "repeats": args.repeats}  # fmt: skip
-    write_json(TABLES / "ambient_occlusion.json", payload)
+    common.write_json(common.TABLES / "ambient_occlusion.json", payload)
     write_markdown(payload, args.repeats, args.quick)
 
 
@@ -157,7 +135,7 @@ def write_markdown(p: dict, repeats: int, quick: bool) -> None:
     cheaper = four["vs_primary_ray"] < 1
     md = ["# Ambient occlusion (JP8 analog)", "",
           ("**Quick mode** (small scene and image; a smoke test). " if quick else "")
-          + machine_markdown(p["machine"])
+          + common.machine_markdown(p["machine"])
           + " Measured on a machine shared with other work: compare the ratios of one run.",
           "",
           f"{p['particles']:,} particles, {p['size']}x{p['size']} pixels, "
@@ -165,9 +143,9 @@ def write_markdown(p: dict, repeats: int, quick: bool) -> None:
           f"headlight. D defaults to {AO_DISTANCE_RADII:g} mean radii = "
           f"{p['default_distance']:.3f} (mean radius {p['mean_radius']:.3f}). AO rays: N x N "
           "stratified cosine-weighted per hit, any hit within D, one ray a Dr.Jit lane.", "",
-          timing_note(repeats), "",
+          common.timing_note(repeats), "",
           "## Frame cost", "",
-          markdown_table(["frame", "ms", "x no AO"],
+          common.markdown_table(["frame", "ms", "x no AO"],
                          [["no AO", f["no_ao_ms"], 1.0],
                           ["AO 4x4", f["ao_4x4_ms"], cost]]), "",
           f"Goal: AO 4x4 <= 8x the unshadowed frame: {cost:.2f}x "
@@ -181,7 +159,7 @@ def write_markdown(p: dict, repeats: int, quick: bool) -> None:
           f"The primary traversal alone: {p['primary_pass_ms']:.1f} ms for "
           f"{p['size'] ** 2:,} rays = {p['primary_ns_per_ray']:.1f} ns per primary ray "
           f"({p['primary_ns_per_hit_ray']:.1f} ns per hit pixel).", "",
-          markdown_table(["N x N", "AO rays", "AO pass ms", "ns per AO ray",
+          common.markdown_table(["N x N", "AO rays", "AO pass ms", "ns per AO ray",
                           "AO ray / primary ray", "compiled later"],
                          [[f"{r['n']}x{r['n']}", r["rays"], r["pass_ms"], r["ns_per_ray"],
                            r["vs_primary_ray"], r["kernels_compiled_after_warmup"]]
@@ -195,16 +173,16 @@ def write_markdown(p: dict, repeats: int, quick: bool) -> None:
           f"that hit, which charges the misses to the hits), an AO ray costs "
           f"{four['ns_per_ray'] / p['primary_ns_per_hit_ray']:.2f}x a primary ray." , "",
           "## Cost per AO ray against D (4x4)", "",
-          markdown_table(["D (mean radii)", "D", "AO pass ms", "ns per AO ray",
+          common.markdown_table(["D (mean radii)", "D", "AO pass ms", "ns per AO ray",
                           "compiled later"],
                          [[r["distance_radii"], r["distance"], r["pass_ms"], r["ns_per_ray"],
                            r["kernels_compiled_after_warmup"]] for r in p["by_distance"]]), "",
           "## Mapping (4x4, default D)", "",
-          markdown_table(["AO rays a lane", "AO pass ms"],
+          common.markdown_table(["AO rays a lane", "AO pass ms"],
                          [[1, p["mapping"]["one_a_lane_ms"]],
                           [4, p["mapping"]["four_a_lane_ms"]]]), "",
           f"Four a lane / one a lane: {p['mapping']['four_over_one']:.2f}x."]  # fmt: skip
-    (TABLES / "ambient_occlusion.md").write_text("\n".join(md) + "\n")
+    (common.TABLES / "ambient_occlusion.md").write_text("\n".join(md) + "\n")
     print("wrote paper_tables/ambient_occlusion.md")
 
 

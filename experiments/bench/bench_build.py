@@ -20,15 +20,7 @@ from cgt_drjit import ParticleSet
 from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 
-from ..lib.common import (
-    REPEATS,
-    TABLES,
-    machine_info,
-    machine_markdown,
-    markdown_table,
-    ratio,
-    write_json,
-)
+from ..lib import common
 from ..lib.tables import time_builds
 
 
@@ -51,7 +43,7 @@ def bench_grids(ps: ParticleSet, repeats: int) -> dict[str, dict]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument("--repeats", type=int, default=common.REPEATS)
     parser.add_argument("--quick", action="store_true", help="small scenes (a smoke test)")
     args = parser.parse_args()
     scale = 0.05 if args.quick else 1.0
@@ -65,10 +57,10 @@ def main() -> None:
         timing = bench_grids(ps, args.repeats)
         sc, std = timing["sphere_center"], timing["standard"]
         results.append({"scene": name, "particles": ps.n, "sphere_center": sc, "standard": std,
-                        "speedup": ratio(std["build_ms"], sc["build_ms"])})  # fmt: skip
+                        "speedup": common.ratio(std["build_ms"], sc["build_ms"])})  # fmt: skip
         print(f"{name}: sc {sc['build_ms']:.1f} ms, std {std['build_ms']:.1f} ms")
-    info = machine_info()
-    write_json(TABLES / "bench_build.json", {"machine": info, "repeats": args.repeats,
+    info = common.machine_info()
+    common.write_json(common.TABLES / "bench_build.json", {"machine": info, "repeats": args.repeats,
                                              "results": results})  # fmt: skip
     rows = []
     for r in results:
@@ -85,7 +77,7 @@ def main() -> None:
     md = [
         "# Grid build benchmark",
         "",
-        machine_markdown(info),
+        common.machine_markdown(info),
         "",
         f"Median (min-max) of {args.repeats} builds after a warm-up, the two grids "
         "alternating, all cores, from records already in "
@@ -94,12 +86,12 @@ def main() -> None:
         "traversal reads: 32-byte records, CSR cell starts, the id map (sphere-center) or the "
         "4-byte references (standard), and macrocells.",
         "",
-        markdown_table(header, rows),
+        common.markdown_table(header, rows),
         "",
         "Goal: sphere-center build of 1M particles <= 20 ms, >= 3x faster than the standard "
         "grid, <= 40 bytes per particle.",
     ]
-    (TABLES / "bench_build.md").write_text("\n".join(md) + "\n")
+    (common.TABLES / "bench_build.md").write_text("\n".join(md) + "\n")
 
 
 if __name__ == "__main__":

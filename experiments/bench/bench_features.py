@@ -14,44 +14,26 @@ Goals (issue "Visualization features"): 4x4 shadows <= 6x the unshadowed frame (
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
-from cgt_drjit.camera import Camera
-from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
 from cgt_drjit.shading import auto_rectangle_light
 
-from ..lib.common import (
-    REPEATS,
-    TABLES,
-    machine_info,
-    machine_markdown,
-    markdown_table,
-    ratio,
-    timing_note,
-    write_json,
-)
-from ..lib.tables import frames_ms
+from ..lib import common
+from ..lib.tables import bench_scene, frames_ms
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=REPEATS)
-    parser.add_argument("--quick", action="store_true", help="small scene and image")
-    args = parser.parse_args()
-    scale, size = (0.05, 256) if args.quick else (1.0, 1024)
-    ps = make_dataset("jp8", scale=scale)
-    grid = SphereCenterGrid.build(ps)
-    cam = Camera.auto_frame(*ps.bounds, size, size)
+    args, ps, grid, cam = bench_scene(__doc__)
+    size = args.size
     light = auto_rectangle_light(*ps.bounds, cam.origin, cam.up)
 
     times, _ = frames_ms({n: (grid, cam, Settings(light=light, shadows=n))
                           for n in (0, 2, 4, 8)}, args.repeats)  # fmt: skip
     shadows = [{"shadows": n, "rays_per_hit": n * n, "frame_ms": ms,
-                "cost_vs_unshadowed": ratio(ms, times[0])} for n, ms in times.items()]  # fmt: skip
+                "cost_vs_unshadowed": common.ratio(ms, times[0])}
+               for n, ms in times.items()]  # fmt: skip
 
     temperature = ps.attribute("temperature")
     lo, hi = (float(v) for v in np.quantile(temperature, [0.0, 0.40]))
@@ -64,28 +46,28 @@ def main() -> None:
     culling = {"attribute": "temperature", "range": [lo, hi], "kept_fraction": float(keep.mean()),
                "culled_frame_ms": culled_ms, "preprocessed_frame_ms": pre_ms,
                "full_frame_ms": times["full"],
-               "culled_vs_preprocessed": ratio(culled_ms, pre_ms)}  # fmt: skip
+               "culled_vs_preprocessed": common.ratio(culled_ms, pre_ms)}  # fmt: skip
 
-    info = machine_info()
+    info = common.machine_info()
     payload = {"machine": info, "particles": ps.n, "size": size, "shadows": shadows,
                "range_culling": culling}  # fmt: skip
-    write_json(TABLES / "bench_features.json", payload)
-    md = ["# Feature benchmark (JP8 analog)", "", machine_markdown(info), "",
+    common.write_json(common.TABLES / "bench_features.json", payload)
+    md = ["# Feature benchmark (JP8 analog)", "", common.machine_markdown(info), "",
           f"{ps.n:,} particles, {size}x{size}, default traversal; each section's frames "
-          "interleaved in one loop.", "", timing_note(args.repeats), "",
+          "interleaved in one loop.", "", common.timing_note(args.repeats), "",
           "## Soft shadows (area light, 5 % solid angle)", "",
-          markdown_table(["shadow rays per hit", "frame ms", "x unshadowed"],
+          common.markdown_table(["shadow rays per hit", "frame ms", "x unshadowed"],
                          [[f"{r['shadows']}x{r['shadows']}" if r["shadows"] else "none",
                            r["frame_ms"], r["cost_vs_unshadowed"]] for r in shadows]),
           "", "Goal: 4x4 <= 6x the unshadowed frame (paper: 3.8-9.6x).", "",
           "## Run-time parameter range culling", "",
-          markdown_table(["kept", "culled during traversal ms", "preprocessed ms",
+          common.markdown_table(["kept", "culled during traversal ms", "preprocessed ms",
                           "culled / preprocessed", "all particles ms"],
                          [[f"{100 * culling['kept_fraction']:.1f} %", culled_ms, pre_ms,
                            culling["culled_vs_preprocessed"], times["full"]]]),
           "", f"Range: temperature in [{lo:.1f}, {hi:.1f}]. Goal: within 1.4x of the "
           "preprocessed set (paper: 1.38-2.28x)."]  # fmt: skip
-    (TABLES / "bench_features.md").write_text("\n".join(md) + "\n")
+    (common.TABLES / "bench_features.md").write_text("\n".join(md) + "\n")
     print("\n".join(md[-12:]))
 
 

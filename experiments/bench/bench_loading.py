@@ -27,15 +27,7 @@ import numpy as np
 
 from cgt_drjit.io import _text, load_scene
 
-from ..lib.common import (
-    REPEATS,
-    TABLES,
-    Spread,
-    interleave,
-    machine_info,
-    machine_markdown,
-    write_json,
-)
+from ..lib import common
 
 COLUMNS = "id type x y z vx vy vz"
 WARMUP = 1
@@ -83,7 +75,7 @@ def pandas_import_ms() -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--atoms", type=int, default=1_000_000)
-    parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument("--repeats", type=int, default=common.REPEATS)
     parser.add_argument("--quick", action="store_true", help="100k atoms (a smoke test)")
     args = parser.parse_args()
     n = 100_000 if args.quick else args.atoms
@@ -96,19 +88,19 @@ def main() -> None:
         size_mb = path.stat().st_size / 1e6
         runs = {"pandas C tokenizer": timed_load(path), "numpy loadtxt": timed_load(path, False),
                 "pandas, .gz file": timed_load(packed)}  # fmt: skip
-        times = interleave(runs, args.repeats, WARMUP)
+        times = common.interleave(runs, args.repeats, WARMUP)
         gz_mb = packed.stat().st_size / 1e6
-    imports = Spread([pandas_import_ms() for _ in range(3)])
+    imports = common.Spread([pandas_import_ms() for _ in range(3)])
     rates = {name: t.map(lambda ms: size_mb / (ms / 1e3)) for name, t in times.items()}
-    info = machine_info()
+    info = common.machine_info()
     payload = {"machine": info, "shared_machine": True, "atoms": n, "columns": COLUMNS,
                "text_mb": size_mb, "gz_mb": gz_mb, "load_ms": times, "mb_per_s": rates,
                "pandas_import_ms": imports, "goal_mb_per_s": 50.0}  # fmt: skip
-    write_json(TABLES / "bench_loading.json", payload)
+    common.write_json(common.TABLES / "bench_loading.json", payload)
     lines = [
         f"# Loading a {n:,}-atom LAMMPS text step ({size_mb:.1f} MB, `{COLUMNS}`)",
         "",
-        machine_markdown(info) + " Measured on a machine shared with other jobs: compare "
+        common.machine_markdown(info) + " Measured on a machine shared with other jobs: compare "
         "the rows of this table with each other (timed round-robin in one loop), not with "
         "other runs.",
         "",
@@ -126,10 +118,8 @@ def main() -> None:
         f"{args.repeats} timed runs after {WARMUP} warm-up, round-robin. Importing pandas "
         f"costs {imports:.0f} ms ({imports.lo:.0f}-{imports.hi:.0f}) once per process (not in "
         "the rows). Goal: >= 50 MB/s.",
-        "",
     ]
-    (TABLES / "bench_loading.md").write_text("\n".join(lines))
-    print("\n".join(lines))
+    common.write_markdown("bench_loading", lines, echo=True)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..lib.common import REPEATS, TABLES, Spread, machine_info, machine_markdown, ratio, write_json
+from ..lib import common
 
 FLOOR = """
 import json, sys, time
@@ -78,7 +78,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--atoms", type=int, default=256_000)
     parser.add_argument("--size", type=int, default=1024)
-    parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument("--repeats", type=int, default=common.REPEATS)
     parser.add_argument("--quick", action="store_true", help="32k atoms at 256 x 256")
     args = parser.parse_args()
     n, size = (32_000, 256) if args.quick else (args.atoms, args.size)
@@ -86,10 +86,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         dump = Path(folder) / "pour.lammpstrj"
         write_dump(dump, n)
-        common = [str(dump), "--light", "auto", "--shadows", "4", "--size", f"{size}x{size}"]
+        shared = [str(dump), "--light", "auto", "--shadows", "4", "--size", f"{size}x{size}"]
         commands = {
-            "one-shot": cli + common + ["--out", f"{folder}/a.png"],
-            "--repeat 1": cli + common + ["--out", f"{folder}/b.png", "--repeat", "1"],
+            "one-shot": cli + shared + ["--out", f"{folder}/a.png"],
+            "--repeat 1": cli + shared + ["--out", f"{folder}/b.png", "--repeat", "1"],
             "floor": [sys.executable, "-c", FLOOR, str(dump), str(size)],
         }
         samples: dict[str, list[float]] = {k: [] for k in commands}
@@ -107,24 +107,24 @@ def main() -> None:
                     phases["startup"].append(p["imported"] - start)
                     for key in ("load", "build", "frame"):
                         phases[key].append(p[key])
-    times = {k: Spread(v) for k, v in samples.items()}
-    parts = {k: Spread(v) for k, v in phases.items()}
-    floor_sum = Spread([sum(v[i] for v in phases.values()) for i in range(args.repeats)])
-    goal = ratio(times["one-shot"], floor_sum)
-    before = ratio(times["--repeat 1"], floor_sum)
-    info = machine_info()
+    times = {k: common.Spread(v) for k, v in samples.items()}
+    parts = {k: common.Spread(v) for k, v in phases.items()}
+    floor_sum = common.Spread([sum(v[i] for v in phases.values()) for i in range(args.repeats)])
+    goal = common.ratio(times["one-shot"], floor_sum)
+    before = common.ratio(times["--repeat 1"], floor_sum)
+    info = common.machine_info()
     payload = {"machine": info, "shared_machine": True, "atoms": n, "size": size,
                "wall_s": times, "floor_phases_s": parts, "floor_s": floor_sum,
                "oneshot_over_floor": goal, "repeat1_over_floor": before, "goal": 1.3}  # fmt: skip
-    write_json(TABLES / "bench_oneshot.json", payload)
+    common.write_json(common.TABLES / "bench_oneshot.json", payload)
 
-    def cell(s: Spread) -> str:
+    def cell(s: common.Spread) -> str:
         return f"{s:.2f} ({s.lo:.2f}-{s.hi:.2f})"
 
     lines = [
         f"# One-shot render wall time ({n:,} atoms, {size} x {size}, --light auto --shadows 4)",
         "",
-        machine_markdown(info) + " Measured on a machine shared with other jobs: the rows "
+        common.machine_markdown(info) + " Measured on a machine shared with other jobs: the rows "
         "were timed round-robin in one loop; compare them with each other only.",
         "",
         "| process | wall s median (min-max) | / floor |",
@@ -138,10 +138,8 @@ def main() -> None:
         f"Wall = spawn to exit of the process; {args.repeats} rounds after one warm-up round "
         "(Dr.Jit's disk kernel cache then serves all three alike). Goal: one-shot <= 1.3 x "
         "the floor.",
-        "",
     ]
-    (TABLES / "bench_oneshot.md").write_text("\n".join(lines))
-    print("\n".join(lines))
+    common.write_markdown("bench_oneshot", lines, echo=True)
 
 
 if __name__ == "__main__":

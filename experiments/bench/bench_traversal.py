@@ -26,20 +26,7 @@ from cgt_drjit.mitsuba_scene import build_scene, ensure_variant
 from cgt_drjit.render import Settings, trace
 from cgt_drjit.traversal.work_order import packet_order, packet_work
 
-from ..lib.common import (
-    REPEATS,
-    TABLES,
-    Spread,
-    compile_ms,
-    interleave,
-    machine_info,
-    machine_markdown,
-    markdown_table,
-    ratio,
-    timed,
-    timing_note,
-    write_json,
-)
+from ..lib import common
 
 # (label, method, packet P, unroll U, culling)
 CONFIGS = [
@@ -120,22 +107,22 @@ def bench_config(grids, camera, label, method, packet, unroll, culling, order="t
     def ordered_run() -> float:
         """ms of the sort and the trace of one frame of an animation; the rays are made in
         between, in the new order, off the clock as every row's rays are (as in render())."""
-        sort_ms = timed(sort)()
+        sort_ms = common.timed(sort)()
         r = ordered_rays()
-        return sort_ms + timed(lambda: ordered_trace(r))()
+        return sort_ms + common.timed(lambda: ordered_trace(r))()
 
     def ordered_frame():  # sort, rays, trace in one call: the compile check's frame
         sort()
         return ordered_trace(ordered_rays())
 
-    run, one_frame = timed(frame), frame
+    run, one_frame = common.timed(frame), frame
     if order == "work":
         first = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=True)
         last["work"] = packet_work(first.lane_work, lanes, None)
         run, one_frame = ordered_run, ordered_frame
 
-    def describe(timing: Spread) -> dict:
-        second_compile_ms, _ = compile_ms(one_frame)
+    def describe(timing: common.Spread) -> dict:
+        second_compile_ms, _ = common.compile_ms(one_frame)
         stats_settings = Settings(**{**vars(settings), "stats": True})
         stats = trace(grid, rays.o, rays.d, rays.valid, stats_settings).stats
         n = camera.width * camera.height
@@ -174,7 +161,9 @@ def bench_mitsuba(ps: ParticleSet, camera: Camera) -> dict[str, dict]:
                 pi = scene.ray_intersect_preliminary(ray, coherent=coherent, active=valid)
                 return pi.t, pi.prim_index
 
-            def describe(timing: Spread, frame=frame, order=order, coherent=coherent) -> dict:
+            def describe(
+                timing: common.Spread, frame=frame, order=order, coherent=coherent
+            ) -> dict:
                 t, _ = frame()
                 n = camera.width * camera.height
                 return {"config": f"Mitsuba 3 ray_intersect_preliminary (ellipsoids, Embree), "
@@ -184,13 +173,13 @@ def bench_mitsuba(ps: ParticleSet, camera: Camera) -> dict[str, dict]:
                         "hit_pixels": int(dr.count(dr.isfinite(t))[0])}  # fmt: skip
 
             key = f"mitsuba {order}{' coherent' if coherent else ''}"
-            out[key] = {"run": timed(frame), "describe": describe}
+            out[key] = {"run": common.timed(frame), "describe": describe}
     return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument("--repeats", type=int, default=common.REPEATS)
     parser.add_argument("--quick", action="store_true", help="small scenes and images")
     parser.add_argument("--scenes", nargs="*", default=["uniform", "cylinder", "jp8"])
     args = parser.parse_args()
@@ -216,7 +205,7 @@ def main() -> None:
                 label = c[0] + ", ordered by work"
                 configs[label] = bench_config(grids, camera, label, *c[1:], order="work")
         configs.update(bench_mitsuba(ps, camera))
-        times = interleave({k: v["run"] for k, v in configs.items()}, args.repeats)
+        times = common.interleave({k: v["run"] for k, v in configs.items()}, args.repeats)
         rows = [configs[k]["describe"](times[k]) for k in configs]
         # Every peer at its best ray order (and Mitsuba at its best coherent flag); the
         # fairer single-ray peer is the fastest of its grids and orders.
@@ -224,8 +213,8 @@ def main() -> None:
         single_row = min((r for r in rows if r["method"].startswith("single")),
                          key=lambda r: r["render_ms"])  # fmt: skip
         for r in rows:
-            r["vs_mitsuba"] = ratio(peer_row["render_ms"], r["render_ms"])
-            r["vs_single_ray"] = ratio(single_row["render_ms"], r["render_ms"])
+            r["vs_mitsuba"] = common.ratio(peer_row["render_ms"], r["render_ms"])
+            r["vs_single_ray"] = common.ratio(single_row["render_ms"], r["render_ms"])
         best = min((r for r in rows if r["method"] == "cgt"), key=lambda r: r["render_ms"])
         results.append({"scene": name, "particles": ps.n, "width": camera.width,
                         "height": camera.height, "best_cgt": best["config"],
@@ -234,11 +223,11 @@ def main() -> None:
         for r in rows:
             print(f"{name:9s} {r['config']:60s} {r['render_ms']:8.1f} ms  "
                   f"x{r['vs_mitsuba']:.2f} vs Mitsuba", flush=True)  # fmt: skip
-    info = machine_info()
+    info = common.machine_info()
     payload = {"machine": info, "repeats": args.repeats, "quick": args.quick, "results": results}
-    write_json(TABLES / "bench_traversal.json", payload)
-    md = ["# Traversal benchmark", "", machine_markdown(info), "",
-          timing_note(args.repeats) + " Every row of a scene is in one loop; all cores; "
+    common.write_json(common.TABLES / "bench_traversal.json", payload)
+    md = ["# Traversal benchmark", "", common.machine_markdown(info), "",
+          common.timing_note(args.repeats) + " Every row of a scene is in one loop; all cores; "
           "traversal alone (trace, no shading). Same rays for every row: CGT in its tile "
           "order, the single-ray DDA and Mitsuba also in scanline order (Mitsuba with "
           "Embree's coherent flag off and on); speed-ups are the fastest Mitsuba row's (or "
@@ -251,7 +240,7 @@ def main() -> None:
         rows = [[r["config"], r["render_ms"], r.get("compile_ms", 0.0), r["mrays_per_s"],
                  r.get("ray_sphere_tests_per_ray", float("nan")), r["vs_mitsuba"],
                  r["vs_single_ray"]] for r in res["rows"]]  # fmt: skip
-        md.append(markdown_table(["configuration", "render ms", "compile ms", "Mrays/s",
+        md.append(common.markdown_table(["configuration", "render ms", "compile ms", "Mrays/s",
                                   "tests/ray", "vs Mitsuba", "vs single-ray"], rows))  # fmt: skip
         md += [
             "",
@@ -259,7 +248,7 @@ def main() -> None:
             f"{res['best_mitsuba']}; fastest single-ray: {res['best_single']}.",
             "",
         ]
-    (TABLES / "bench_traversal.md").write_text("\n".join(md) + "\n")
+    (common.TABLES / "bench_traversal.md").write_text("\n".join(md) + "\n")
 
 
 if __name__ == "__main__":

@@ -31,18 +31,7 @@ from cgt_drjit.traversal import NO_HIT, trace_cgt
 from cgt_drjit.traversal.intersect import keep_nearest
 from cgt_drjit.traversal.work_order import packet_order, packet_work
 
-from ..lib.common import (
-    REPEATS,
-    TABLES,
-    Spread,
-    interleave,
-    machine_info,
-    machine_markdown,
-    markdown_table,
-    time_ms,
-    timed,
-    write_json,
-)
+from ..lib import common
 
 MAPPINGS = [  # (label, packet P, unroll U, flat loop, packets ordered by work)
     ("ray-lanes 4x4, nested", 4, 1, False, False),
@@ -76,8 +65,8 @@ def frame_run(grid, o, d, v, lanes, rays_per_lane, flat):
     return frame
 
 
-def frame_ms(grid, o, d, v, lanes, rays_per_lane, flat, repeats) -> Spread:
-    return time_ms(frame_run(grid, o, d, v, lanes, rays_per_lane, flat), repeats)
+def frame_ms(grid, o, d, v, lanes, rays_per_lane, flat, repeats) -> common.Spread:
+    return common.time_ms(frame_run(grid, o, d, v, lanes, rays_per_lane, flat), repeats)
 
 
 def lane_iterations(grid, o, d, v, lanes, rays_per_lane, flat) -> tuple[int, dict]:
@@ -126,25 +115,25 @@ def _intersection_loop(o: Array3f, d: Array3f, records: Float, tests: int):
     return t, best
 
 
-def intersection_floor_ns(grid, rays, repeats: int, tests: int = 32) -> Spread:
+def intersection_floor_ns(grid, rays, repeats: int, tests: int = 32) -> common.Spread:
     """ns of one ray/sphere test (record gather + robust float32 test + nearest kept) at
     full SIMD occupancy, all cores: the cost the frame would have if it did nothing else."""
     o, d = rays.o, rays.d
-    run = timed(lambda: _intersection_loop(o, d, grid.records, tests))
-    ms = time_ms(run, repeats)
+    run = common.timed(lambda: _intersection_loop(o, d, grid.records, tests))
+    ms = common.time_ms(run, repeats)
     return ms * (1e6 / (dr.width(d) * tests))
 
 
-def empty_and_full_frames(grid, cam, repeats: int) -> dict[str, Spread]:
+def empty_and_full_frames(grid, cam, repeats: int) -> dict[str, common.Spread]:
     """Wall ms of render() (ray generation, traversal, shading, image scatter, host copy):
     the real frame, traced by Python or replayed (frozen), and the same camera turned away
     from the data (no ray meets the grid), traced or replayed."""
     away = replace(cam, target=tuple(2 * np.asarray(cam.origin) - np.asarray(cam.target)))
     frozen, traced = Settings(), Settings(frozen=False)
-    return interleave({"empty": timed(lambda: render(grid, away, frozen).ids),
-                       "empty traced": timed(lambda: render(grid, away, traced).ids),
-                       "full": timed(lambda: render(grid, cam, frozen).ids),
-                       "full traced": timed(lambda: render(grid, cam, traced).ids)},
+    return common.interleave({"empty": common.timed(lambda: render(grid, away, frozen).ids),
+                       "empty traced": common.timed(lambda: render(grid, away, traced).ids),
+                       "full": common.timed(lambda: render(grid, cam, frozen).ids),
+                       "full traced": common.timed(lambda: render(grid, cam, traced).ids)},
                       repeats)  # fmt: skip
 
 
@@ -180,7 +169,7 @@ def floors_markdown(f: dict) -> str:
         [f"intersection floor: {f['ray_sphere_tests']:,.0f} ray/sphere tests x "
          f"{f['ns_per_ray_sphere_test']:.2f} ns at full SIMD occupancy", floor],
     ]  # fmt: skip
-    text = markdown_table(["what", "ms"], rows)
+    text = common.markdown_table(["what", "ms"], rows)
     above = f["full_frame_ms"] - f["empty_frame_ms"]
     return (
         text + "\n\n" + f"The frozen frame is {f['full_frame_ms'] / f['empty_frame_ms']:.1f}x "
@@ -212,7 +201,7 @@ def kernel_breakdown(grid, o, d, v, lanes, rays_per_lane, flat) -> list[list]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument("--repeats", type=int, default=common.REPEATS)
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
     n, size = (50_000, 256) if args.quick else (1_000_000, 1024)
@@ -229,8 +218,8 @@ def main() -> None:
         args_ = (rays.o, rays.d, rays.valid, lanes, rpl, flat)
         uo, ud, uv = uniform_lanes(rays.o, rays.d, rays.valid, rpl)
         # the real frame and its uniform-lanes twin, interleaved in one loop
-        pair = interleave({"real": timed(frame_run(grid, *args_)),
-                           "uniform": timed(frame_run(grid, uo, ud, uv, lanes, rpl, flat))},
+        pair = common.interleave({"real": common.timed(frame_run(grid, *args_)),
+                           "uniform": common.timed(frame_run(grid, uo, ud, uv, lanes, rpl, flat))},
                           args.repeats)  # fmt: skip
         ms, ums = pair["real"], pair["uniform"]
         iters, stats = lane_iterations(grid, *args_)
@@ -254,10 +243,10 @@ def main() -> None:
         })  # fmt: skip
         print(label, f"{ms:.1f} ms", flush=True)
     floors = measure_floors(grid, cam, results, args.repeats)
-    info = machine_info()
-    write_json(TABLES / "profile_cgt.json", {"machine": info, "particles": n, "size": size,
-                                              "results": results, "floors": floors})  # fmt: skip
-    md = ["# Where a CGT frame spends its time", "", machine_markdown(info), "",
+    info = common.machine_info()
+    common.write_json(common.TABLES / "profile_cgt.json", {"machine": info, "particles": n,
+                      "size": size, "results": results, "floors": floors})  # fmt: skip
+    md = ["# Where a CGT frame spends its time", "", common.machine_markdown(info), "",
           f"Scene (a): {n:,} uniform random spheres, r = 0.5, {size}x{size}, all cores. "
           "A lane-iteration is one pass of a lane through a loop body (a slice, a cell run or "
           "a sphere). 'uniform lanes': every SIMD vector's 16 lanes trace the same packet, so "
@@ -268,20 +257,20 @@ def main() -> None:
              r["ns_per_lane_iteration"] / r["ns_per_lane_iteration_uniform"],
              r["ns_per_lane_iteration_cached"][0], r["ns_per_lane_iteration_cached"][1]]
             for r in results]  # fmt: skip
-    md.append(markdown_table(["mapping", "frame ms", "ns/lane-iter", "ns/lane-iter, uniform "
+    md.append(common.markdown_table(["mapping", "frame ms", "ns/lane-iter", "ns/lane-iter, uniform "
                               "lanes", "divergence cost", "ns/lane-iter, 1/8 N",
                               "ns/lane-iter, 1/64 N"], rows))  # fmt: skip
     md += ["", "Loop iterations per primary ray:", ""]
     keys = ["slices", "slab_skips", "cells", "sphere_visits", "culled", "ray_sphere_tests"]
-    md.append(markdown_table(["mapping", *keys],
+    md.append(common.markdown_table(["mapping", *keys],
                              [[r["mapping"], *[r["per_ray"].get(k, 0.0) for k in keys]]
                               for r in results]))  # fmt: skip
     md += ["", "## Floors", "", floors_markdown(floors)]
     fastest = min(results, key=lambda r: r["frame_ms"])
     md += ["", f"Kernels of one frame ({fastest['mapping']}; execution ms as Dr.Jit reports "
            "them):", ""]  # fmt: skip
-    md.append(markdown_table(["type", "size", "ops", "ms"], fastest["kernels"]))
-    (TABLES / "profile_cgt.md").write_text("\n".join(md) + "\n")
+    md.append(common.markdown_table(["type", "size", "ops", "ms"], fastest["kernels"]))
+    (common.TABLES / "profile_cgt.md").write_text("\n".join(md) + "\n")
 
 
 if __name__ == "__main__":

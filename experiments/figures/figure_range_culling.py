@@ -34,7 +34,8 @@ Range = tuple[str, float, float]
 
 @dataclass(frozen=True)
 class Scene:
-    """A dataset, its view, its material names and the ranges to cull to."""
+    """A dataset at ``scale`` seen from (``azimuth``, ``elevation``) degrees, the names of
+    its material values, and the ranges to cull to, each with its panel's caption."""
 
     scale: float
     azimuth: float

@@ -30,22 +30,37 @@ def normalised(values: list[float]) -> np.ndarray:
     return v / v.max()
 
 
+def ours_beside_paper(ax, table: dict, xs: list, ours: list[str], paper: list[str],
+                      scale=np.asarray) -> None:  # fmt: skip
+    """One curve per dataset over ``xs``: our columns solid, the paper's dashed, same colour."""
+    for i, name in enumerate(column(table, "dataset")):
+        (line,) = ax.plot(xs, scale([column(table, c)[i] for c in ours]), "o-", label=name)
+        ax.plot(
+            xs,
+            scale([column(table, c)[i] for c in paper]),
+            "x--",
+            color=line.get_color(),
+            alpha=0.6,
+        )
+
+
+def log2_panel(ax, xlabel: str, ylabel: str, title: str) -> None:
+    """Label a panel of curves over powers of two (log2 x axis) and add its legend."""
+    ax.set_xscale("log", base=2)
+    ax.set(xlabel=xlabel, ylabel=ylabel, title=title)
+    ax.legend(fontsize=7)
+
+
 def main() -> None:
     fig, axes = plt.subplots(1, 4, figsize=(18, 3.8))
     t2, t3, t9, t10 = load(2), load(3), load(9), load(10)
     packets = (2, 4, 8, 16)
     if t2:
         ax = axes[0]
-        for name in column(t2, "dataset"):
-            i = column(t2, "dataset").index(name)
-            ours = [column(t2, f"{p}x{p} unrolled")[i] for p in packets]
-            paper = [column(t2, f"{p}x{p} paper")[i] for p in packets]
-            (line,) = ax.plot(packets, normalised(ours), "o-", label=name)
-            ax.plot(packets, normalised(paper), "x--", color=line.get_color(), alpha=0.6)
-        ax.set_xscale("log", base=2)
-        ax.set(xlabel="packet edge P", ylabel="fps / best fps",
-               title="Table II: packet size (solid ours, dashed paper)")  # fmt: skip
-        ax.legend(fontsize=7)
+        ours_beside_paper(ax, t2, packets, [f"{p}x{p} unrolled" for p in packets],
+                          [f"{p}x{p} paper" for p in packets], normalised)  # fmt: skip
+        log2_panel(ax, "packet edge P", "fps / best fps",
+                   "Table II: packet size (solid ours, dashed paper)")  # fmt: skip
     if t3:
         ax = axes[1]
         names = column(t3, "dataset")
@@ -59,18 +74,12 @@ def main() -> None:
     if t9:
         ax = axes[2]
         rays = [4, 16, 64]
-        for name in column(t9, "dataset"):
-            i = column(t9, "dataset").index(name)
-            ours = [column(t9, f"cost {n}x{n}")[i] for n in (2, 4, 8)]
-            paper = [column(t9, f"paper cost {n}x{n}")[i] for n in (2, 4, 8)]
-            (line,) = ax.plot(rays, ours, "o-", label=name)
-            ax.plot(rays, paper, "x--", color=line.get_color(), alpha=0.6)
+        ours_beside_paper(ax, t9, rays, [f"cost {n}x{n}" for n in (2, 4, 8)],
+                          [f"paper cost {n}x{n}" for n in (2, 4, 8)])  # fmt: skip
         ax.plot(rays, rays, "k:", lw=0.8, label="linear")
-        ax.set_xscale("log", base=2)
         ax.set_yscale("log")
-        ax.set(xlabel="shadow rays per hit (N^2)", ylabel="frame time / unshadowed",
-               title="Table IX: shadow cost (dashed paper)")  # fmt: skip
-        ax.legend(fontsize=7)
+        log2_panel(ax, "shadow rays per hit (N^2)", "frame time / unshadowed",
+                   "Table IX: shadow cost (dashed paper)")  # fmt: skip
     if t10:
         ax = axes[3]
         names = column(t10, "dataset")

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ..lib.common import TABLES
+from .common import TABLES
 
 INTERACTIVE_FPS = 10.0  # the paper calls its slowest rates (14-18 fps) interactive
 
@@ -147,3 +147,19 @@ def range_verdict(values: dict[str, float], lo: float, hi: float,
     if good == len(vs):
         return "holds qualitatively (range differs)"
     return "partly holds" if good else "does not hold"
+
+
+def speedup_verdict(table: str, column: str, paper: tuple[float, float],
+                    qualitative: Callable[[float], bool]
+                    ) -> tuple[str, Table, dict[str, float]]:  # fmt: skip
+    """(verdict, the table, dataset -> value) for a column of ratios against the paper's
+    (lo, hi): ``range_verdict``, or "within noise" when every dataset's range spans 1.
+    ``column``: its name, or the needles of ``Table.col`` (the first match)."""
+    t = load(table)
+    name = t.header[t.col(column)]
+    values = t.values(name)
+    return (
+        noisy_verdict(range_verdict(values, *paper, qualitative), t, name, len(values)),
+        t,
+        values,
+    )

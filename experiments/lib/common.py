@@ -259,6 +259,14 @@ def write_json(path: Path, payload: dict[str, Any]) -> None:
     path.write_text(json.dumps(plain(payload), indent=2, default=float) + "\n")
 
 
+def write_markdown(stem: str, lines: list[str], echo: bool = False) -> None:
+    """paper_tables/STEM.md from its lines (and the lines printed, with ``echo``)."""
+    text = "\n".join(lines).rstrip("\n") + "\n"
+    TABLES.mkdir(parents=True, exist_ok=True)
+    (TABLES / f"{stem}.md").write_text(text)
+    print(text if echo else f"wrote paper_tables/{stem}.md", end="" if echo else "\n")
+
+
 def markdown_table(header: list[str], rows: list[list[Any]]) -> str:
     def number(v: float) -> str:
         return f"{v:,.2f}" if abs(v) >= 0.01 or v == 0 else f"{v:.2e}"

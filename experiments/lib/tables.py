@@ -25,7 +25,7 @@ from cgt_drjit.grid.particle_data import upload_records
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Frame, Settings, _scatter_image, render, shade_hits, trace
 
-from ..lib.common import (
+from .common import (
     REPEATS,
     TABLES,
     WARMUP,
@@ -37,7 +37,7 @@ from ..lib.common import (
     timing_note,
     write_json,
 )
-from ..lib.paper_values import DATASETS, PAPER_MACHINE
+from .paper_values import DATASETS, PAPER_MACHINE
 
 QUICK_SCALE = {"Cylinder": 0.05, "JP8": 0.02, "Bullet": 0.01, "Thunder": 0.01, "Foam": 0.003,
                "BulletTorso": 0.0006}  # fmt: skip
@@ -74,22 +74,40 @@ def parse_mode(
     return Mode(quick=args.quick, repeats=args.repeats, args=args)
 
 
+def bench_scene(doc: str, dataset: str = "jp8", quick_scale: float = 0.05
+                ) -> tuple[argparse.Namespace, ParticleSet, SphereCenterGrid, Camera]:  # fmt: skip
+    """The set-up of a one-scene benchmark: ``--repeats`` and ``--quick``; ``dataset`` at full
+    scale and 1024^2 (or ``quick_scale`` and 256^2), its grid and the tables' camera."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument("--quick", action="store_true", help="small scene and image")
+    args = parser.parse_args()
+    scale, args.size = (quick_scale, QUICK_SIZE) if args.quick else (1.0, 1024)
+    ps = make_dataset(dataset, scale=scale)
+    return args, ps, SphereCenterGrid.build(ps), camera_for(ps, args.size)
+
+
 def datasets(mode: Mode, names: tuple[str, ...] = DATASETS) -> Iterator[tuple[str, ParticleSet]]:
     """(name, particles) of each dataset at the mode's scale, one at a time (memory)."""
     for name in names:
         yield name, make_dataset(name, scale=mode.scale(name))
 
 
+def framed_datasets(mode: Mode, names: tuple[str, ...] = DATASETS
+                    ) -> Iterator[tuple[str, ParticleSet, SphereCenterGrid, Camera]]:  # fmt: skip
+    """(name, particles, sphere-center grid, the tables' camera) of each dataset at the
+    mode's scale, one dataset alive at a time (the caller drops its references at the end
+    of its loop)."""
+    for name in names:
+        ps = make_dataset(name, scale=mode.scale(name))
+        grid = SphereCenterGrid.build(ps)
+        yield name, ps, grid, camera_for(ps, mode.size)
+        del ps, grid
+
+
 def camera_for(particles: ParticleSet, size: int) -> Camera:
     """The tables' camera: auto-framed, the default view, square image."""
     return Camera.auto_frame(*particles.bounds, size, size)
-
-
-def paper_settings(**changes: object) -> Settings:
-    """The paper's configuration (8x8 packets, Lambertian headlight), with changes."""
-    base = {"packet": 8, "unroll": 2}
-    base.update(changes)
-    return Settings(**base)
 
 
 Grid = SphereCenterGrid | StandardGrid

@@ -8,21 +8,21 @@ packets, Lambertian headlight, the two timed round-robin in one loop. Data size 
 
 from __future__ import annotations
 
-from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
 
 from ..lib.claims import INTERACTIVE_FPS, Claim, Missing, load
 from ..lib.common import within_noise
+from ..lib.describe import caption, describe, packets_of
 from ..lib.paper_values import TABLE_I
-from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, write_table
+from ..lib.tables import fps, framed_datasets, frames_ms, parse_mode, write_table
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0])
+    mode = parse_mode(CAPTION)
     rows = []
-    for name, ps in datasets(mode):
-        grid = SphereCenterGrid.build(ps)
-        cam = camera_for(ps, mode.size)
+    for name, ps, grid, cam in framed_datasets(mode):
         configs = {"best": (grid, cam, Settings()), "8x8": (grid, cam, Settings(packet=8))}
         times, _ = frames_ms(configs, mode.repeats)
         best_ms, paper8_ms = times["best"], times["8x8"]
@@ -52,9 +52,9 @@ def main() -> None:
            "not faster, unlike the paper: our torso analog is a dense solid seen face-on, "
            f"with {torso[1] / foam[1]:.1f}x Foam's particles.")
     )  # fmt: skip
-    write_table(1, "datasets and frame rates", header, rows, mode,
-                {"image": f"{mode.size}^2", "packets": "2x2 unrolled (ours) and 8x8",
-                 "shading": "Lambertian headlight", "lambda": 1, "macrocell": 6}, reading,
+    packets = f"{packets_of(Settings())} (ours) and {packets_of(Settings(packet=8))}"
+    write_table(1, CAPTION, header, rows, mode,
+                {"image": f"{mode.size}^2", **describe(Settings(), packets=packets)}, reading,
                 "all cores")  # fmt: skip
 
 

@@ -8,13 +8,15 @@ our 16-wide AVX-512 vectors hold several small packets at once.
 
 from __future__ import annotations
 
-from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
 
 from ..lib.claims import Claim, load
 from ..lib.common import within_noise
+from ..lib.describe import caption, describe, packets_of
 from ..lib.paper_values import TABLE_II, TABLE_II_PACKETS
-from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
+from ..lib.tables import fps, framed_datasets, frames_ms, parse_mode, threads, write_table
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 MAPPINGS = {"lanes": 1, "unrolled": 2}  # label -> unroll
 
@@ -28,13 +30,11 @@ def argmax(rates: dict[int, float]) -> int:
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0])
+    mode = parse_mode(CAPTION)
     # dataset -> "lanes" | "unrolled" | "paper" -> packet -> fps
     results: dict[str, dict[str, dict[int, float]]] = {}
     with threads(1):
-        for name, ps in datasets(mode):
-            grid = SphereCenterGrid.build(ps)
-            cam = camera_for(ps, mode.size)
+        for name, ps, grid, cam in framed_datasets(mode):
             res = {"paper": dict(zip(TABLE_II_PACKETS, TABLE_II[name], strict=True))}
             configs = {
                 (mapping, p): (grid, cam, Settings(packet=p, unroll=unroll))
@@ -70,19 +70,20 @@ def main() -> None:
         }
         write_table(
             2,
-            "packet size, single thread",
+            CAPTION,
             header,
             rows,
             mode,
             {
                 "image": f"{mode.size}^2",
-                "method": "cgt (sphere-center grid)",
-                "packets": ", ".join(map(label, TABLE_II_PACKETS)),
-                "mappings": "lanes = unroll 1, unrolled = unroll 2 (2x2 rays per lane)",
-                "culling": "on",
-                "shading": "Lambertian headlight",
-                "lambda": 1,
-                "macrocell": 6,
+                **describe(
+                    Settings(),
+                    packets=", ".join(map(label, TABLE_II_PACKETS)),
+                    mappings=", ".join(
+                        f"{k} = {packets_of(Settings(packet=8, unroll=u)).split(' ', 1)[1]}"
+                        for k, u in MAPPINGS.items()
+                    ),
+                ),
                 "frames": "all eight of a dataset interleaved",
             },
             reading(results),

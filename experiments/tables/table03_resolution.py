@@ -13,15 +13,18 @@ from cgt_drjit.render import Settings
 
 from ..lib.claims import Claim, load, noise_note, range_verdict, span
 from ..lib.common import ratio
+from ..lib.describe import caption, describe, packets_of
 from ..lib.paper_values import TABLE_III, paper_range
 from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 UNROLL = 2
 PAPER_RATIO = paper_range("III", "ratio")  # best 2048^2 fps / best 1024^2 fps
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0])
+    mode = parse_mode(CAPTION)
     small, large = mode.size, 2 * mode.size
     columns = ((small, 4), (small, 8), (large, 8), (large, 16))  # (image edge, packet)
     rows: list[list[object]] = []
@@ -50,13 +53,13 @@ def main() -> None:
         for (size, packet), paper_size in zip(columns, (1024, 1024, 2048, 2048), strict=True):
             header += [f"{size}^2 {packet}x{packet}", f"paper {paper_size}^2 {packet}x{packet}"]
         header += ["ratio", "paper ratio"]
-        write_table(3, "image resolution, single thread", header, rows, mode,
+        packets = ", ".join(f"{p}x{p} at {s}^2" for s, p in columns)
+        write_table(3, CAPTION, header, rows, mode,
                     {"images": f"{small}^2 and {large}^2 (paper: 1024^2 and 2048^2)",
-                     "method": "cgt (sphere-center grid)",
-                     "mapping": f"unroll {UNROLL} (2x2 rays per lane)",
+                     **describe(Settings(unroll=UNROLL), packets=packets),
+                     "mapping": packets_of(Settings(unroll=UNROLL)).split(" ", 1)[1],
                      "ratio": f"best {large}^2 fps / best {small}^2 fps",
-                     "culling": "on", "shading": "Lambertian headlight", "lambda": 1,
-                     "macrocell": 6, "frames": "the four columns interleaved"},
+                     "frames": "the four columns interleaved"},
                     reading(ratios, wins, small, large), "1 (single thread)")  # fmt: skip
 
 

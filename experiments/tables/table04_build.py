@@ -14,12 +14,15 @@ from __future__ import annotations
 
 import drjit as dr
 
-from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from cgt_drjit.grid import DEFAULT_LAMBDA, DEFAULT_MACROCELL, SphereCenterGrid, StandardGrid
 
-from ..lib.claims import Claim, load, noise_note, noisy_verdict, range_verdict, span
+from ..lib.claims import Claim, noise_note, span, speedup_verdict
 from ..lib.common import ratio, spread_range
+from ..lib.describe import caption
 from ..lib.paper_values import TABLE_IV, paper_range
 from ..lib.tables import Mode, datasets, parse_mode, threads, time_builds, write_table
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 PHASES = ("insert", "merge", "macrocells")
 PAPER_SPEEDUP = paper_range("IV", "speed-up")  # sphere-center over standard build
@@ -70,7 +73,7 @@ def reading(results: list[dict[str, object]]) -> str:
 
 
 def main() -> None:
-    mode: Mode = parse_mode(__doc__.splitlines()[0])
+    mode: Mode = parse_mode(CAPTION)
     results: list[dict[str, object]] = []
     rows: list[list[object]] = []
     with threads(None):
@@ -90,10 +93,10 @@ def main() -> None:
             del ps
     header = ["dataset", "source", "particles", "std insert", "std merge", "std mcell",
               "std total", "sc insert", "sc merge", "sc mcell", "sc total", "speed-up"]  # fmt: skip
-    write_table(4, "grid construction (ms)", header, rows, mode,
-                {"lambda": 1, "macrocell": 6, "builds": f"{mode.repeats} rounds after a "
-                 "warm-up, standard and sphere-center alternating", "phases": "those of the "
-                 "median build (they add up to its total)",
+    write_table(4, CAPTION, header, rows, mode,
+                {"lambda": DEFAULT_LAMBDA, "macrocell": DEFAULT_MACROCELL,
+                 "builds": f"{mode.repeats} rounds after a warm-up, standard and sphere-center "
+                 "alternating", "phases": "those of the median build (they add up to its total)",
                  "start": "records already in memory (upload excluded)",
                  "release": "each grid freed before the next build"},
                 reading(results), f"all cores ({n_threads}; the paper: 8)",
@@ -104,10 +107,7 @@ def main() -> None:
 
 
 def claim_build() -> tuple[str, str]:
-    t = load("table04")
-    speed = t.values("speed-up")
-    verdict = noisy_verdict(range_verdict(speed, *PAPER_SPEEDUP, lambda v: v > 1.0), t, "speed-up",
-                            len(speed))  # fmt: skip
+    verdict, t, speed = speedup_verdict("table04", "speed-up", PAPER_SPEEDUP, lambda v: v > 1.0)
     return verdict, f"sphere-center over standard build {span(speed)}x" + noise_note(t, "speed-up")
 
 

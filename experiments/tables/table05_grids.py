@@ -15,10 +15,13 @@ from statistics import geometric_mean
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.render import Settings
 
-from ..lib.claims import Claim, Missing, load, noise_note, noisy_verdict, range_verdict, span
-from ..lib.common import ratio, spread_range
+from ..lib.claims import Claim, Missing, load, noise_note, span, speedup_verdict
+from ..lib.common import ratio
+from ..lib.describe import caption, describe, packets_of, speedups_in_words
 from ..lib.paper_values import TABLE_V, TORSO_REFS_PER_PARTICLE, paper_range
 from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 CONFIGS = {"8x8": (8, 2), "2x2 unrolled": (2, 2)}  # label -> (packet, unroll)
 GRIDS = {"standard": StandardGrid, "cgt": SphereCenterGrid}  # method -> grid class
@@ -26,7 +29,7 @@ PAPER_SPEEDUP = paper_range("V", "speed-up")  # sphere-center fps / standard fps
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0])
+    mode = parse_mode(CAPTION)
     rows: list[list[object]] = []
     speedups: dict[str, dict[str, float]] = {}  # dataset -> config label | "paper" -> x
     refs: dict[str, float] = {}  # dataset -> standard-grid references per particle
@@ -56,13 +59,13 @@ def main() -> None:
         for label in CONFIGS:
             header += [f"standard {label}", f"sphere-center {label}", f"speed-up {label}"]
         header += ["paper standard", "paper sphere-center", "paper speed-up"]
-        write_table(5, "standard grid vs sphere-center grid, single thread", header, rows,
+        configurations = "; ".join(f"{label}: {packets_of(Settings(packet=p, unroll=u))}"
+                                   for label, (p, u) in CONFIGS.items())  # fmt: skip
+        write_table(5, CAPTION, header, rows,
                     mode, {"image": f"{mode.size}^2",
-                           "methods": "standard (CGT over the standard grid), cgt (sphere-center)",
-                           "configurations": "8x8 packets unroll 2 (the paper's packet); "
-                                             "2x2 packets unroll 2 (our best)",
-                           "paper": "8x8 packets", "culling": "on",
-                           "shading": "Lambertian headlight", "lambda": 1, "macrocell": 6,
+                           **describe(Settings(), method="standard (CGT over the standard "
+                                      "grid), cgt (sphere-center)", packets=configurations),
+                           "paper": "8x8 packets",
                            "frames": f"{mode.repeats} rounds, the four frames interleaved"},
                     reading(speedups, refs), "1 (single thread)")  # fmt: skip
 
@@ -73,15 +76,8 @@ def reading(speedups: dict[str, dict[str, float]], refs: dict[str, float]) -> st
     parts = []
     for label in (*CONFIGS, "paper"):
         xs = [s[label] for s in speedups.values()]
-        wins = sum(spread_range(x)[0] > 1.0 for x in xs)
-        noise = sum(spread_range(x)[0] <= 1.0 <= spread_range(x)[1] for x in xs)
         who = "the paper" if label == "paper" else f"ours at {label}"
-        parts.append(
-            f"{who} {min(xs):.2f}-{max(xs):.2f}x (geometric mean {geometric_mean(xs):.2f}x, "
-            f"sphere-center faster beyond the noise for {wins} of {n}"
-            + (f", within noise for {noise}" if noise else "")
-            + ")"
-        )
+        parts.append(f"{who} {speedups_in_words(xs, 'sphere-center faster')}")
     most = max(refs, key=refs.__getitem__)
     rank = 1 + sorted(speedups, key=lambda d: -speedups[d]["8x8"]).index(most)
     top_ours = max(speedups, key=lambda d: speedups[d]["8x8"])
@@ -112,10 +108,7 @@ def reading(speedups: dict[str, dict[str, float]], refs: dict[str, float]) -> st
 
 
 def claim_render_grid() -> tuple[str, str]:
-    t = load("table05")
-    s8 = t.values("speed-up 8x8")
-    verdict = noisy_verdict(range_verdict(s8, *PAPER_SPEEDUP, lambda v: v >= 1.0), t,
-                            "speed-up 8x8", len(s8))  # fmt: skip
+    verdict, t, s8 = speedup_verdict("table05", "speed-up 8x8", PAPER_SPEEDUP, lambda v: v >= 1.0)
     try:
         s2 = f"; 2x2 unrolled {span(t.values('speed-up 2x2'))}x" + noise_note(t, "speed-up 2x2")
     except Missing:

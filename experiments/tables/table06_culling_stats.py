@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import drjit as dr
 
-from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings, render
 
 from ..lib.claims import Claim, load, range_verdict, span
+from ..lib.describe import caption, describe, packets_of
 from ..lib.paper_values import TABLE_VI, paper_range
-from ..lib.tables import camera_for, datasets, parse_mode, threads, write_table
+from ..lib.tables import framed_datasets, parse_mode, threads, write_table
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 PAPER_PACKETS = 16_384  # 1024^2 / 8x8
 PAPER_CULLED = paper_range("VI", "% culled")
@@ -58,16 +60,14 @@ def reading(results: list[dict[str, object]]) -> str:
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0])
+    mode = parse_mode(CAPTION)
     paper8 = Settings(packet=8, unroll=1, stats=True)
     ours = Settings(stats=True)
     rows: list[list[object]] = []
     results: list[dict[str, object]] = []
     with threads(None):
         n_threads = dr.thread_count()
-        for name, ps in datasets(mode):
-            grid = SphereCenterGrid.build(ps)
-            cam = camera_for(ps, mode.size)
+        for name, ps, grid, cam in framed_datasets(mode):
             s8 = render(grid, cam, paper8).stats
             sd = render(grid, cam, ours).stats
             pot8, cul8 = s8["packet_sphere_tests"], s8["packet_culled"]
@@ -89,12 +89,11 @@ def main() -> None:
               "tests/packet", "paper potential", "paper skipped", "paper % culled",
               "paper tests/packet", "2x2 lanes: potential", "2x2 lanes: skipped",
               "2x2 lanes: % culled"]  # fmt: skip
-    write_table(6, "SIMD sphere/frustum culling statistics (one frame)", header, rows, mode,
-                {"image": f"{mode.size}^2", "grid": "sphere-center", "lambda": 1,
-                 "macrocell": 6, "paper mapping": "packet = 8, unroll = 1 (64 ray lanes per "
-                 "packet; packet_sphere_tests / packet_culled)",
-                 "default mapping": "packet = 2, unroll = 2 (one lane per 2x2 packet; "
-                 "sphere_visits / culled)", "paper frame": "1024^2, 16,384 8x8 packets"},
+    write_table(6, CAPTION, header, rows, mode,
+                {"image": f"{mode.size}^2", **describe(ours, packets="the two mappings below"),
+                 "paper mapping": f"{packets_of(paper8)}: packet_sphere_tests / packet_culled",
+                 "default mapping": f"{packets_of(ours)}: sphere_visits / culled",
+                 "paper frame": f"1024^2, {PAPER_PACKETS:,} 8x8 packets"},
                 reading(results), f"all cores ({n_threads})", {"results": results})  # fmt: skip
 
 

@@ -12,26 +12,26 @@ from statistics import geometric_mean
 
 import drjit as dr
 
-from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings
 
-from ..lib.claims import Claim, load, noise_note, noisy_verdict, range_verdict, span
-from ..lib.common import ratio, spread_range
+from ..lib.claims import Claim, noise_note, span, speedup_verdict
+from ..lib.common import ratio
+from ..lib.describe import caption, describe, packets_of, speedups_in_words
 from ..lib.paper_values import TABLE_VII, paper_range
-from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
+from ..lib.tables import fps, framed_datasets, frames_ms, parse_mode, threads, write_table
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 CONFIGS = {"8x8 unrolled": (8, 2), "4x4 lanes": (4, 1)}  # label -> (packet, unroll)
 PAPER_SPEEDUP = paper_range("VII", "speed-up")  # culling fps / no-culling fps
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0])
+    mode = parse_mode(CAPTION)
     rows: list[list[object]] = []
     speedups: dict[str, dict[str, float]] = {}  # dataset -> config label | "paper" -> x
     with threads(None):
-        for name, ps in datasets(mode):
-            grid = SphereCenterGrid.build(ps)
-            cam = camera_for(ps, mode.size)
+        for name, ps, grid, cam in framed_datasets(mode):
             row: list[object] = [name]
             speedups[name] = {}
             configs = {(label, culling): (grid, cam, Settings(packet=packet, unroll=unroll,
@@ -52,32 +52,26 @@ def main() -> None:
         for label in CONFIGS:
             header += [f"no culling {label}", f"culling {label}", f"speed-up {label}"]
         header += ["paper no culling", "paper culling", "paper speed-up"]
-        write_table(7, "frustum culling on and off, all cores", header, rows, mode,
-                    {"image": f"{mode.size}^2", "method": "cgt (sphere-center grid)",
-                     "configurations": "8x8 packets unroll 2; 4x4 packets unroll 1 (ray lanes)",
-                     "culling": "Settings.culling off / on", "paper": "8x8 packets, 16 threads",
-                     "shading": "Lambertian headlight", "lambda": 1, "macrocell": 6,
+        configurations = "; ".join(packets_of(Settings(packet=p, unroll=u))
+                                   for p, u in CONFIGS.values())  # fmt: skip
+        write_table(7, CAPTION, header, rows, mode,
+                    {"image": f"{mode.size}^2",
+                     **describe(Settings(), packets=configurations,
+                                culling="Settings.culling off / on"),
+                     "paper": "8x8 packets, 16 threads",
                      "frames": "all four of a dataset interleaved"},
                     reading(speedups), f"all cores ({dr.thread_count()})")  # fmt: skip
 
 
 def reading(speedups: dict[str, dict[str, float]]) -> str:
     """Two to four sentences computed from the measured speed-ups."""
-    n = len(speedups)
     parts = []
     means = {}
     for label in (*CONFIGS, "paper"):
         xs = [s[label] for s in speedups.values()]
         means[label] = geometric_mean(xs)
-        wins = sum(spread_range(x)[0] > 1.0 for x in xs)
-        noise = sum(spread_range(x)[0] <= 1.0 <= spread_range(x)[1] for x in xs)
         who = "the paper (8x8, 4-wide SSE)" if label == "paper" else f"ours at {label}"
-        parts.append(
-            f"{who} {min(xs):.2f}-{max(xs):.2f}x (geometric mean {means[label]:.2f}x, "
-            f"faster with culling beyond the noise for {wins} of {n}"
-            + (f", within noise for {noise}" if noise else "")
-            + ")"
-        )
+        parts.append(f"{who} {speedups_in_words(xs, 'faster with culling')}")
     ours = [means[label] for label in CONFIGS]
     verdict = (
         "culling pays off with both mappings, as in the paper"
@@ -103,11 +97,8 @@ def reading(speedups: dict[str, dict[str, float]]) -> str:
 
 
 def claim_cull_speed() -> tuple[str, str]:
-    t = load("table07")
+    verdict, t, speed = speedup_verdict("table07", "speed-up", PAPER_SPEEDUP, lambda v: v > 1.0)
     i = t.col("speed-up")
-    speed = t.values(t.header[i])
-    verdict = noisy_verdict(range_verdict(speed, *PAPER_SPEEDUP, lambda v: v > 1.0), t,
-                            t.header[i], len(speed))  # fmt: skip
     others = [h for h in t.header if "speed-up" in h and "paper" not in h and h != t.header[i]]
     extra = "".join(f"; {h}: {span(t.values(h))}x{noise_note(t, h)}" for h in others)
     return verdict, f"{t.header[i]}: {span(speed)}x{noise_note(t, t.header[i])}{extra}"

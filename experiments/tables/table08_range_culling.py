@@ -20,17 +20,11 @@ from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import NO_HIT, Settings, render
 
 from ..lib.claims import Claim, Missing, Table, load, range_verdict, span
+from ..lib.describe import caption, describe, paper_settings
 from ..lib.paper_values import TABLE_VIII, paper_range, ratios
-from ..lib.tables import (
-    camera_for,
-    datasets,
-    fps,
-    frames_ms,
-    paper_settings,
-    parse_mode,
-    threads,
-    write_table,
-)
+from ..lib.tables import camera_for, datasets, fps, frames_ms, parse_mode, threads, write_table
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 # the paper's preprocessed / with-macrocells fps, and with / without macrocells
 PAPER_PRE = paper_range(ratios("VIII", "preprocessed", "with macrocells"))
@@ -132,7 +126,7 @@ def reading(results: dict[str, dict[str, object]]) -> str:
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0])
+    mode = parse_mode(CAPTION)
     base = paper_settings()
     rows: list[list[object]] = []
     results: dict[str, dict[str, object]] = {}
@@ -153,10 +147,9 @@ def main() -> None:
     header = ["dataset", "range", "% kept", "paper % kept", "fps without macrocells",
               "paper", "fps with macrocells", "paper", "fps preprocessed", "paper",
               "identical hits"]  # fmt: skip
-    write_table(8, "run-time parameter range culling (fps)", header, rows, mode,
-                {"image": f"{mode.size}^2", "packets": f"{base.packet}x{base.packet}, unroll "
-                 f"{base.unroll}", "shading": "Lambertian headlight", "lambda": 1,
-                 "macrocell": 6, "ranges": "; ".join(f"{n}: {a[1]} by {a[0]}"
+    write_table(8, CAPTION, header, rows, mode,
+                {"image": f"{mode.size}^2", **describe(base),
+                 "ranges": "; ".join(f"{n}: {a[1]} by {a[0]}"
                                                      for n, a in RANGES.items()),
                  "camera": "the full data's auto-framed view for all three",
                  "without macrocells": "Settings(range_macrocells=False)"},

@@ -12,22 +12,15 @@ from __future__ import annotations
 
 import drjit as dr
 
-from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.shading import auto_rectangle_light
 
 from ..lib.claims import Claim, Missing, load, range_verdict, span
 from ..lib.common import ratio
+from ..lib.describe import caption, describe, paper_settings
 from ..lib.paper_values import TABLE_IX, paper_range, ratios
-from ..lib.tables import (
-    camera_for,
-    datasets,
-    fps,
-    frames_ms,
-    paper_settings,
-    parse_mode,
-    threads,
-    write_table,
-)
+from ..lib.tables import fps, framed_datasets, frames_ms, parse_mode, threads, write_table
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 SHADOW_EDGES = (2, 4, 8)
 # n -> (min, max) of the paper's slow-down with n x n shadow rays (no-shadow fps / fps)
@@ -61,15 +54,13 @@ def reading(results: list[dict[str, object]]) -> str:
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0])
+    mode = parse_mode(CAPTION)
     base = paper_settings()
     rows: list[list[object]] = []
     results: list[dict[str, object]] = []
     with threads(None):
         n_threads = dr.thread_count()
-        for name, ps in datasets(mode):
-            grid = SphereCenterGrid.build(ps)
-            cam = camera_for(ps, mode.size)
+        for name, ps, grid, cam in framed_datasets(mode):
             light = auto_rectangle_light(*ps.bounds, cam.origin, cam.up)
             configs = {n: (grid, cam, paper_settings(light=light, shadows=n))
                        for n in (0, *SHADOW_EDGES)}  # fmt: skip
@@ -91,12 +82,12 @@ def main() -> None:
     header = ["dataset", "no shadows", "paper", "2x2", "paper", "4x4", "paper", "8x8",
               "paper", "cost 2x2", "cost 4x4", "cost 8x8", "paper cost 2x2",
               "paper cost 4x4", "paper cost 8x8"]  # fmt: skip
-    write_table(9, "soft shadows (fps)", header, rows, mode,
-                {"image": f"{mode.size}^2", "packets": f"{base.packet}x{base.packet}, unroll "
-                 f"{base.unroll}", "light": "rectangle, 5 % of the bounding sphere's solid "
-                 "angle (auto_rectangle_light)", "shadow rays": "n x n stratified, jittered, "
-                 "any hit", "no shadows": "the same light, no shadow rays", "lambda": 1,
-                 "macrocell": 6},
+    write_table(9, CAPTION, header, rows, mode,
+                {"image": f"{mode.size}^2", **describe(base, shading="Lambertian"),
+                 "light": "rectangle, 5 % of the bounding sphere's solid angle "
+                 "(auto_rectangle_light)",
+                 "shadow rays": "n x n stratified, jittered, any hit",
+                 "no shadows": "the same light, no shadow rays"},
                 reading(results), f"all cores ({n_threads})", {"results": results})  # fmt: skip
 
 

@@ -35,8 +35,9 @@ from cgt_drjit.mitsuba_scene import ensure_variant
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Settings, grid_for_method, render
 
-from ..lib.claims import Claim, Missing, load, noise_note, noisy_verdict, range_verdict, span
+from ..lib.claims import Claim, Missing, load, noise_note, span, speedup_verdict
 from ..lib.common import interleave, ratio, timed
+from ..lib.describe import caption, packets_of
 from ..lib.paper_values import TABLE_X, paper_range, ratios
 from ..lib.tables import (
     Mode,
@@ -48,6 +49,8 @@ from ..lib.tables import (
     time_builds,
     write_table,
 )
+
+CAPTION = caption(__doc__)  # the table's heading and --help
 
 # Mitsuba's ellipsoids BVH builds at ~1 M particles/s on 2 cores, so even BulletTorso
 # (34.9 M) stays within a minute or two; above this count the Mitsuba rows are skipped.
@@ -240,7 +243,7 @@ def best_of(loop: dict[str, Any], keys: list[str]) -> str:
 
 
 def main() -> None:
-    mode = parse_mode(__doc__.splitlines()[0], ovito_arguments)
+    mode = parse_mode(CAPTION, ovito_arguments)
     ovito_ok, ovito_note = ovito_status()
     print("OVITO:", ovito_note, flush=True)
     results, rows = [], []
@@ -328,8 +331,8 @@ def main() -> None:
         "be rerun, and is quoted for reference."
         + (" Skipped: " + "; ".join(skipped) + "." if skipped else "")
     )
-    write_table(10, "comparison with other particle renderers", header, rows, mode,
-                {"image": f"{mode.size}^2", "CGT": "Settings() (2x2 unrolled)",
+    write_table(10, CAPTION, header, rows, mode,
+                {"image": f"{mode.size}^2", "CGT": f"Settings(): {packets_of(Settings())}",
                  "single-ray": "Settings(method='single')",
                  "Mitsuba": "llvm_ad_rgb, ellipsoids extent 1.0, direct, 1 spp",
                  "Mitsuba rays": "scanline and tile order (8x8 tiles of 2x2), coherent off/on",
@@ -344,12 +347,10 @@ def main() -> None:
 
 
 def claim_single_ray() -> tuple[str, str]:
-    t = load("table10")
-    speed = t.values("CGT / best single-ray")
+    verdict, t, speed = speedup_verdict("table10", "CGT / best single-ray", PAPER_SINGLE_RAY,
+                                        lambda v: v > 1.0)  # fmt: skip
     lo, hi = PAPER_SINGLE_RAY
     inside = [k for k, v in speed.items() if lo <= v <= hi]
-    verdict = noisy_verdict(range_verdict(speed, lo, hi, lambda v: v > 1.0), t,
-                            "CGT / best single-ray", len(speed))  # fmt: skip
     machine = t.data.get("machine", {}).get("simd", "SIMD")
     return verdict, (
         f"CGT over the fastest of our single-ray frames (two grids, scanline and tile order) "
