@@ -8,7 +8,8 @@ Run every script as a module from the repository root, e.g.
   verdicts that read its JSON;
 - ``bench/``: benchmarks, the profile, the Mitsuba agreement check and the ablations;
 - ``figures/``: the figure scripts and the colour-map export;
-- ``lib/``: what they share: timing and output files (``common``), the table writer
-  (``tables``), the claims' reader (``claims``), plotting (``plotting``) and the paper's
-  values (``paper_values``).
+- ``lib/``: what they share: timing and output files (``common``), datasets, frames and
+  the table writer (``tables``), captions and settings lines read off ``Settings``
+  (``describe``), the claims' reader (``claims``), plotting (``plotting``) and the paper's
+  values (``paper_values``, stored once in ``paper_values.json``).
 """

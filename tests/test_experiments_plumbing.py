@@ -111,3 +111,32 @@ def test_08_no_verdict_is_a_fixed_string(tables_dir):
 def test_09_only_picks_scripts_by_number_or_stem():
     names = [p.stem for p in run_all.scripts(["4", "05", "table10", "ablations"])]
     assert names == ["table04_build", "table05_grids", "table10_comparison", "ablations"]
+
+
+def test_10_every_table_script_is_found_and_runs_as_a_module():
+    """run_all finds the ten tables in experiments/tables/ and the ablations in bench/, and
+    names each as the module ``python -m`` runs from the repository root."""
+    found = run_all.scripts()
+    assert [p.stem[:7] for p in found[:10]] == [f"table{n:02d}" for n in range(1, 11)]
+    assert found[-1].parent.name == "bench" and found[-1].stem == "ablations"
+    modules = {".".join(p.relative_to(ROOT).with_suffix("").parts) for p in found}
+    assert {"experiments.tables.table10_comparison", "experiments.bench.ablations"} <= modules
+
+
+def test_11_claims_quote_the_paper_columns_and_captions_come_from_docstrings():
+    from experiments.lib import describe, paper_values
+    from experiments.tables import table01_datasets
+
+    lo, hi = paper_values.paper_range("IV", "speed-up")
+    assert (lo, hi) == (1.58, 4.28)  # Table IV's own column: min and max
+    assert f"{lo:.2f}-{hi:.2f}x" in table04_build.CLAIMS[0].text
+    assert table04_build.CLAIMS[0].verdict is table04_build.claim_build
+    texts = [c.text for c in run_all.CLAIMS]
+    assert len(texts) == len(set(texts)) == 16 and run_all.CHECKS
+    assert table01_datasets.CAPTION == describe.caption(table01_datasets.__doc__)
+    assert not table01_datasets.CAPTION.startswith("Table") and table01_datasets.CAPTION
+    from cgt_drjit.render import Settings
+
+    line = describe.describe(Settings(packet=8, unroll=1, culling=False), lambda_note="x")
+    assert line["packets"].startswith("8x8, unroll 1") and line["culling"] == "off"
+    assert line["lambda_note"] == "x"

@@ -35,7 +35,7 @@ from ..lib.common import (  # noqa: E402
 )
 from ..lib.paper_values import LAMBDA_RANGE  # noqa: E402
 from ..lib.paper_values import SETTINGS as PAPER  # noqa: E402
-from ..lib.tables import camera_for, datasets, frames_ms, parse_mode
+from ..lib.tables import camera_for, datasets, frames_ms, parse_mode  # noqa: E402
 
 LAMBDAS = (0.25, 0.5, 1.0, 2.0, 4.0)
 MACROCELLS = (2, 4, 6, 8, 12)
