@@ -1,7 +1,7 @@
 """Coherent grid traversal (Wald et al.'s CGT, as adapted to particles by Gribble et al.).
 
 Mappings onto Dr.Jit (one Dr.Jit lane is one SIMD lane; the choice is an ablation,
-measured in experiments/bench_traversal.py and experiments/profile_cgt.py):
+measured in experiments/bench/bench_traversal.py and experiments/bench/profile_cgt.py):
 
 * ray lanes (``rays_per_lane=1``): one lane per ray, lanes ordered packet by packet, so
   the lanes of a P x P packet read one frustum and walk its slices and cells together;
