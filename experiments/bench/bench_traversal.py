@@ -2,7 +2,10 @@
 
 Scenes (1024^2 unless ``--quick``): (a) 1M uniform random spheres r = 0.5 in a
 cube of side L = 100 * 5^(1/3), seen from (2.5L, 2.5L, 2.5L) towards the
-centre, up +z, 40 degree fov; (b) the Cylinder and JP8 analogs, auto-framed.
+centre, up +z, 40 degree fov; (b) the Cylinder and JP8 analogs, auto-framed;
+(c) real simulation output made by LAMMPS (``lammps_scenes.py``: a granular heap
+and an LJ slab hit by a projectile), auto-framed from 30 degrees above; skipped,
+with a note, where LAMMPS is not installed.
 Every configuration traces the same rays; render ms is the median of
 ``--repeats`` frames after a warm-up frame (whose JIT compile time is
 reported apart), each evaluated and synced; a second frame must compile
@@ -22,11 +25,13 @@ from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
 from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from cgt_drjit.io import load_scene
 from cgt_drjit.mitsuba_scene import build_scene, ensure_variant
 from cgt_drjit.render import Settings, trace
 from cgt_drjit.traversal.work_order import packet_order, packet_work
 
 from ..lib import common
+from .lammps_scenes import SCENES, scene_path
 
 # (label, method, packet P, unroll U, culling)
 CONFIGS = [
@@ -65,6 +70,17 @@ def uniform_scene() -> tuple[ParticleSet, Camera]:
     cam = Camera(origin=(2.5 * side,) * 3, target=(side / 2,) * 3, up=(0, 0, 1), fov=40,
                  width=1024, height=1024)  # fmt: skip
     return ps, cam
+
+
+def lammps_scene(name: str, size: int) -> tuple[ParticleSet, Camera] | None:
+    """A LAMMPS scene (made first if not yet cached), or None without LAMMPS."""
+    try:
+        path = scene_path(name)
+    except RuntimeError as exc:
+        print(f"{name}: skipped: {exc}", flush=True)
+        return None
+    ps = load_scene(path)
+    return ps, Camera.auto_frame(*ps.bounds, size, size)
 
 
 def analog_scene(name: str, scale: float, size: int) -> tuple[ParticleSet, Camera]:
@@ -181,12 +197,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=common.REPEATS)
     parser.add_argument("--quick", action="store_true", help="small scenes and images")
-    parser.add_argument("--scenes", nargs="*", default=["uniform", "cylinder", "jp8"])
+    parser.add_argument("--scenes", nargs="*", default=["uniform", "cylinder", "jp8", *SCENES],
+                        help=f"of uniform, cylinder, jp8, {', '.join(SCENES)}")  # fmt: skip
     args = parser.parse_args()
     size, scale = (256, 0.05) if args.quick else (1024, 1.0)
     results = []
     for name in args.scenes:
-        if name == "uniform" and not args.quick:
+        if name in SCENES:
+            scene = lammps_scene(name, size)
+            if scene is None:
+                continue
+            ps, camera = scene
+        elif name == "uniform" and not args.quick:
             ps, camera = uniform_scene()
         else:
             ps, camera = analog_scene("cylinder" if name == "uniform" else name, scale, size)
