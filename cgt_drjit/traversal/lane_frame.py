@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import drjit as dr
-from drjit.llvm import Array3f, Bool, Float, Int32, UInt32
+from drjit.llvm import Array3f, Array4b, Array4f, Array4u, Bool, Float, Int32, UInt32
 
 from ..grid.layout import GridParams
 from .frustum import (
@@ -234,6 +234,26 @@ def travel_speeds(ds: tuple, actives: tuple, k: UInt32, sgn: Float) -> tuple:
     )
 
 
+# Packet types: a lane's 4 consecutive rays read (or written) as one 4-wide record.
+_PACKETS = {Float: Array4f, UInt32: Array4u, Bool: Array4b}
+
+
+def _rays_of(values, lane: UInt32, rays_per_lane: int) -> tuple:
+    """Each of a lane's ray's entry of a per-ray array (Float, UInt32, Bool or Array3f):
+    one lane a ray reads its own; 4 rays a lane read their 4 consecutive entries as one
+    packet (a vector load, not 4 gathers); other counts gather ray by ray."""
+    if rays_per_lane == 1:
+        return (values,)
+    if isinstance(values, Array3f):
+        parts = [_rays_of(values[c], lane, rays_per_lane) for c in range(3)]
+        return tuple(Array3f(x, y, z) for x, y, z in zip(*parts, strict=True))
+    if rays_per_lane == 4:
+        packet = dr.gather(_PACKETS[type(values)], values, lane)
+        return tuple(packet[q] for q in range(4))
+    first = lane * dr.opaque(UInt32, rays_per_lane)
+    return tuple(dr.gather(type(values), values, first + q) for q in range(rays_per_lane))
+
+
 def gather_lane_rays(
     o: Array3f,
     d: Array3f,
@@ -246,22 +266,28 @@ def gather_lane_rays(
 ) -> LaneRays:
     """Each lane's ``rays_per_lane`` consecutive rays (parallel rays keep their origins)."""
     n_lanes = dr.width(d) // rays_per_lane
-    first_ray = dr.arange(UInt32, n_lanes) * dr.opaque(UInt32, rays_per_lane)
-    ray_of = [first_ray + q for q in range(rays_per_lane)]
-    lane_enlarge = dr.gather(Float, enlarge, first_ray)
+    lane = dr.arange(UInt32, n_lanes)
+    first_ray = lane * dr.opaque(UInt32, rays_per_lane)
     origins = None
     if parallel:
-        origins = tuple(dr.gather(Array3f, o, r) for r in ray_of)
-        for r in ray_of[1:]:
-            lane_enlarge = dr.maximum(lane_enlarge, dr.gather(Float, enlarge, r))
+        origins = _rays_of(o, lane, rays_per_lane)
+        lane_enlarge = _rays_of(enlarge, lane, rays_per_lane)
+        shift = lane_enlarge[0]
+        for e in lane_enlarge[1:]:
+            shift = dr.maximum(shift, e)
+    else:
+        shift = enlarge if rays_per_lane == 1 else dr.gather(Float, enlarge, first_ray)
     return LaneRays(
-        o=dr.gather(Array3f, o, first_ray),  # the rays of a lane share an origin
-        d=tuple(dr.gather(Array3f, d, r) for r in ray_of),
-        active=tuple(dr.gather(Bool, active, r) for r in ray_of),
-        t_max=tuple(Float(dr.inf) if t_max is None else dr.gather(Float, t_max, r)
-                    for r in ray_of),
-        ignore=tuple(None if ignore is None else dr.gather(UInt32, ignore, r) for r in ray_of),
-        enlarge=lane_enlarge,
+        # the rays of a lane share an origin (parallel rays: the first one's)
+        o=origins[0] if origins else (o if rays_per_lane == 1 else
+                                      dr.gather(Array3f, o, first_ray)),
+        d=_rays_of(d, lane, rays_per_lane),
+        active=_rays_of(active, lane, rays_per_lane),
+        t_max=(Float(dr.inf),) * rays_per_lane if t_max is None
+        else _rays_of(t_max, lane, rays_per_lane),
+        ignore=(None,) * rays_per_lane if ignore is None
+        else _rays_of(ignore, lane, rays_per_lane),
+        enlarge=shift,
         origins=origins,
     )  # fmt: skip
 
@@ -270,10 +296,22 @@ def rays_of_lanes(
     t: tuple, record: tuple, handled: Bool, active: Bool, n_rays: int
 ) -> tuple[Float, UInt32, Bool]:
     """Lane results back in ray order: each ray's t and record, and whether it must be
-    traced again (its lane's own rays disagreed in sign on the major axis)."""
+    traced again (its lane's own rays disagreed in sign on the major axis). 4 rays a
+    lane write their 4 consecutive entries as one packet."""
     rays_per_lane = len(t)
     if rays_per_lane == 1:  # a lane of one ray always agrees with itself
         return t[0], record[0], Bool(False)
+    if rays_per_lane == 4:
+        lane = dr.arange(UInt32, n_rays // 4)
+        t_ray, record_ray, again = (
+            dr.empty(Float, n_rays),
+            dr.empty(UInt32, n_rays),
+            dr.empty(Bool, n_rays),
+        )
+        dr.scatter(t_ray, Array4f(*t), lane)
+        dr.scatter(record_ray, Array4u(*record), lane)
+        dr.scatter(again, Array4b(*(~handled,) * 4), lane)
+        return t_ray, record_ray, again & active
     ray = dr.arange(UInt32, n_rays)
     lane_of_ray = ray // dr.opaque(UInt32, rays_per_lane)
     q_of_ray = ray - lane_of_ray * dr.opaque(UInt32, rays_per_lane)
