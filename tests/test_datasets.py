@@ -86,7 +86,7 @@ def test_count_needs_no_generation(monkeypatch: pytest.MonkeyPatch) -> None:
     def forbidden(*args: object, **kwargs: object) -> None:
         raise AssertionError("dataset_count generated particles")
 
-    monkeypatch.setattr(ds, "_lattice_particles", forbidden)
+    monkeypatch.setattr(ds.lattice, "_lattice_particles", forbidden)
     monkeypatch.setattr(ds, "_jp8_state", forbidden)
     assert [dataset_count(n) for n in PAPER_COUNTS] == list(PAPER_COUNTS.values())
 
