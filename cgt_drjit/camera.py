@@ -27,16 +27,17 @@ tile size) reuses the compiled kernel.
 from __future__ import annotations
 
 import math
-import operator
-from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import drjit as dr
 import numpy as np
 from drjit.llvm import Array3f, Float, UInt32
 
+from . import jsonfile
+from .framing import CameraFraming, unit
 from .jsonfile import read_json, write_json
 
 FOV_AXES = ("x", "y", "diagonal", "smaller", "larger")
@@ -53,45 +54,13 @@ class CameraError(ValueError):
     """Invalid camera; the message names the source (file) and the field."""
 
 
-def _vec3(value: object, source: str, name: str) -> tuple[float, float, float]:
-    if isinstance(value, (str, bytes, dict)) or not isinstance(value, Sequence | np.ndarray):
-        raise CameraError(f"{source}: field '{name}' is {value!r}; expected a list of 3 numbers")
-    items = list(value)
-    if len(items) != 3:
-        raise CameraError(
-            f"{source}: field '{name}' has {len(items)} entries ({items!r}); expected 3 numbers"
-        )
-    out = []
-    for item in items:
-        if isinstance(item, bool) or not isinstance(item, int | float | np.integer | np.floating):
-            raise CameraError(f"{source}: field '{name}' holds {item!r}; expected 3 numbers")
-        number = float(item)
-        if not math.isfinite(number):
-            raise CameraError(f"{source}: field '{name}' holds {item!r}; expected finite numbers")
-        out.append(number)
-    return out[0], out[1], out[2]
-
-
-def _positive_int(value: object, source: str, name: str) -> int:
-    if isinstance(value, bool) or isinstance(value, float | np.floating):
-        raise CameraError(f"{source}: field '{name}' is {value!r}; expected a positive integer")
-    try:
-        number = operator.index(value)  # type: ignore[arg-type]
-    except TypeError:
-        raise CameraError(
-            f"{source}: field '{name}' is {value!r}; expected a positive integer"
-        ) from None
-    if number <= 0:
-        raise CameraError(f"{source}: field '{name}' is {number}; expected a positive integer")
-    return number
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v)
+# The shared JSON-field checks (cgt_drjit.jsonfile), raising CameraError.
+_vec3 = partial(jsonfile.vec3, error=CameraError)
+_positive_int = partial(jsonfile.positive_int, error=CameraError)
 
 
 @dataclass(frozen=True)
-class Camera:
+class Camera(CameraFraming):
     """A pinhole camera (Mitsuba 3 ``perspective``), or an orthographic one
     (``projection="orthographic"`` with ``view_height`` in world units); validated on
     construction.
@@ -113,6 +82,7 @@ class Camera:
     source: str = field(default="<memory>", compare=False, repr=False)
     projection: str = "perspective"
     view_height: float | None = None
+    error: ClassVar[type[ValueError]] = CameraError  # what bad fields raise (CameraFraming)
 
     def __post_init__(self) -> None:
         src = self.source
@@ -157,11 +127,11 @@ class Camera:
             )
         if float(np.linalg.norm(up)) == 0.0:
             raise CameraError(f"{src}: field 'up' is the zero vector")
-        sin_angle = float(np.linalg.norm(np.cross(_unit(np.array(up)), _unit(view))))
+        sin_angle = float(np.linalg.norm(np.cross(unit(np.array(up)), unit(view))))
         if sin_angle < _PARALLEL_EPS:
             raise CameraError(
                 f"{src}: field 'up' {list(up)} is parallel to the view direction "
-                f"{_unit(view).tolist()} (target - origin); choose another up vector"
+                f"{unit(view).tolist()} (target - origin); choose another up vector"
             )
         for name, value in (
             ("origin", origin),
@@ -222,8 +192,8 @@ class Camera:
 
     def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(left, up, forward) as float64 unit vectors: Mitsuba's look_at frame."""
-        forward = _unit(np.subtract(self.target, self.origin))
-        left = _unit(np.cross(self.up, forward))
+        forward = unit(np.subtract(self.target, self.origin))
+        left = unit(np.cross(self.up, forward))
         return left, np.cross(forward, left), forward
 
     # -- ray generation -----------------------------------------------------------
@@ -342,145 +312,6 @@ class Camera:
         o = np.broadcast_to(np.asarray(self.origin), d.shape).copy()
         return o, d, y * self.width + x, valid
 
-    # -- relation to a box --------------------------------------------------------
-    def inside(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> bool:
-        """Whether the eye lies inside the closed box [lo, hi] (allowed, but worth reporting)."""
-        lo, hi = _box(bounds_lo, bounds_hi)
-        o = np.asarray(self.origin)
-        return bool(np.all(lo <= o) and np.all(o <= hi))
-
-    def behind(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> bool:
-        """Whether the whole box lies behind the eye (no point with dot(p - o, forward) > 0)."""
-        lo, hi = _box(bounds_lo, bounds_hi)
-        _, _, forward = self.basis()
-        return bool(np.all((_corners(lo, hi) - self.origin) @ forward <= 0))
-
-    def sees(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> bool:
-        """False only when the box certainly lies outside the view frustum.
-
-        Conservative (the classic corner-vs-plane test): a box outside the frustum only near
-        one of its edges may still count as seen; a visible box never counts as unseen.
-        """
-        return self._unseen_reason(bounds_lo, bounds_hi) is None
-
-    def check_sees(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> None:
-        """Raise ValueError if the box lies entirely behind the camera or outside its view."""
-        reason = self._unseen_reason(bounds_lo, bounds_hi)
-        if reason is not None:
-            _, _, forward = self.basis()
-            raise ValueError(
-                f"{self.source}: the data bounds {np.asarray(bounds_lo).tolist()}.."
-                f"{np.asarray(bounds_hi).tolist()} lie {reason} (camera at "
-                f"{list(self.origin)} looking along {forward.round(6).tolist()}); "
-                "nothing would be visible (check origin/target, or use Camera.auto_frame)"
-            )
-
-    def _unseen_reason(self, bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> str | None:
-        lo, hi = _box(bounds_lo, bounds_hi)
-        if self.inside(lo, hi):
-            return None
-        left, up, forward = self.basis()
-        v = _corners(lo, hi) - self.origin
-        x, y, z = v @ left, v @ up, v @ forward
-        if np.all(z <= 0):
-            return "entirely behind the camera"
-        if self.orthographic:
-            hx, hy = self.half_extent()
-            tests = (x > hx, -x > hx, y > hy, -y > hy)
-        else:
-            tan_x, tan_y = self.tan_half_fov()
-            tests = (x > tan_x * z, -x > tan_x * z, y > tan_y * z, -y > tan_y * z)
-        for outside in tests:
-            if np.all(outside):
-                return "entirely outside the field of view"
-        return None
-
-    # -- construction helpers -----------------------------------------------------
-    @classmethod
-    def auto_frame(
-        cls,
-        bounds_lo: Sequence[float],
-        bounds_hi: Sequence[float],
-        width: int,
-        height: int,
-        fov: float = 40.0,
-        azimuth: float = 45.0,
-        elevation: float = 30.0,
-        up: Sequence[float] = (0.0, 0.0, 1.0),
-        margin: float = 1.05,
-        projection: str = "perspective",
-    ) -> Camera:
-        """A camera looking at the box centre that sees the box's whole bounding sphere.
-
-        ``fov`` spans the smaller image side (``fov_axis="smaller"``); the eye sits at distance
-        ``margin * R / sin(fov / 2)`` from the centre (R = half the box diagonal), hence always
-        outside the box. Angles in degrees: ``elevation`` above the plane normal to ``up``;
-        ``azimuth`` turns counter-clockwise about ``up`` from the world x axis projected onto
-        that plane (world y if up is parallel to x). With up = +z: azimuth 0 looks from +x,
-        azimuth 90 from +y. ``elevation`` may be +-90 (straight down or up): the image's up
-        is then the limit of what it is just below 90 degrees, the direction away from the
-        azimuth (so azimuth -90, elevation 90 shows x to the right and y up); from 89
-        degrees on that vector is given explicitly as ``up``, the same frame look_at makes.
-        ``projection="orthographic"`` frames the bounding sphere with ``view_height``
-        instead (the eye in front of the data at the same distance rule).
-        """
-        lo, hi = _box(bounds_lo, bounds_hi)
-        if not (0.0 < float(fov) < 180.0):
-            raise ValueError(f"auto_frame: fov is {fov!r}; expected degrees in (0, 180)")
-        if not (-90.0 <= float(elevation) <= 90.0):
-            raise ValueError(f"auto_frame: elevation is {elevation!r}; expected [-90, 90] degrees")
-        if not (math.isfinite(float(azimuth)) and float(margin) >= 1.0):
-            raise ValueError(f"auto_frame: azimuth {azimuth!r} must be finite, margin >= 1")
-        e_up = np.asarray(_vec3(up, "auto_frame", "up"))
-        if np.linalg.norm(e_up) == 0:
-            raise ValueError("auto_frame: up is the zero vector")
-        e_up = _unit(e_up)
-        ref = np.array([1.0, 0.0, 0.0])
-        if np.linalg.norm(np.cross(ref, e_up)) < 1e-3:
-            ref = np.array([0.0, 1.0, 0.0])
-        e1 = _unit(ref - (ref @ e_up) * e_up)
-        e2 = np.cross(e_up, e1)
-        az, el = math.radians(azimuth), math.radians(elevation)
-        across = math.cos(az) * e1 + math.sin(az) * e2
-        towards_eye = math.cos(el) * across + math.sin(el) * e_up
-        # The image's up: world up projected on the image plane; near the poles (where that
-        # projection vanishes) the continuous limit, cos(el) up - sin(el) across.
-        cam_up = (
-            e_up if abs(float(elevation)) < 89.0 else math.cos(el) * e_up - math.sin(el) * across
-        )
-        centre = 0.5 * (lo + hi)
-        radius = 0.5 * float(np.linalg.norm(hi - lo))
-        radius = max(radius, 1e-6 * max(1.0, float(np.abs(centre).max())))
-        distance = float(margin) * radius / math.sin(math.radians(fov) / 2)
-        origin = centre + distance * towards_eye
-        view_height = None
-        if projection == "orthographic":
-            w, h = (
-                _positive_int(width, "auto_frame", "width"),
-                _positive_int(height, "auto_frame", "height"),
-            )
-            view_height = 2.0 * float(margin) * radius * max(1.0, h / w)
-        return cls(
-            origin=tuple(origin.tolist()),
-            target=tuple(centre.tolist()),
-            up=tuple(np.asarray(cam_up, dtype=np.float64).tolist()),
-            fov=float(fov),
-            fov_axis="smaller",
-            width=width,
-            height=height,
-            source="auto-framed camera",
-            projection=projection,
-            view_height=view_height,
-        )
-
-    @classmethod
-    def view_angles(cls, view: str) -> tuple[float, float]:
-        """(azimuth, elevation) of a named view: top, bottom, front, back, side, iso."""
-        try:
-            return VIEWS[view.lower()]
-        except KeyError:
-            raise ValueError(f"view {view!r}: expected one of {list(VIEWS)}") from None
-
     # -- serialisation ---------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """The JSON schema: origin, target, up, fov (degrees), fov_axis, width, height; an
@@ -552,58 +383,10 @@ class Camera:
     def to_mitsuba(
         self, near_clip: float = 0.01, far_clip: float = 10000.0, sample_count: int = 1
     ) -> dict[str, Any]:
-        """Mitsuba 3 sensor dict (perspective, hdrfilm with a box filter) that traces our rays.
+        """Mitsuba 3 sensor dict that traces this camera's rays (cgt_drjit.mitsuba_scene.sensor)."""
+        from .mitsuba_scene import sensor
 
-        With ``sample_count=1`` the sampler is ``stratified`` without jitter, so the one sample
-        of every pixel lies at its centre and a render uses exactly generate_rays' rays (an
-        ``independent`` sampler would jitter them across the pixel); a larger count gives an
-        ``independent`` sampler. Mitsuba starts each ray at the near plane (module notes) and
-        ends it at far_clip: raise far_clip for data more than 10^4 units away.
-        """
-        from .mitsuba_scene import ensure_variant
-
-        mi = ensure_variant()
-        count = _positive_int(sample_count, "to_mitsuba", "sample_count")
-        sampler: dict[str, Any] = (
-            {"type": "stratified", "sample_count": 1, "jitter": False}
-            if count == 1
-            else {"type": "independent", "sample_count": count}
-        )
-        to_world = mi.ScalarTransform4f().look_at(
-            origin=list(self.origin), target=list(self.target), up=list(self.up)
-        )
-        if self.orthographic:
-            hx, _ = self.half_extent()  # Mitsuba's film spans [-1, 1] x [-1/aspect, 1/aspect]
-            projection = {"type": "orthographic", "to_world": to_world @ mi.ScalarTransform4f()
-                          .scale([hx, hx, 1.0])}  # fmt: skip
-        else:
-            projection = {"type": "perspective", "fov": self.fov, "fov_axis": self.fov_axis,
-                          "to_world": to_world}  # fmt: skip
-        return {
-            **projection,
-            "near_clip": float(near_clip),
-            "far_clip": float(far_clip),
-            "film": {
-                "type": "hdrfilm",
-                "width": self.width,
-                "height": self.height,
-                "rfilter": {"type": "box"},
-            },
-            "sampler": sampler,
-        }
-
-
-# Named views as (azimuth, elevation) in degrees, with up = +z (as OVITO's viewports):
-# top looks down -z with x to the right and y up; front looks along +y (x right, z up);
-# side looks along -x from +x (y right, z up); iso is the classic isometric direction.
-VIEWS: dict[str, tuple[float, float]] = {
-    "top": (-90.0, 90.0),
-    "bottom": (90.0, -90.0),
-    "front": (-90.0, 0.0),
-    "back": (90.0, 0.0),
-    "side": (0.0, 0.0),
-    "iso": (45.0, math.degrees(math.atan(1 / math.sqrt(2)))),
-}
+        return sensor(self, near_clip, far_clip, sample_count)
 
 
 @dataclass
@@ -629,16 +412,3 @@ def _subtile(tile: int, subtile: int) -> int:
     if tile % u:
         raise ValueError(f"generate_rays: subtile {u} does not divide the tile size {tile}")
     return u
-
-
-def _box(bounds_lo: Sequence[float], bounds_hi: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.asarray(_vec3(bounds_lo, "bounds", "lo"))
-    hi = np.asarray(_vec3(bounds_hi, "bounds", "hi"))
-    if np.any(lo > hi):
-        raise ValueError(f"bounds: lo {lo.tolist()} exceeds hi {hi.tolist()} on some axis")
-    return lo, hi
-
-
-def _corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    pick = np.array([[i >> k & 1 for k in range(3)] for i in range(8)], dtype=bool)
-    return np.where(pick, hi, lo)

@@ -1,4 +1,5 @@
-"""Mitsuba 3 scenes of a ParticleSet, and Mitsuba's hits for given rays (the validation peer).
+"""Mitsuba 3 scenes of a ParticleSet and sensors of a Camera, and Mitsuba's hits for given rays
+(the validation peer).
 
 Two representations:
 
@@ -23,6 +24,8 @@ from typing import Any, NamedTuple
 import drjit as dr
 import numpy as np
 
+from .camera import Camera, CameraError
+from .jsonfile import positive_int
 from .particles import ParticleSet
 
 VARIANT = "llvm_ad_rgb"
@@ -37,6 +40,48 @@ def ensure_variant() -> Any:
     if mi.variant() != VARIANT:
         mi.set_variant(VARIANT)
     return mi
+
+
+def sensor(
+    camera: Camera, near_clip: float = 0.01, far_clip: float = 10000.0, sample_count: int = 1
+) -> dict[str, Any]:
+    """Mitsuba 3 sensor dict (perspective, hdrfilm with a box filter) that traces our rays.
+
+    With ``sample_count=1`` the sampler is ``stratified`` without jitter, so the one sample
+    of every pixel lies at its centre and a render uses exactly generate_rays' rays (an
+    ``independent`` sampler would jitter them across the pixel); a larger count gives an
+    ``independent`` sampler. Mitsuba starts each ray at the near plane (see cgt_drjit.camera)
+    and ends it at far_clip: raise far_clip for data more than 10^4 units away.
+    """
+    mi = ensure_variant()
+    count = positive_int(sample_count, "to_mitsuba", "sample_count", CameraError)
+    sampler: dict[str, Any] = (
+        {"type": "stratified", "sample_count": 1, "jitter": False}
+        if count == 1
+        else {"type": "independent", "sample_count": count}
+    )
+    to_world = mi.ScalarTransform4f().look_at(
+        origin=list(camera.origin), target=list(camera.target), up=list(camera.up)
+    )
+    if camera.orthographic:
+        hx, _ = camera.half_extent()  # Mitsuba's film spans [-1, 1] x [-1/aspect, 1/aspect]
+        projection = {"type": "orthographic", "to_world": to_world @ mi.ScalarTransform4f()
+                      .scale([hx, hx, 1.0])}  # fmt: skip
+    else:
+        projection = {"type": "perspective", "fov": camera.fov, "fov_axis": camera.fov_axis,
+                      "to_world": to_world}  # fmt: skip
+    return {
+        **projection,
+        "near_clip": float(near_clip),
+        "far_clip": float(far_clip),
+        "film": {
+            "type": "hdrfilm",
+            "width": camera.width,
+            "height": camera.height,
+            "rfilter": {"type": "box"},
+        },
+        "sampler": sampler,
+    }
 
 
 def build_scene(particles: ParticleSet, shape: str = "auto") -> Any:

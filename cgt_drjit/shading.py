@@ -39,6 +39,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from functools import partial
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -46,9 +47,9 @@ import drjit as dr
 import numpy as np
 from drjit.llvm import Array3f, Bool, Float
 
-from .jsonfile import read_json, write_json
+from . import jsonfile
+from .jsonfile import Vec3, read_json, write_json
 
-Vec3 = tuple[float, float, float]
 LIGHT_TYPES = ("headlight", "point", "directional", "rectangle")
 _PARALLEL_EPS = 1e-9  # |u x v| / (|u| |v|) below which a rectangle is degenerate
 
@@ -57,35 +58,9 @@ class LightError(ValueError):
     """Invalid light; the message names the source (file) and the field."""
 
 
-def _number(value: object, source: str, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise LightError(f"{source}: field '{name}' holds {value!r}; expected numbers")
-    number = float(value)
-    if not math.isfinite(number):
-        raise LightError(f"{source}: field '{name}' holds {value!r}; expected finite numbers")
-    return number
-
-
-def _vec3(value: object, source: str, name: str) -> Vec3:
-    if isinstance(value, str | bytes | dict) or not isinstance(value, Sequence | np.ndarray):
-        raise LightError(f"{source}: field '{name}' is {value!r}; expected a list of 3 numbers")
-    items = list(value)
-    if len(items) != 3:
-        raise LightError(
-            f"{source}: field '{name}' has {len(items)} entries ({items!r}); expected 3 numbers"
-        )
-    x, y, z = (_number(item, source, name) for item in items)
-    return x, y, z
-
-
-def _rgb(value: object, source: str, name: str) -> Vec3:
-    """Three non-negative numbers; one number means grey."""
-    if isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool):
-        value = [value] * 3
-    rgb = _vec3(value, source, name)
-    if min(rgb) < 0:
-        raise LightError(f"{source}: field '{name}' is {list(rgb)}; expected values >= 0")
-    return rgb
+# The shared JSON-field checks (cgt_drjit.jsonfile), raising LightError.
+_vec3 = partial(jsonfile.vec3, error=LightError)
+_rgb = partial(jsonfile.rgb, error=LightError)
 
 
 def _nonzero(v: Vec3, source: str, name: str) -> None:

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from hit_checks import classify
 
-from cgt_drjit.camera import VIEWS, Camera, CameraError
+from cgt_drjit.camera import Camera, CameraError
+from cgt_drjit.framing import VIEWS
 from cgt_drjit.mitsuba_scene import build_scene, ensure_variant, trace_mitsuba
 from cgt_drjit.render import Settings, grid_for_method, render
 from cgt_drjit.validation import _prepared

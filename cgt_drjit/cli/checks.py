@@ -105,7 +105,7 @@ def check_args(args: argparse.Namespace) -> None:
 def parse_view(text: str) -> tuple[float, float]:
     """``--view AZ EL`` (joined into one token by the parser, or written ``AZ,EL``) or
     ``--view top|front|side|iso|...`` as (azimuth, elevation)."""
-    from ..camera import VIEWS
+    from ..framing import VIEWS
 
     view = text.replace(",", " ").split()
     if len(view) == 1 and view[0].lower() in VIEWS:

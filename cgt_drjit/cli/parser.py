@@ -79,7 +79,8 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from ..camera import DEFAULT_SIZE, VIEWS
+    from ..camera import DEFAULT_SIZE
+    from ..framing import VIEWS
     from ..colormaps import colormap_names
     from ..grid.layout import DEFAULT_LAMBDA, DEFAULT_MACROCELL
     from ..io.lammps import DEFAULT_RADIUS
