@@ -1,26 +1,71 @@
-"""What the sphere-center and standard grids share: building from particles, reporting."""
+"""What the sphere-center and standard grids share: their fields, the build skeleton, reporting."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Self
+
+import drjit as dr
 import numpy as np
-from drjit.llvm import Float
+from drjit.llvm import Float, UInt32
 
 from ..particles import ParticleSet
-from .layout import DEFAULT_LAMBDA, DEFAULT_MACROCELL, resolution
-from .particle_data import upload_records
+from .layout import DEFAULT_LAMBDA, DEFAULT_MACROCELL, GridLayout, GridParams, resolution
+from .macrocells import Macrocells
+from .particle_data import gather_records, upload_records
+from .phases import PhaseTimer
 
 
+@dataclass(frozen=True, eq=False)
+class BuildInput:
+    """What a grid's build phases read: the input-order records and their per-lane copy."""
+
+    records: Float  # 8 N floats, input order
+    layout: GridLayout
+    g: GridParams  # the layout's kernel parameters
+    n: int
+    n_attributes: int
+    timer: PhaseTimer  # started; each phase ends with timer.stop(name, *outputs)
+    index: UInt32  # 0 .. n-1
+    record: Any  # gather_records(records, index): each particle's 8 floats
+
+
+@dataclass
 class GridBase:
-    """Mixin of the two grid dataclasses (fields: layout, cell_start, n, r_max, phase_ms).
+    """The fields both grids hold (each grid adds its index array, ``ids`` or ``refs``).
 
-    Subclasses say which bounds their grid spans (``domain``) and implement
-    ``build_from_records`` and ``memory_bytes``.
+    ================  ==========================  ==================================
+    field             type                        meaning
+    ================  ==========================  ==================================
+    layout            GridLayout                  origin, cell size, dimensions
+    records           Float (8 N)                 x y z r v0..v3 per particle
+    cell_start        UInt32 (ncells + 1)         first entry of each cell (CSR)
+    macrocells        Macrocells                  count and attribute min/max per block
+    n, r_max          int, float                  particle count, largest radius
+    attribute_names   tuple of str                names of v0..v{k-1}
+    phase_ms          dict                        insert / merge / macrocells times
+    ================  ==========================  ==================================
+
+    Subclasses say whether their grid spans the spheres or only their centres
+    (``spans_spheres``), how the three build phases run (``build_phases``) and which array
+    maps a cell's entries to particles (``index_map``).
     """
 
-    @staticmethod
-    def domain(particles: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
+    spans_spheres: ClassVar[bool] = False  # bounds of the spheres, else of their centres
+
+    layout: GridLayout
+    records: Float
+    cell_start: UInt32
+    macrocells: Macrocells
+    n: int
+    r_max: float
+    attribute_names: tuple[str, ...]
+    phase_ms: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def domain(cls, particles: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
         """The box the grid divides into cells."""
-        raise NotImplementedError
+        return particles.bounds if cls.spans_spheres else particles.center_bounds
 
     @classmethod
     def build(
@@ -37,6 +82,45 @@ class GridBase:
             records = upload_records(particles)
         return cls.build_from_records(
             records, layout, particles.n, particles.r_max, particles.attribute_names
+        )
+
+    @classmethod
+    def build_from_records(
+        cls,
+        records: Float,
+        layout: GridLayout,
+        n: int,
+        r_max: float,
+        attribute_names: tuple[str, ...] = (),
+    ) -> Self:
+        """Build over ``n`` input-order records (8 floats each) in ``layout``'s cells."""
+        timer = PhaseTimer()
+        timer.start()
+        index = dr.arange(UInt32, n)
+        job = BuildInput(records, layout, layout.kernel_params(), n, len(attribute_names),
+                         timer, index, gather_records(records, index))  # fmt: skip
+        arrays = cls.build_phases(job)
+        return cls(layout=layout, n=n, r_max=float(r_max), attribute_names=tuple(attribute_names),
+                   phase_ms=dict(timer.ms), **arrays)  # fmt: skip
+
+    @classmethod
+    def build_phases(cls, job: BuildInput) -> dict[str, Any]:
+        """Run insert, merge and macrocells (``timer.stop`` after each); the grid's arrays."""
+        raise NotImplementedError
+
+    @property
+    def index_map(self) -> UInt32:
+        """The UInt32 array a cell's CSR range indexes or maps to particles."""
+        raise NotImplementedError
+
+    @property
+    def memory_bytes(self) -> int:
+        """Bytes of the structure a traversal reads: records, cell starts, index map, macrocells."""
+        return (
+            4 * dr.width(self.records)
+            + 4 * dr.width(self.cell_start)
+            + 4 * dr.width(self.index_map)
+            + self.macrocells.memory_bytes
         )
 
     @property

@@ -17,15 +17,13 @@ Build phases (Table IV's columns):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import drjit as dr
-import numpy as np
 from drjit.llvm import Array3f, Array3u, Float, UInt32
 
-from ..particles import ParticleSet
-from .base import GridBase
+from .base import BuildInput, GridBase
 from .layout import (
-    GridLayout,
     GridParams,
     cell_coords,
     cell_of_linear,
@@ -33,9 +31,8 @@ from .layout import (
     linear_macrocell,
     macro_coords,
 )
-from .macrocells import Macrocells, reduce_macrocells
-from .particle_data import RECORD_FLOATS, gather_records
-from .phases import PhaseTimer
+from .macrocells import reduce_macrocells
+from .particle_data import RECORD_FLOATS
 
 
 def overlap_box(record: object, g: GridParams) -> tuple[Array3u, Array3u]:
@@ -58,55 +55,25 @@ def box_cell(first: Array3u, extent: Array3u, j: UInt32) -> Array3u:
 class StandardGrid(GridBase):
     """Per-cell lists of 4-byte particle indices (CSR), records in input order, macrocells.
 
-    ================  ==========================  ==================================
-    field             type                        meaning
-    ================  ==========================  ==================================
-    layout            GridLayout                  origin, cell size, dimensions
-    records           Float (8 N)                 x y z r v0..v3 per particle, input order
-    cell_start        UInt32 (ncells + 1)         first reference of each cell
-    refs              UInt32 (n_refs)             particle index per reference, cell order
-    macrocells        Macrocells                  count (references) and attribute bounds
-    ================  ==========================  ==================================
+    Besides GridBase's fields: ``records`` stay in input order, ``cell_start`` indexes
+    ``refs`` (UInt32, n_refs: the particle index of each reference, in cell order), and the
+    macrocells count references.
     """
 
-    layout: GridLayout
-    records: Float
-    cell_start: UInt32
-    refs: UInt32
-    macrocells: Macrocells
-    n: int
-    r_max: float
-    attribute_names: tuple[str, ...]
-    phase_ms: dict[str, float] = field(default_factory=dict)
-
-    @staticmethod
-    def domain(particles: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
-        """The grid spans the spheres, not just their centres: every reference lies inside."""
-        return particles.bounds
+    refs: UInt32 = field(kw_only=True)
+    spans_spheres: ClassVar[bool] = True  # every reference lies inside the grid
 
     @classmethod
-    def build_from_records(
-        cls,
-        records: Float,
-        layout: GridLayout,
-        n: int,
-        r_max: float,
-        attribute_names: tuple[str, ...] = (),
-    ) -> StandardGrid:
+    def build_phases(cls, job: BuildInput) -> dict[str, Any]:
         """Reference each of ``n`` records in every cell its bounding box overlaps."""
-        g = layout.kernel_params()
-        timer = PhaseTimer()
-        timer.start()
-
         # Insert: each particle's cell box, and one slot per overlapped cell.
-        index = dr.arange(UInt32, n)
-        record = gather_records(records, index)
+        g, index, record, timer = job.g, job.index, job.record, job.timer
         first, extent = overlap_box(record, g)
         n_cells_touched = extent.x * extent.y * extent.z
         ref_start = dr.prefix_sum(n_cells_touched)
         dr.eval(ref_start)
         n_refs = int(dr.sum(n_cells_touched)[0])
-        counts = dr.zeros(UInt32, layout.ncells + 1)
+        counts = dr.zeros(UInt32, job.layout.ncells + 1)
         ref_cell, ref_slot, ref_owner = _insert_references(
             counts, index, first, extent, n_cells_touched, ref_start, n_refs, g
         )
@@ -125,37 +92,22 @@ class StandardGrid(GridBase):
         cell_xyz = cell_of_linear(ref_cell, g)
         macro = linear_macrocell(macro_coords(cell_xyz, g), g)
         values = [
-            dr.gather(Float, records, ref_owner * RECORD_FLOATS + 4 + a)
-            for a in range(len(attribute_names))
+            dr.gather(Float, job.records, ref_owner * RECORD_FLOATS + 4 + a)
+            for a in range(job.n_attributes)
         ]
-        macrocells = reduce_macrocells(layout, macro, values)
+        macrocells = reduce_macrocells(job.layout, macro, values)
         timer.stop("macrocells", macrocells.count, *macrocells.vmin, *macrocells.vmax)
 
-        return cls(
-            layout=layout,
-            records=records,
-            cell_start=cell_start,
-            refs=refs,
-            macrocells=macrocells,
-            n=n,
-            r_max=float(r_max),
-            attribute_names=tuple(attribute_names),
-            phase_ms=dict(timer.ms),
-        )
+        return {"records": job.records, "cell_start": cell_start, "refs": refs,
+                "macrocells": macrocells}  # fmt: skip
 
     @property
     def n_refs(self) -> int:
         return dr.width(self.refs)
 
     @property
-    def memory_bytes(self) -> int:
-        """Bytes a traversal reads: records, cell starts, references, macrocells."""
-        return (
-            4 * dr.width(self.records)
-            + 4 * dr.width(self.cell_start)
-            + 4 * dr.width(self.refs)
-            + self.macrocells.memory_bytes
-        )
+    def index_map(self) -> UInt32:
+        return self.refs
 
     def summary(self) -> dict[str, object]:
         return {
