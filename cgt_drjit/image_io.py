@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-NO_HIT = 0xFFFFFFFF
 IMAGE_FORMATS = (".png", ".exr")
 
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .io.errors import FormatError
-from .particles import MAX_ATTRIBUTES, ParticleSet
+from .particles import DEFAULT_RADIUS, MAX_ATTRIBUTES, ParticleSet
 
 
 def _need(package: str):
@@ -87,7 +87,7 @@ def from_ase(
 
 def from_ovito(
     data: Any,
-    radius: float = 0.5,
+    radius: float = DEFAULT_RADIUS,
     attributes: Sequence[str] = (),
     source: str = "<ovito.DataCollection>",
 ) -> ParticleSet:

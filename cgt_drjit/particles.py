@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 MAX_ATTRIBUTES = 4
+DEFAULT_RADIUS = 0.5  # radius of every particle when a file or caller gives none
 
 
 class ParticleDataError(ValueError):

@@ -40,8 +40,8 @@ from typing import Any
 import numpy as np
 
 from cgt_drjit.reference import sphere_roots, trace_reference
+from cgt_drjit.traversal import NO_HIT
 
-NO_HIT = 0xFFFFFFFF
 EPS32 = float(np.finfo(np.float32).eps)
 
 # Bounds on the per-ray error models, shared by the CGT and single-ray tests. Measured over

@@ -13,9 +13,7 @@ from cgt_drjit.cli import main
 from cgt_drjit.image_io import ImageWriteError, read_exr, write_png
 from cgt_drjit.io import save_scene
 from cgt_drjit.particles import ParticleSet
-
-NO_HIT = 0xFFFFFFFF
-
+from cgt_drjit.traversal import NO_HIT
 
 pytestmark = pytest.mark.usefixtures("scratch_cwd")
 

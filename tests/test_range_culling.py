@@ -15,8 +15,7 @@ from jit_checks import compiled_kernels
 from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
 from cgt_drjit.render import Settings, grid_for_method, render
-
-NO_HIT = 0xFFFFFFFF
+from cgt_drjit.traversal import NO_HIT
 
 
 def scene() -> ParticleSet:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import drjit as dr
 import numpy as np
-from drjit.llvm import ArrayXf, Float, UInt32
+from drjit.llvm import Array4f, ArrayXf, Float, UInt32
 
 from ..particles import MAX_ATTRIBUTES, ParticleSet
 
@@ -48,3 +48,13 @@ def gather_records(records: Float, index: UInt32, active: object = True) -> Arra
 def records_numpy(records: Float) -> np.ndarray:
     """(N, 8) float32 copy of a record array, for tests and host code."""
     return records.numpy().reshape(-1, RECORD_FLOATS)
+
+
+def fetch_sphere(records: Float, record: UInt32, active: object = True) -> Array4f:
+    """x y z r of records ``record`` (the first half of the 8-float record, one 16-byte load)."""
+    return dr.gather(Array4f, records, record * 2, active)
+
+
+def fetch_attributes(records: Float, record: UInt32, active: object = True) -> Array4f:
+    """v0..v3 of records ``record`` (the second half of the 8-float record)."""
+    return dr.gather(Array4f, records, record * 2 + 1, active)

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
 
-from ..particles import ParticleSet, TimeSeries
+from ..particles import DEFAULT_RADIUS, ParticleSet, TimeSeries
 from ._text import gunzipped, is_gzip
 from .errors import FormatError
 from .lammps import open_lammps_series, read_lammps_dump, scan_lammps_dump, write_lammps_dump
@@ -121,7 +121,7 @@ def load_scene(
     step: int | None = None,
     *,
     attributes: Sequence[str] | None = None,
-    default_radius: float = 0.5,
+    default_radius: float = DEFAULT_RADIUS,
     reader: str | None = None,
 ) -> ParticleSet:
     """One scene: a file's step ``step`` (default the first; negative counts from the end).
@@ -166,7 +166,7 @@ def load_series(
     path: str | os.PathLike[str],
     *,
     attributes: Sequence[str] | None = None,
-    default_radius: float = 0.5,
+    default_radius: float = DEFAULT_RADIUS,
 ) -> TimeSeries:
     """A lazy series: a folder of ``.npz`` files (natural order), a dump, or an XYZ file."""
     kind = detect_format(path)

@@ -43,7 +43,7 @@ from functools import partial
 
 import numpy as np
 
-from ..particles import EmptyStepError, ParticleSet, TimeSeries
+from ..particles import DEFAULT_RADIUS, EmptyStepError, ParticleSet, TimeSeries
 from ._text import (
     LineCursor,
     choose_attributes,
@@ -56,7 +56,6 @@ from ._text import (
 )
 from .errors import FormatError
 
-DEFAULT_RADIUS = 0.5
 COORDINATE_COLUMNS = (
     ("x", "y", "z"),
     ("xu", "yu", "zu"),

@@ -37,7 +37,7 @@ from functools import partial
 
 import numpy as np
 
-from ..particles import EmptyStepError, ParticleSet, TimeSeries
+from ..particles import DEFAULT_RADIUS, EmptyStepError, ParticleSet, TimeSeries
 from ._text import (
     LineCursor,
     choose_attributes,
@@ -51,7 +51,6 @@ from ._text import (
 )
 from .errors import FormatError
 
-DEFAULT_RADIUS = 0.5
 SPECIES_ID = "species_id"
 _RADIUS_NAMES = ("radius", "radii")
 _PAIR = re.compile(

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable
+from typing import Any
 
 import drjit as dr
 from drjit.llvm import Array3f, Bool, Float, UInt32
@@ -89,13 +90,14 @@ def trace_single_ray_frozen(
     o: Array3f,
     d: Array3f,
     active: Bool,
-    stats: bool = False,
-    mailbox: int = MAILBOX_SLOTS,
+    **options: Any,
 ) -> Hits:
-    """``trace_single_ray`` with the same arguments, replayed after the first call."""
-    if stats:
-        return trace_single_ray(grid, o, d, active, stats=True, mailbox=mailbox)
+    """``trace_single_ray`` with the same arguments (``stats``, ``mailbox``), replayed after
+    the first call."""
+    if options.get("stats"):
+        return trace_single_ray(grid, o, d, active, **options)
     view = kernel_grid(grid)
+    mailbox = options.get("mailbox", MAILBOX_SLOTS)
 
     def traversal(view, o, d, active):
         hits = trace_single_ray(view, o, d, active, mailbox=mailbox)

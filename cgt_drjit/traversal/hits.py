@@ -6,8 +6,9 @@ from dataclasses import dataclass, field
 
 import drjit as dr
 import numpy as np
-from drjit.llvm import Array3f, Array4f, Bool, Float, UInt32
+from drjit.llvm import Array3f, Bool, Float, UInt32
 
+from ..grid.particle_data import fetch_sphere
 from .intersect import sphere_normal
 
 NO_HIT = 0xFFFFFFFF  # particle id of a ray that hits nothing
@@ -52,7 +53,7 @@ def finish_hits(
 ) -> tuple[Float, UInt32, Array3f]:
     """Turn (t, record index) into (t, input-order id, normal); misses keep t = inf."""
     hit = record != NO_HIT
-    sphere = dr.gather(Array4f, records, record * 2, hit)  # x y z r of the 8-float record
+    sphere = fetch_sphere(records, record, hit)
     center = Array3f(sphere.x, sphere.y, sphere.z)
     normal = dr.select(hit, sphere_normal(o, d, t, center), Array3f(0.0))
     ids = record if record_to_id is None else dr.gather(UInt32, record_to_id, record, hit)

@@ -53,10 +53,13 @@ cells against 2.4M cell lists), so the kernel runs about 1.3x longer.
 
 from __future__ import annotations
 
-import drjit as dr
-from drjit.llvm import Array3b, Array3f, Array3i, Array4f, Bool, Float, Int32, UInt32
+from typing import NamedTuple
 
-from ..grid.layout import GridParams
+import drjit as dr
+from drjit.llvm import Array3b, Array3f, Array3i, Array3u, Bool, Float, Int32, UInt32
+
+from ..grid.layout import GridParams, linear_cell
+from ..grid.particle_data import fetch_sphere
 from ..grid.sphere_center import SphereCenterGrid
 from ..grid.standard import StandardGrid
 from .frustum import eye_margin, grid_upper, ray_box_interval
@@ -104,26 +107,13 @@ def trace_single_ray(
     t_start = dr.select(alive, t_start, 0.0)
     t_end = dr.select(alive, t_out, 0.0)
 
+    segment = _Segment(o, d, t_start, t_end)
     if standard:
-        t, record, counters = _traverse_standard(
-            o,
-            d,
-            alive,
-            t_start,
-            t_end,
-            g,
-            view.records,
-            view.cell_start,
-            view.refs,
-            stats,
-            mailbox,
-        )
+        t, record, counters = _traverse_standard(segment, alive, view, stats, mailbox)
     else:
         # Cells a sphere filed by its centre may be away from a cell the ray meets.
         w = dr.maximum(Int32(dr.ceil(reach * g.inv_h)), 1)
-        t, record, counters = _traverse_sphere_center(
-            o, d, alive, t_start, t_end, g, view.records, view.cell_start, reach, w, stats
-        )
+        t, record, counters = _traverse_sphere_center(segment, alive, view, reach, w, stats)
     t, ids, normal = finish_hits(o, d, t, record, view.records, view.ids)
     hits = Hits(t=t, ids=ids, normal=normal, record=record)
     if stats:
@@ -176,11 +166,6 @@ def _dda_setup(
     return v, step, pos, base, inv_d, zero, t_next
 
 
-def _linear(c: Array3i, g: GridParams) -> UInt32:
-    """Row-major index (x fastest) of an in-grid cell."""
-    return UInt32(c.x + Int32(g.dims.x) * (c.y + Int32(g.dims.y) * c.z))
-
-
 def _step_axis(t_next: Array3f) -> Array3b:
     """One-hot mask of the axis whose wall comes first (ties go to the lower axis)."""
     sx = (t_next.x <= t_next.y) & (t_next.x <= t_next.z)
@@ -188,19 +173,35 @@ def _step_axis(t_next: Array3f) -> Array3b:
     return Array3b(sx, sy, ~(sx | sy))
 
 
+def _dda_step(
+    t_best: Float, t_end: Float, v: Array3i, t_next: Array3f, walk: tuple, g: GridParams
+) -> tuple[Bool, Array3b, Array3i, Array3f]:
+    """Early exit and one DDA step out of cell ``v``: (still alive, axis stepped, v, t_next).
+
+    A hit before the ray leaves the cell is final; otherwise the walk crosses the nearest
+    cell wall (Amanatides & Woo). ``walk`` is ``_dda_setup``'s (step, pos, base, inv_d, zero).
+    """
+    step, pos, base, inv_d, zero = walk
+    t_exit = dr.min(t_next)
+    alive = (t_best > t_exit) & (t_exit < t_end)
+    axis = _step_axis(t_next)
+    v = dr.select(axis, v + step, v)
+    t_next = dr.select(axis, _cell_wall(v, pos, base, inv_d, zero, g), t_next)
+    return alive, axis, v, t_next
+
+
+class _Segment(NamedTuple):
+    """A ray and the part of it inside the enlarged grid box (read-only in the loops)."""
+
+    o: Array3f
+    d: Array3f
+    t_start: Float
+    t_end: Float
+
+
 @dr.syntax
 def _traverse_standard(
-    o: Array3f,
-    d: Array3f,
-    alive: Bool,
-    t_start: Float,
-    t_end: Float,
-    g: GridParams,
-    records: Float,
-    cell_start: UInt32,
-    refs: UInt32,
-    stats: bool,
-    slots: int,
+    segment: _Segment, alive: Bool, view: KernelGrid, stats: bool, slots: int
 ) -> tuple[Float, UInt32, list[UInt32]]:
     """3D-DDA over a standard grid: test each visited cell's references, stop at a final hit.
 
@@ -211,9 +212,12 @@ def _traverse_standard(
     A sphere overlaps several cells: a reference whose record is in the ray's
     mailbox of ``slots`` records is passed over (no gather of its sphere, no test).
     """
+    o, d, t_start, t_end = segment
+    g, records, cell_start, refs = view.params, view.records, view.cell_start, view.refs
     v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, t_start, alive, g)
+    walk = (step, pos, base, inv_d, zero)
     upper = Array3i(g.dims) - 1
-    cell = _linear(dr.clip(v, 0, upper), g)
+    cell = linear_cell(Array3u(dr.clip(v, 0, upper)), g)
     p = dr.gather(UInt32, cell_start, cell, alive)
     p_end = dr.gather(UInt32, cell_start, cell + 1, alive)
     t_best = Float(dr.inf)
@@ -230,15 +234,10 @@ def _traverse_standard(
             )
             p += 1
         else:
-            # -- early exit: a hit before the ray leaves this cell is final
-            t_exit = dr.min(t_next)
-            alive = (t_best > t_exit) & (t_exit < t_end)
-            # -- DDA step (Amanatides & Woo) across the nearest cell wall
-            axis = _step_axis(t_next)
-            v = dr.select(axis, v + step, v)
-            t_next = dr.select(axis, _cell_wall(v, pos, base, inv_d, zero, g), t_next)
+            # -- early exit, or a DDA step across the nearest cell wall
+            alive, _, v, t_next = _dda_step(t_best, t_end, v, t_next, walk, g)
             # -- the new cell's references (an outside cell may repeat the last lookup)
-            new_cell = _linear(dr.clip(v, 0, upper), g)
+            new_cell = linear_cell(Array3u(dr.clip(v, 0, upper)), g)
             fresh = alive & (new_cell != cell)
             cell = new_cell
             p = dr.gather(UInt32, cell_start, cell, fresh)
@@ -265,7 +264,7 @@ def _test_reference(
 ) -> tuple[Float, UInt32, tuple[UInt32, ...], UInt32, UInt32]:
     """Test record ``rec`` against the ray unless it is in the ray's mailbox ``box``."""
     fresh = ~Mailbox.holds(box, rec)
-    sphere = dr.gather(Array4f, records, rec * 2, fresh)
+    sphere = fetch_sphere(records, rec, fresh)
     center = Array3f(sphere.x, sphere.y, sphere.z)
     t_best, best = keep_nearest(
         o, d, center, sphere.w, rec, t_best, best, None, fresh, lower_on_tie=True
@@ -356,17 +355,7 @@ def _row_range(
 
 @dr.syntax
 def _traverse_sphere_center(
-    o: Array3f,
-    d: Array3f,
-    alive: Bool,
-    t_start: Float,
-    t_end: Float,
-    g: GridParams,
-    records: Float,
-    cell_start: UInt32,
-    reach: Float,
-    w: Int32,
-    stats: bool,
+    segment: _Segment, alive: Bool, view: KernelGrid, reach: Float, w: Int32, stats: bool
 ) -> tuple[Float, UInt32, list[UInt32]]:
     """3D-DDA over a sphere-center grid, testing the cells within ``w`` of the walk once each.
 
@@ -375,7 +364,10 @@ def _traverse_sphere_center(
     either tests the next particle of the current row or fetches the next row
     of the box (a nested row/particle loop was 1.1x slower).
     """
+    o, d, t_start, t_end = segment
+    g, records, cell_start = view.params, view.records, view.cell_start
     v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, t_start, alive, g)
+    walk = (step, pos, base, inv_d, zero)
     upper = Array3i(g.dims) - 1
     rel = -base  # the origin relative to the grid corner
     box_lo = v - w
@@ -405,7 +397,7 @@ def _traverse_sphere_center(
         # -- row/particle loop over the box: rows of cells along x, one particle range each
         while (p < p_end) | (z <= b_hi.z):
             if p < p_end:
-                sphere = dr.gather(Array4f, records, p * 2)
+                sphere = fetch_sphere(records, p)
                 center = Array3f(sphere.x, sphere.y, sphere.z)
                 t_best, best = keep_nearest(o, d, center, sphere.w, p, t_best, best)
                 if stats:
@@ -423,13 +415,8 @@ def _traverse_sphere_center(
                 wrap = y >= b_hi.y
                 y = dr.select(wrap, b_lo.y, y + 1)
                 z = dr.select(wrap, z + 1, z)
-        # -- early exit: a hit before the ray leaves this cell is final
-        t_exit = dr.min(t_next)
-        alive = (t_best > t_exit) & (t_exit < t_end)
-        # -- DDA step (Amanatides & Woo), and the face of the new block to visit next
-        axis = _step_axis(t_next)
-        v = dr.select(axis, v + step, v)
-        t_next = dr.select(axis, _cell_wall(v, pos, base, inv_d, zero, g), t_next)
+        # -- early exit, or a DDA step; then the face of the new block to visit next
+        alive, axis, v, t_next = _dda_step(t_best, t_end, v, t_next, walk, g)
         face = v + step * w
         box_lo = dr.select(axis, face, v - w)
         box_hi = dr.select(axis, face, v + w)

@@ -21,11 +21,12 @@ from dataclasses import replace
 
 import drjit as dr
 import numpy as np
-from drjit.llvm import Array3f, Array4f, Bool, Float, UInt32
+from drjit.llvm import Array3f, Bool, Float, UInt32
 
 from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.grid.particle_data import fetch_sphere
 from cgt_drjit.render import Settings, render
 from cgt_drjit.traversal import NO_HIT, trace_cgt
 from cgt_drjit.traversal.intersect import keep_nearest
@@ -108,7 +109,7 @@ def _intersection_loop(o: Array3f, d: Array3f, records: Float, tests: int):
     i = UInt32(0)
     while i < dr.opaque(UInt32, tests):
         rec = (lane + i * 7) % SPHERES_IN_CACHE
-        sphere = dr.gather(Array4f, records, rec * 2)
+        sphere = fetch_sphere(records, rec)
         center = Array3f(sphere.x, sphere.y, sphere.z)
         t, best = keep_nearest(o, d, center, sphere.w, rec, t, best, None)
         i += 1
