@@ -122,30 +122,30 @@ def from_ovito(
     return ParticleSet(positions, r, values, source=source, labels=labels)
 
 
-def read_with_ase(path: str | os.PathLike[str], step: int | None = None, **options) -> ParticleSet:
-    """One frame (default the first) of any file ``ase.io.read`` reads, via from_ase."""
+def read_with_ase(path: str | os.PathLike[str], index: int | None = None, **options) -> ParticleSet:
+    """Frame ``index`` (default the first) of any file ``ase.io.read`` reads, via from_ase."""
     ase = _need("ase")
     name = os.fspath(path)
     try:
-        atoms = ase.io.read(name, index=0 if step is None else step)
+        atoms = ase.io.read(name, index=0 if index is None else index)
     except Exception as exc:  # ase raises many types; all mean "cannot read this file"
         raise FormatError(name, f"ase cannot read it: {type(exc).__name__}: {exc}") from None
-    frame = 0 if step is None else step
+    frame = 0 if index is None else index
     return from_ase(atoms, source=f"{name} (frame {frame}, read by ase)", **options)
 
 
 def read_with_ovito(
-    path: str | os.PathLike[str], step: int | None = None, **options
+    path: str | os.PathLike[str], index: int | None = None, **options
 ) -> ParticleSet:
-    """One frame (default the first) of any file OVITO's ``import_file`` reads."""
+    """Frame ``index`` (default the first) of any file OVITO's ``import_file`` reads."""
     ovito = _need("ovito")
     name = os.fspath(path)
     try:
         pipeline = ovito.io.import_file(name)
         frames = pipeline.source.num_frames
-        frame = 0 if step is None else (step if step >= 0 else frames + step)
+        frame = 0 if index is None else (index if index >= 0 else frames + index)
         if not 0 <= frame < frames:
-            raise IndexError(f"{name}: step {step} out of range; the file holds {frames}")
+            raise IndexError(f"{name}: step {index} out of range; the file holds {frames}")
         data = pipeline.compute(frame)
     except IndexError:
         raise

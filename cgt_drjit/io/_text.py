@@ -18,12 +18,14 @@ import mmap
 import os
 import warnings
 import zlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from functools import partial
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..particles import MAX_ATTRIBUTES
+from ..particles import MAX_ATTRIBUTES, ParticleSet, TimeSeries
 from .errors import FormatError
 
 _CHUNK_MIN = 1 << 16
@@ -196,7 +198,7 @@ def parse_columns(
         table = None
     if table is not None and table.shape == (nrows, len(usecols)):
         return table
-    raise locate_bad_row(path, data, first_line, nrows, columns, usecols, exact_fields)
+    raise locate_bad_row(TextTable(path, data, first_line, nrows, columns), usecols, exact_fields)
 
 
 def _read_csv(data: bytes, usecols: list[int]) -> np.ndarray | None:
@@ -258,16 +260,21 @@ def _split_lines(data: bytes, parts: int) -> list[bytes]:
     return [c for c in cuts if c]
 
 
+class TextTable(NamedTuple):
+    """``nrows`` whitespace-separated rows of a file, the first at line ``first_line``."""
+
+    path: str
+    data: bytes
+    first_line: int
+    nrows: int
+    columns: Sequence[str]  # the name of every field of a row
+
+
 def locate_bad_row(
-    path: str,
-    data: bytes,
-    first_line: int,
-    nrows: int,
-    columns: Sequence[str],
-    usecols: Sequence[int],
-    exact_fields: bool = True,
+    table: TextTable, usecols: Sequence[int], exact_fields: bool = True
 ) -> FormatError:
     """The FormatError for the first bad row of a table (the slow path, run only on failure)."""
+    path, data, first_line, nrows, columns = table
     ncols = len(columns)
     rows = data.split(b"\n")
     for i in range(min(nrows, len(rows))):
@@ -340,3 +347,57 @@ def read_span(path: str, start: int, end: int, stamp: tuple[int, int]) -> bytes:
     with open(path, "rb") as f:
         f.seek(start)
         return f.read(end - start)
+
+
+# -- what every multi-step text reader does -----------------------------------------------------
+Loader = Callable[[str, Any, tuple[int, int], float, Sequence[str] | None], ParticleSet]
+
+
+def is_number(token: bytes | str) -> bool:
+    """Whether a token parses as a float."""
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def resolve_index(index: int | None, legacy: int | None, legacy_name: str, reader: str) -> int:
+    """The step index a reader was given: ``index``, or the older keyword it replaces."""
+    if legacy is not None:
+        if index is not None:
+            raise TypeError(f"{reader}: give index or {legacy_name}, not both")
+        index = legacy
+    return 0 if index is None else int(index)
+
+
+def read_one(
+    path: str | os.PathLike[str],
+    index: int,
+    find: Callable[[str, int], Any],
+    load: Loader,
+    default_radius: float,
+    attributes: Sequence[str] | None,
+) -> ParticleSet:
+    """Step ``index`` of a file: ``find`` locates it (scanning headers only), ``load`` parses it."""
+    path = os.fspath(path)
+    stamp = file_stamp(path)
+    return load(path, find(path, index), stamp, default_radius, attributes)
+
+
+def lazy_series(
+    path: str,
+    stamp: tuple[int, int],
+    steps: Sequence[Any],
+    load: Loader,
+    default_radius: float,
+    attributes: Sequence[str] | None,
+    times: Sequence[float] | None = None,
+) -> TimeSeries:
+    """A TimeSeries whose step k is ``load(path, steps[k], ...)``, parsed when indexed.
+
+    ``stamp`` is the file's (size, mtime) from before the scan found ``steps``: a file
+    changed since is refused when a step is read.
+    """
+    loaders = [partial(load, path, s, stamp, default_radius, attributes) for s in steps]
+    return TimeSeries(loaders, times=times, source=path)

@@ -39,7 +39,6 @@ import mmap
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 
@@ -48,10 +47,14 @@ from ._text import (
     LineCursor,
     choose_attributes,
     file_stamp,
+    is_number,
+    lazy_series,
     mapped,
     parse_columns,
     pick_indexed,
+    read_one,
     read_span,
+    resolve_index,
     shorten,
 )
 from .errors import FormatError
@@ -319,14 +322,6 @@ class _Plan:
     has_id: bool
 
 
-def _is_number(token: bytes) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return True
-
-
 def _plan(path: str, step: DumpStep, attributes: Sequence[str] | None) -> _Plan:
     """Which columns give the coordinates, the radii and the attributes of a step."""
     columns = step.columns
@@ -343,7 +338,7 @@ def _plan(path: str, step: DumpStep, attributes: Sequence[str] | None) -> _Plan:
     candidates = [
         c
         for i, c in enumerate(columns)
-        if c not in _NOT_ATTRIBUTES and i < len(fields) and _is_number(fields[i])
+        if c not in _NOT_ATTRIBUTES and i < len(fields) and is_number(fields[i])
     ]
     available = [c for c in columns if c != "id"]
     chosen = choose_attributes(path, step.header_line, candidates, available, attributes)
@@ -430,19 +425,20 @@ def _find_step(path: str, step: int) -> DumpStep:
 
 def read_lammps_dump(
     path: str | os.PathLike[str],
-    step: int | None = None,
+    index: int | None = None,
     default_radius: float = DEFAULT_RADIUS,
     attributes: Sequence[str] | None = None,
+    *,
+    step: int | None = None,
 ) -> ParticleSet:
-    """One time step of a dump (``step`` is its index, default 0; negative counts from the end).
+    """One time step of a dump (``index``, default 0; negative counts from the end).
 
-    A non-negative ``step`` scans headers only up to that step. See the module
-    docstring for how columns map to positions, radii and attributes.
+    A non-negative ``index`` scans headers only up to that step. ``step=`` is the older
+    name of ``index``. See the module docstring for how columns map to positions, radii
+    and attributes.
     """
-    path = os.fspath(path)
-    stamp = file_stamp(path)
-    found = _find_step(path, 0 if step is None else int(step))
-    return _load_step(path, found, stamp, default_radius, attributes)
+    k = resolve_index(index, step, "step", "read_lammps_dump")
+    return read_one(path, k, _find_step, _load_step, default_radius, attributes)
 
 
 def open_lammps_series(
@@ -469,8 +465,30 @@ def open_lammps_series(
             )
     for s in steps:
         _plan(path, s, attributes)
-    loaders = [partial(_load_step, path, s, stamp, default_radius, attributes) for s in steps]
-    return TimeSeries(loaders, times=[s.timestep for s in steps], source=path)
+    times = [s.timestep for s in steps]
+    return lazy_series(path, stamp, steps, _load_step, default_radius, attributes, times)
+
+
+def lammps_columns(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
+    """The columns of a dump's first step as (name, role) (see io.scene_columns)."""
+    step = _find_step(os.fspath(path), 0)
+    coords = next((t for t in COORDINATE_COLUMNS if set(t) <= set(step.columns)), ())
+    radius = next((c for c in ("radius", "diameter") if c in step.columns), None)
+    fields = step.first_row.split()
+    out = []
+    for i, c in enumerate(step.columns):
+        if c in coords:
+            role = "position"
+        elif c == radius:
+            role = "radius"
+        elif c == "id":
+            role = "id"
+        elif i < len(fields) and not is_number(fields[i]):
+            role = "text"
+        else:
+            role = "attribute"
+        out.append((c, role))
+    return out
 
 
 # -- writing ------------------------------------------------------------------------------------

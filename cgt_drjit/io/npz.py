@@ -83,6 +83,15 @@ def read_npz(path: str | os.PathLike[str]) -> ParticleSet:
     return ParticleSet(positions, radii, attributes, names, source=path)
 
 
+def npz_columns(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
+    """The arrays of a scene file as (name, role) (see io.scene_columns)."""
+    ps = read_npz(path)
+    radius = "radius" if ps.radius_scalar is not None else "radii"
+    return [("positions", "position"), (radius, "radius")] + [
+        (n, "attribute") for n in ps.attribute_names
+    ]
+
+
 def write_npz(path: str | os.PathLike[str], particles: ParticleSet) -> None:
     """Write one scene as ``.npz`` (to exactly ``path``; numpy would append ``.npz``)."""
     fields: dict[str, np.ndarray] = {"positions": particles.positions}

@@ -33,20 +33,23 @@ import re
 import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 
 from ..particles import DEFAULT_RADIUS, EmptyStepError, ParticleSet, TimeSeries
 from ._text import (
     LineCursor,
+    TextTable,
     choose_attributes,
     file_stamp,
+    lazy_series,
     locate_bad_row,
     mapped,
     parse_columns,
     pick_indexed,
+    read_one,
     read_span,
+    resolve_index,
     shorten,
 )
 from .errors import FormatError
@@ -258,9 +261,8 @@ def _strings(path: str, data: bytes, frame: XyzFrame, column: int) -> np.ndarray
     except ValueError:
         values = None
     if values is None or values.shape != (frame.natoms,):
-        raise locate_bad_row(
-            path, data, frame.atoms_line, frame.natoms, frame.columns, [], frame.extended
-        )
+        table = TextTable(path, data, frame.atoms_line, frame.natoms, frame.columns)
+        raise locate_bad_row(table, [], frame.extended)
     return values
 
 
@@ -330,15 +332,16 @@ def _find_frame(path: str, frame: int) -> XyzFrame:
 
 def read_xyz(
     path: str | os.PathLike[str],
-    frame: int | None = 0,
+    index: int | None = None,
     default_radius: float = DEFAULT_RADIUS,
     attributes: Sequence[str] | None = None,
+    *,
+    frame: int | None = None,
 ) -> ParticleSet:
-    """One frame of an (extended) XYZ file; negative ``frame`` counts from the end."""
-    path = os.fspath(path)
-    stamp = file_stamp(path)
-    found = _find_frame(path, 0 if frame is None else int(frame))
-    return _load_frame(path, found, stamp, default_radius, attributes)
+    """One frame of an (extended) XYZ file (``index``, default 0; negative counts from the
+    end); ``frame=`` is the older name of ``index``."""
+    k = resolve_index(index, frame, "frame", "read_xyz")
+    return read_one(path, k, _find_frame, _load_frame, default_radius, attributes)
 
 
 def open_xyz_series(
@@ -352,8 +355,28 @@ def open_xyz_series(
     frames = scan_xyz(path)
     for f in frames:
         _choose(path, f, attributes)
-    loaders = [partial(_load_frame, path, f, stamp, default_radius, attributes) for f in frames]
-    return TimeSeries(loaders, source=path)
+    return lazy_series(path, stamp, frames, _load_frame, default_radius, attributes)
+
+
+def xyz_columns(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
+    """The properties of a file's first frame as (name, role) (see io.scene_columns)."""
+    frame = _find_frame(os.fspath(path), 0)
+    radius = _radius_property(frame)
+    out = []
+    for p in frame.properties:
+        if p.name == "pos":
+            out.append((p.name, "position"))
+        elif p is radius:
+            out.append((p.name, "radius"))
+        elif p.width > 1:
+            out.append((p.name, "vector"))
+        elif p.kind == "S":
+            out.append((p.name, "text"))
+            if p.name == "species":
+                out.append((SPECIES_ID, "attribute"))
+        else:
+            out.append((p.name, "attribute"))
+    return out
 
 
 # -- writing ------------------------------------------------------------------------------------
