@@ -350,7 +350,21 @@ def read_span(path: str, start: int, end: int, stamp: tuple[int, int]) -> bytes:
 
 
 # -- what every multi-step text reader does -----------------------------------------------------
-Loader = Callable[[str, Any, tuple[int, int], float, Sequence[str] | None], ParticleSet]
+class ReadRequest(NamedTuple):
+    """One read of a text scene file: the file, its (size, mtime) before the scan (a file
+    changed since is refused when a step is read) and the caller's choices."""
+
+    path: str
+    stamp: tuple[int, int]
+    default_radius: float
+    attributes: Sequence[str] | None
+
+    @classmethod
+    def of(
+        cls, path: str | os.PathLike[str], default_radius: float, attributes: Sequence[str] | None
+    ) -> ReadRequest:
+        path = os.fspath(path)
+        return cls(path, file_stamp(path), default_radius, attributes)
 
 
 def is_number(token: bytes | str) -> bool:
@@ -372,32 +386,21 @@ def resolve_index(index: int | None, legacy: int | None, legacy_name: str, reade
 
 
 def read_one(
-    path: str | os.PathLike[str],
+    request: ReadRequest,
     index: int,
     find: Callable[[str, int], Any],
-    load: Loader,
-    default_radius: float,
-    attributes: Sequence[str] | None,
+    load: Callable[[ReadRequest, Any], ParticleSet],
 ) -> ParticleSet:
     """Step ``index`` of a file: ``find`` locates it (scanning headers only), ``load`` parses it."""
-    path = os.fspath(path)
-    stamp = file_stamp(path)
-    return load(path, find(path, index), stamp, default_radius, attributes)
+    return load(request, find(request.path, index))
 
 
 def lazy_series(
-    path: str,
-    stamp: tuple[int, int],
+    request: ReadRequest,
     steps: Sequence[Any],
-    load: Loader,
-    default_radius: float,
-    attributes: Sequence[str] | None,
+    load: Callable[[ReadRequest, Any], ParticleSet],
     times: Sequence[float] | None = None,
 ) -> TimeSeries:
-    """A TimeSeries whose step k is ``load(path, steps[k], ...)``, parsed when indexed.
-
-    ``stamp`` is the file's (size, mtime) from before the scan found ``steps``: a file
-    changed since is refused when a step is read.
-    """
-    loaders = [partial(load, path, s, stamp, default_radius, attributes) for s in steps]
-    return TimeSeries(loaders, times=times, source=path)
+    """A TimeSeries whose step k is ``load(request, steps[k])``, parsed when indexed."""
+    loaders = [partial(load, request, s) for s in steps]
+    return TimeSeries(loaders, times=times, source=request.path)

@@ -45,8 +45,8 @@ import numpy as np
 from ..particles import DEFAULT_RADIUS, EmptyStepError, ParticleSet, TimeSeries
 from ._text import (
     LineCursor,
+    ReadRequest,
     choose_attributes,
-    file_stamp,
     is_number,
     lazy_series,
     mapped,
@@ -353,13 +353,8 @@ def _step_source(path: str, step: DumpStep) -> str:
     return f"{path} (step {step.index}, timestep {step.timestep})"
 
 
-def _load_step(
-    path: str,
-    step: DumpStep,
-    stamp: tuple[int, int],
-    default_radius: float,
-    attributes: Sequence[str] | None,
-) -> ParticleSet:
+def _load_step(request: ReadRequest, step: DumpStep) -> ParticleSet:
+    path, stamp, default_radius, attributes = request
     plan = _plan(path, step, attributes)
     if step.natoms == 0:
         raise EmptyStepError(f"{_step_source(path, step)}: the step holds no atoms")
@@ -438,7 +433,7 @@ def read_lammps_dump(
     and attributes.
     """
     k = resolve_index(index, step, "step", "read_lammps_dump")
-    return read_one(path, k, _find_step, _load_step, default_radius, attributes)
+    return read_one(ReadRequest.of(path, default_radius, attributes), k, _find_step, _load_step)
 
 
 def open_lammps_series(
@@ -452,8 +447,8 @@ def open_lammps_series(
     series parses only that step. Headers (columns, attribute choice) are
     checked for every step up front.
     """
-    path = os.fspath(path)
-    stamp = file_stamp(path)
+    request = ReadRequest.of(path, default_radius, attributes)
+    path = request.path
     steps = scan_lammps_dump(path)
     for prev, s in zip(steps, steps[1:], strict=False):
         if s.timestep <= prev.timestep:
@@ -466,7 +461,7 @@ def open_lammps_series(
     for s in steps:
         _plan(path, s, attributes)
     times = [s.timestep for s in steps]
-    return lazy_series(path, stamp, steps, _load_step, default_radius, attributes, times)
+    return lazy_series(request, steps, _load_step, times)
 
 
 def lammps_columns(path: str | os.PathLike[str]) -> list[tuple[str, str]]:

@@ -39,9 +39,9 @@ import numpy as np
 from ..particles import DEFAULT_RADIUS, EmptyStepError, ParticleSet, TimeSeries
 from ._text import (
     LineCursor,
+    ReadRequest,
     TextTable,
     choose_attributes,
-    file_stamp,
     lazy_series,
     locate_bad_row,
     mapped,
@@ -266,13 +266,8 @@ def _strings(path: str, data: bytes, frame: XyzFrame, column: int) -> np.ndarray
     return values
 
 
-def _load_frame(
-    path: str,
-    frame: XyzFrame,
-    stamp: tuple[int, int],
-    default_radius: float,
-    attributes: Sequence[str] | None,
-) -> ParticleSet:
+def _load_frame(request: ReadRequest, frame: XyzFrame) -> ParticleSet:
+    path, stamp, default_radius, attributes = request
     chosen = _choose(path, frame, attributes)
     if frame.natoms == 0:
         raise EmptyStepError(f"{path} (frame {frame.index}): the frame holds no atoms")
@@ -341,7 +336,7 @@ def read_xyz(
     """One frame of an (extended) XYZ file (``index``, default 0; negative counts from the
     end); ``frame=`` is the older name of ``index``."""
     k = resolve_index(index, frame, "frame", "read_xyz")
-    return read_one(path, k, _find_frame, _load_frame, default_radius, attributes)
+    return read_one(ReadRequest.of(path, default_radius, attributes), k, _find_frame, _load_frame)
 
 
 def open_xyz_series(
@@ -350,12 +345,11 @@ def open_xyz_series(
     attributes: Sequence[str] | None = None,
 ) -> TimeSeries:
     """Every frame as a lazy TimeSeries: one scan for offsets, each frame parsed when indexed."""
-    path = os.fspath(path)
-    stamp = file_stamp(path)
-    frames = scan_xyz(path)
+    request = ReadRequest.of(path, default_radius, attributes)
+    frames = scan_xyz(request.path)
     for f in frames:
-        _choose(path, f, attributes)
-    return lazy_series(path, stamp, frames, _load_frame, default_radius, attributes)
+        _choose(request.path, f, attributes)
+    return lazy_series(request, frames, _load_frame)
 
 
 def xyz_columns(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
