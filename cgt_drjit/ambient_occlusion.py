@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import drjit as dr
 import numpy as np
@@ -181,17 +181,14 @@ def ao_rays(
     return AORays(rays=rays, direction=direction, reach=reach, active=rays.real & rays.hit)
 
 
-def trace_ao_rays(
-    grid: SphereCenterGrid | StandardGrid,
-    ao: AORays,
-    culling: bool = True,
-    ranges: dict[int, tuple[float, float]] | None = None,
-    range_macrocells: bool = True,
-    frozen: bool = FREEZE_SECONDARY,
-) -> Bool:
-    """Per AO ray: True where it hits no sphere within D (False on inactive rays)."""
-    return trace_unoccluded(grid, ao.rays, ao.direction, ao.reach, ao.active, culling, ranges,
-                            range_macrocells, frozen)  # fmt: skip
+def trace_ao_rays(grid: SphereCenterGrid | StandardGrid, ao: AORays, **traversal: Any) -> Bool:
+    """Per AO ray: True where it hits no sphere within D (False on inactive rays).
+
+    ``traversal``: :func:`trace_unoccluded`'s ``culling``, ``ranges``, ``range_macrocells``
+    and ``frozen`` (here by default :data:`FREEZE_SECONDARY`).
+    """
+    traversal.setdefault("frozen", FREEZE_SECONDARY)
+    return trace_unoccluded(grid, ao.rays, ao.direction, ao.reach, ao.active, **traversal)
 
 
 def ambient_occlusion(
@@ -201,23 +198,22 @@ def ambient_occlusion(
     d: Array3f,
     n: int,
     distance: float,
-    sets: int = 1,
-    first_set: int = 0,
-    seed: int = 0,
+    *,
     culling: bool = True,
     ranges: dict[int, tuple[float, float]] | None = None,
     range_macrocells: bool = True,
-    rays_per_lane: int = AO_RAYS_PER_LANE,
-    key: UInt32 | None = None,
     frozen: bool = FREEZE_SECONDARY,
+    **sampling: Any,
 ) -> Float:
     """AO of every primary ray: the unoccluded fraction of its ``sets * n^2`` rays (1 on a
-    miss). The sum runs in sample order, so the result is deterministic. ``key``: see
-    :func:`ao_rays`; ``frozen``: the traversal replayed (``traversal/frozen.py``)."""
-    rays = ao_rays(hits, o, d, n, distance, sets, first_set, seed, rays_per_lane, key)
+    miss). The sum runs in sample order, so the result is deterministic. ``sampling``:
+    :func:`ao_rays`' ``sets``, ``first_set``, ``seed``, ``rays_per_lane`` and ``key``;
+    ``frozen``: the traversal replayed (``traversal/frozen.py``)."""
+    rays = ao_rays(hits, o, d, n, distance, **sampling)
     if rays.rays.hit_count == 0:
         return dr.full(Float, 1.0, rays.rays.count)
-    open_ = trace_ao_rays(grid, rays, culling, ranges, range_macrocells, frozen)
+    open_ = trace_ao_rays(grid, rays, culling=culling, ranges=ranges,
+                          range_macrocells=range_macrocells, frozen=frozen)  # fmt: skip
     (count,) = sum_per_hit((dr.select(open_, 1.0, 0.0),), rays.rays)
     return per_primary_ray(count / Float(rays.rays.per_hit), rays.rays, 1.0)
 

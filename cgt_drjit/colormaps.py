@@ -33,23 +33,22 @@ _PALETTES = "palettes.npz"
 
 
 @cache
+def _archive(file: str) -> dict[str, np.ndarray]:
+    """The read-only tables of one packaged ``data/`` archive (names starting "_" skipped)."""
+    source = resources.files(__package__).joinpath("data", file)
+    with source.open("rb") as handle, np.load(handle, allow_pickle=False) as archive:
+        tables = {name: archive[name] for name in archive.files if not name.startswith("_")}
+    for table in tables.values():
+        table.setflags(write=False)
+    return tables
+
+
 def _tables() -> dict[str, np.ndarray]:
-    source = resources.files(__package__).joinpath("data", _ARCHIVE)
-    with source.open("rb") as handle, np.load(handle, allow_pickle=False) as archive:
-        tables = {name: archive[name] for name in archive.files if not name.startswith("_")}
-    for table in tables.values():
-        table.setflags(write=False)
-    return tables
+    return _archive(_ARCHIVE)
 
 
-@cache
 def _palettes() -> dict[str, np.ndarray]:
-    source = resources.files(__package__).joinpath("data", _PALETTES)
-    with source.open("rb") as handle, np.load(handle, allow_pickle=False) as archive:
-        tables = {name: archive[name] for name in archive.files if not name.startswith("_")}
-    for table in tables.values():
-        table.setflags(write=False)
-    return tables
+    return _archive(_PALETTES)
 
 
 def palette_names() -> tuple[str, ...]:

@@ -287,10 +287,10 @@ def hit_ambient_occlusion(
     if not settings.ao:
         return None
     distance = settings.ao_distance or default_ao_distance(grid)
-    return ambient_occlusion(grid, hits, o, d, settings.ao, distance, settings.ao_sets,
-                             settings.ao_set, 0, settings.culling,
-                             attribute_ranges(grid, settings.cull),
-                             settings.range_macrocells, key=pixel)  # fmt: skip
+    return ambient_occlusion(grid, hits, o, d, settings.ao, distance, sets=settings.ao_sets,
+                             first_set=settings.ao_set, culling=settings.culling,
+                             ranges=attribute_ranges(grid, settings.cull),
+                             range_macrocells=settings.range_macrocells, key=pixel)  # fmt: skip
 
 
 def shade_hits(

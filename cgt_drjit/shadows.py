@@ -17,14 +17,7 @@ import drjit as dr
 from drjit.llvm import Array3f, Float, UInt32
 
 from .grid import SphereCenterGrid, StandardGrid
-from .hit_rays import (
-    hash01,
-    hit_rays,
-    per_primary_ray,
-    stratum,
-    sum_per_hit,
-    trace_unoccluded,
-)
+from .hit_rays import hash01, hit_rays, per_primary_ray, stratum, sum_per_hit, trace_unoccluded
 from .shading import DirectionalLight, Headlight, Light, PointLight, RectangleLight
 from .traversal import Hits
 

@@ -78,9 +78,8 @@ class _Bullet(_Geometry):
 
     def label_slice(self, k: int) -> np.ndarray:
         lat = self.lat
-        z = float(lat.zs[k])
+        z, lab = self.empty_slice(k)
         dz = F32(z - self.ZC)
-        lab = np.zeros(lat.shape, np.uint8)
         if abs(dz) <= self.RB:
             X, Y = lat.grid(self.bullet_win)
             inside = Y * Y + dz * dz <= self.bullet_radius(X) ** 2

@@ -98,10 +98,9 @@ class _BulletTorso(_Geometry):
 
     def label_slice(self, k: int) -> np.ndarray:
         lat = self.lat
-        z = float(lat.zs[k])
+        z, lab = self.empty_slice(k)
         H = self.H
         a, b = self.half_width(z), self.half_depth(z)
-        lab = np.zeros(lat.shape, np.uint8)
         # Bullet (4) and the empty wound cavity (255, cleared at the end) come first.
         lo, hi = self.path_box
         if lo[2] <= z <= hi[2]:

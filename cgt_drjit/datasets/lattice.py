@@ -102,6 +102,10 @@ class _Geometry:
     def label_slice(self, k: int) -> np.ndarray:
         raise NotImplementedError
 
+    def empty_slice(self, k: int) -> tuple[float, np.ndarray]:
+        """Height of lattice slice ``k`` and an all-empty label array for it to paint."""
+        return float(self.lat.zs[k]), np.zeros(self.lat.shape, np.uint8)
+
     def attributes(self, pos: np.ndarray, lab: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 

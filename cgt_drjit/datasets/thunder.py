@@ -81,9 +81,8 @@ class _Thunder(_Geometry):
 
     def label_slice(self, k: int) -> np.ndarray:
         lat = self.lat
-        z = float(lat.zs[k])
+        z, lab = self.empty_slice(k)
         dz = F32(z - self.ZC)
-        lab = np.zeros(lat.shape, np.uint8)
         if abs(dz) <= self.RC:
             X, Y = lat.grid(self.box_win)
             r = np.sqrt(Y * Y + dz * dz)

@@ -288,22 +288,25 @@ def _slab(lower: Float, width: Float, inv_d: Float) -> tuple[Float, Float]:
     return dr.minimum(t0, t1), dr.maximum(t0, t1)
 
 
+class _Near(NamedTuple):
+    """A ray in grid terms, for finding the cells within ``reach`` of it (read-only)."""
+
+    base: Array3f  # grid corner minus the origin: wall i of an axis lies at (base + i h) / d
+    rel: Array3f  # the origin relative to the grid corner
+    d: Array3f
+    inv_d: Array3f
+    reach: Float
+
+
 def _trim_box(
-    b_lo: Array3i,
-    b_hi: Array3i,
-    base: Array3f,
-    rel: Array3f,
-    d: Array3f,
-    inv_d: Array3f,
-    reach: Float,
-    t_max: Float,
-    g: GridParams,
+    b_lo: Array3i, b_hi: Array3i, near: _Near, t_max: Float, g: GridParams
 ) -> tuple[Array3i, Array3i]:
     """Shrink a box of cells to those within ``reach`` of the ray segment inside it.
 
     The segment is the part of [0, t_max] within ``reach`` of the box; its
     coordinates, widened by ``reach``, bound the cells whose centres can matter.
     """
+    base, rel, d, inv_d, reach = near
     size = Array3f(b_hi - b_lo + 1) * g.h + 2.0 * reach
     t0x, t1x = _slab(dr.fma(Float(b_lo.x), g.h, base.x) - reach, size.x, inv_d.x)
     t0y, t1y = _slab(dr.fma(Float(b_lo.y), g.h, base.y) - reach, size.y, inv_d.y)
@@ -321,22 +324,13 @@ def _trim_box(
 
 
 def _row_range(
-    y: Int32,
-    z: Int32,
-    x_lo: Int32,
-    x_hi: Int32,
-    base: Array3f,
-    rel: Array3f,
-    d: Array3f,
-    inv_d: Array3f,
-    reach: Float,
-    t_max: Float,
-    g: GridParams,
+    y: Int32, z: Int32, x_lo: Int32, x_hi: Int32, near: _Near, t_max: Float, g: GridParams
 ) -> tuple[Bool, UInt32, UInt32]:
     """Cells of row (y, z) in [x_lo, x_hi] within ``reach`` of the ray segment [0, t_max].
 
     Returns (non-empty, first cell, one past the last cell) as linear cell indices.
     """
+    base, rel, d, inv_d, reach = near
     span = g.h + 2.0 * reach
     ty0, ty1 = _slab(dr.fma(Float(y), g.h, base.y) - reach, span, inv_d.y)
     tz0, tz1 = _slab(dr.fma(Float(z), g.h, base.z) - reach, span, inv_d.z)
@@ -369,7 +363,7 @@ def _traverse_sphere_center(
     v, step, pos, base, inv_d, zero, t_next = _dda_setup(o, d, t_start, alive, g)
     walk = (step, pos, base, inv_d, zero)
     upper = Array3i(g.dims) - 1
-    rel = -base  # the origin relative to the grid corner
+    near = _Near(base, -base, d, inv_d, reach)
     box_lo = v - w
     box_hi = v + w
     t_best = Float(dr.inf)
@@ -379,17 +373,8 @@ def _traverse_sphere_center(
     # -- cell loop: one DDA step per iteration
     while alive:
         # The pending box, cut to the grid and to the cells that reach the ray.
-        b_lo, b_hi = _trim_box(
-            dr.maximum(box_lo, 0),
-            dr.minimum(box_hi, upper),
-            base,
-            rel,
-            d,
-            inv_d,
-            reach,
-            dr.minimum(t_best, t_end),
-            g,
-        )
+        t_max = dr.minimum(t_best, t_end)
+        b_lo, b_hi = _trim_box(dr.maximum(box_lo, 0), dr.minimum(box_hi, upper), near, t_max, g)
         y = b_lo.y
         z = dr.select(dr.all(b_lo <= b_hi), b_lo.z, b_hi.z + 1)
         if stats:
@@ -404,9 +389,8 @@ def _traverse_sphere_center(
                     n_tests += 1
                 p += 1
             else:
-                run, first, last = _row_range(
-                    y, z, b_lo.x, b_hi.x, base, rel, d, inv_d, reach, dr.minimum(t_best, t_end), g
-                )
+                t_now = dr.minimum(t_best, t_end)  # the segment still to search
+                run, first, last = _row_range(y, z, b_lo.x, b_hi.x, near, t_now, g)
                 p = dr.gather(UInt32, cell_start, first, run)
                 p_end = dr.gather(UInt32, cell_start, last, run)
                 if stats:
