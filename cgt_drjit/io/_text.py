@@ -20,12 +20,13 @@ import warnings
 import zlib
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from functools import partial
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..particles import MAX_ATTRIBUTES, ParticleSet, TimeSeries
+from ..particles import DEFAULT_RADIUS, MAX_ATTRIBUTES, ParticleSet, TimeSeries
 from .errors import FormatError
 
 _CHUNK_MIN = 1 << 16
@@ -385,22 +386,67 @@ def resolve_index(index: int | None, legacy: int | None, legacy_name: str, reade
     return 0 if index is None else int(index)
 
 
-def read_one(
-    request: ReadRequest,
-    index: int,
-    find: Callable[[str, int], Any],
-    load: Callable[[ReadRequest, Any], ParticleSet],
-) -> ParticleSet:
-    """Step ``index`` of a file: ``find`` locates it (scanning headers only), ``load`` parses it."""
-    return load(request, find(request.path, index))
+@dataclass(frozen=True)
+class StepFile:
+    """A multi-step text format (LAMMPS dumps, XYZ): the readers built from its parts.
 
+    ``steps(path, buf)`` yields the steps of a mapped file from their headers (atom lines
+    counted, not parsed), each with an ``index``; ``check(path, steps, attributes)``
+    validates a whole series' headers up front; ``load(request, step)`` parses one step;
+    ``times(steps)`` gives a series its times (None: 0, 1, 2, ...).
+    """
 
-def lazy_series(
-    request: ReadRequest,
-    steps: Sequence[Any],
-    load: Callable[[ReadRequest, Any], ParticleSet],
-    times: Sequence[float] | None = None,
-) -> TimeSeries:
-    """A TimeSeries whose step k is ``load(request, steps[k])``, parsed when indexed."""
-    loaders = [partial(load, request, s) for s in steps]
-    return TimeSeries(loaders, times=times, source=request.path)
+    reader: str  # the public name, for messages
+    noun: str  # "step" / "frame": also the older keyword of ``index``
+    holder: str  # "the dump holds" / "the file holds"
+    steps: Callable[[str, bytes | mmap.mmap], Iterator[Any]]
+    check: Callable[[str, list[Any], Sequence[str] | None], None]
+    load: Callable[[ReadRequest, Any], ParticleSet]
+    times: Callable[[list[Any]], Sequence[float]] | None = None
+
+    def scan(self, path: str | os.PathLike[str]) -> list[Any]:
+        """Every step of the file, from the headers."""
+        path = os.fspath(path)
+        with mapped(path) as buf:
+            return list(self.steps(path, buf))
+
+    def find(self, path: str, k: int) -> Any:
+        """Step ``k`` (negative: from the end); for k >= 0 the scan stops there."""
+        with mapped(path) as buf:
+            return pick_indexed(path, self.steps(path, buf), k, self.noun, self.holder)
+
+    def read(
+        self,
+        path: str | os.PathLike[str],
+        index: int | None = None,
+        default_radius: float = DEFAULT_RADIUS,
+        attributes: Sequence[str] | None = None,
+        **older: int | None,
+    ) -> ParticleSet:
+        """Step ``index`` (default 0; negative counts from the end) as a ParticleSet.
+
+        A non-negative ``index`` scans headers only up to that step. ``step=`` (LAMMPS) or
+        ``frame=`` (XYZ) is the older name of ``index``. ``default_radius`` applies without
+        a radius column; ``attributes`` names the columns to keep (see the format's module).
+        """
+        unknown = sorted(set(older) - {self.noun})
+        if unknown:
+            raise TypeError(f"{self.reader}() got an unexpected keyword argument {unknown[0]!r}")
+        k = resolve_index(index, older.get(self.noun), self.noun, self.reader)
+        request = ReadRequest.of(path, default_radius, attributes)
+        return self.load(request, self.find(request.path, k))
+
+    def series(
+        self,
+        path: str | os.PathLike[str],
+        default_radius: float = DEFAULT_RADIUS,
+        attributes: Sequence[str] | None = None,
+    ) -> TimeSeries:
+        """Every step as a lazy TimeSeries: one scan for the offsets (all headers checked up
+        front), each step parsed when indexed."""
+        request = ReadRequest.of(path, default_radius, attributes)
+        steps = self.scan(request.path)
+        self.check(request.path, steps, attributes)
+        loaders = [partial(self.load, request, s) for s in steps]
+        times = None if self.times is None else self.times(steps)
+        return TimeSeries(loaders, times=times, source=request.path)

@@ -42,19 +42,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..particles import DEFAULT_RADIUS, EmptyStepError, ParticleSet, TimeSeries
+from ..particles import EmptyStepError, ParticleSet
 from ._text import (
     LineCursor,
     ReadRequest,
+    StepFile,
     choose_attributes,
     is_number,
-    lazy_series,
-    mapped,
     parse_columns,
-    pick_indexed,
-    read_one,
     read_span,
-    resolve_index,
     shorten,
 )
 from .errors import FormatError
@@ -285,29 +281,11 @@ class _Scanner:
                         f"found more: {shorten(text)} follows the last of them",
                         cur.line,
                     )
-            yield DumpStep(
-                index=index,
-                timestep=timestep,
-                line=line,
-                natoms=natoms,
-                box=box,
-                columns=columns,
-                header_line=header_line,
-                atoms_line=atoms_line,
-                atoms_start=atoms_start,
-                atoms_end=cur.pos,
-                first_row=first_row or b"",
-            )
+            yield DumpStep(index, timestep, line, natoms, box, columns, header_line, atoms_line,
+                           atoms_start, cur.pos, first_row or b"")  # fmt: skip
             index += 1
         if index == 0:
             raise FormatError(self.path, "no 'ITEM: TIMESTEP' block: the file is empty")
-
-
-def scan_lammps_dump(path: str | os.PathLike[str]) -> list[DumpStep]:
-    """Index every time step of a dump by reading its headers (atom lines are only counted)."""
-    path = os.fspath(path)
-    with mapped(path) as buf:
-        return list(_Scanner(path, buf).steps())
 
 
 # -- loading one step ---------------------------------------------------------------------------
@@ -413,43 +391,8 @@ def _permutation_order(ids: np.ndarray) -> np.ndarray | None:
     return order if (order >= 0).all() else None  # every slot filled: no duplicate ids
 
 
-def _find_step(path: str, step: int) -> DumpStep:
-    with mapped(path) as buf:
-        return pick_indexed(path, _Scanner(path, buf).steps(), step, "step", "the dump holds")
-
-
-def read_lammps_dump(
-    path: str | os.PathLike[str],
-    index: int | None = None,
-    default_radius: float = DEFAULT_RADIUS,
-    attributes: Sequence[str] | None = None,
-    *,
-    step: int | None = None,
-) -> ParticleSet:
-    """One time step of a dump (``index``, default 0; negative counts from the end).
-
-    A non-negative ``index`` scans headers only up to that step. ``step=`` is the older
-    name of ``index``. See the module docstring for how columns map to positions, radii
-    and attributes.
-    """
-    k = resolve_index(index, step, "step", "read_lammps_dump")
-    return read_one(ReadRequest.of(path, default_radius, attributes), k, _find_step, _load_step)
-
-
-def open_lammps_series(
-    path: str | os.PathLike[str],
-    default_radius: float = DEFAULT_RADIUS,
-    attributes: Sequence[str] | None = None,
-) -> TimeSeries:
-    """Every time step of a dump as a lazy TimeSeries (times = the TIMESTEP values).
-
-    The file is scanned once for the byte offsets of the steps; indexing the
-    series parses only that step. Headers (columns, attribute choice) are
-    checked for every step up front.
-    """
-    request = ReadRequest.of(path, default_radius, attributes)
-    path = request.path
-    steps = scan_lammps_dump(path)
+def _check_series(path: str, steps: list[DumpStep], attributes: Sequence[str] | None) -> None:
+    """A series needs increasing timesteps, and every step's columns must serve ``attributes``."""
     for prev, s in zip(steps, steps[1:], strict=False):
         if s.timestep <= prev.timestep:
             raise FormatError(
@@ -460,13 +403,22 @@ def open_lammps_series(
             )
     for s in steps:
         _plan(path, s, attributes)
-    times = [s.timestep for s in steps]
-    return lazy_series(request, steps, _load_step, times)
+
+
+DUMPS = StepFile("read_lammps_dump", "step", "the dump holds",
+                 lambda path, buf: _Scanner(path, buf).steps(), _check_series, _load_step,
+                 lambda steps: [s.timestep for s in steps])  # fmt: skip
+# The readers (StepFile's methods; see the module docstring for how columns become a
+# ParticleSet): one step (``index``, or the older ``step=``), a lazy series whose times
+# are the TIMESTEP values, and the header scan.
+read_lammps_dump = DUMPS.read
+open_lammps_series = DUMPS.series
+scan_lammps_dump = DUMPS.scan
 
 
 def lammps_columns(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
     """The columns of a dump's first step as (name, role) (see io.scene_columns)."""
-    step = _find_step(os.fspath(path), 0)
+    step = DUMPS.find(os.fspath(path), 0)
     coords = next((t for t in COORDINATE_COLUMNS if set(t) <= set(step.columns)), ())
     radius = next((c for c in ("radius", "diameter") if c in step.columns), None)
     fields = step.first_row.split()

@@ -36,20 +36,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..particles import DEFAULT_RADIUS, EmptyStepError, ParticleSet, TimeSeries
+from ..particles import EmptyStepError, ParticleSet
 from ._text import (
     LineCursor,
     ReadRequest,
+    StepFile,
     TextTable,
     choose_attributes,
-    lazy_series,
     locate_bad_row,
-    mapped,
     parse_columns,
-    pick_indexed,
-    read_one,
     read_span,
-    resolve_index,
     shorten,
 )
 from .errors import FormatError
@@ -223,13 +219,6 @@ def _frames(path: str, buf: bytes | mmap.mmap) -> Iterator[XyzFrame]:
         raise FormatError(path, "no frame: the file is empty")
 
 
-def scan_xyz(path: str | os.PathLike[str]) -> list[XyzFrame]:
-    """Index every frame of an XYZ file (atom lines are counted, not parsed)."""
-    path = os.fspath(path)
-    with mapped(path) as buf:
-        return list(_frames(path, buf))
-
-
 # -- loading one frame --------------------------------------------------------------------------
 
 
@@ -320,41 +309,23 @@ def _logical(path: str, frame: XyzFrame, tokens: np.ndarray, name: str) -> np.nd
     return true.astype(np.float32)
 
 
-def _find_frame(path: str, frame: int) -> XyzFrame:
-    with mapped(path) as buf:
-        return pick_indexed(path, _frames(path, buf), frame, "frame", "the file holds")
-
-
-def read_xyz(
-    path: str | os.PathLike[str],
-    index: int | None = None,
-    default_radius: float = DEFAULT_RADIUS,
-    attributes: Sequence[str] | None = None,
-    *,
-    frame: int | None = None,
-) -> ParticleSet:
-    """One frame of an (extended) XYZ file (``index``, default 0; negative counts from the
-    end); ``frame=`` is the older name of ``index``."""
-    k = resolve_index(index, frame, "frame", "read_xyz")
-    return read_one(ReadRequest.of(path, default_radius, attributes), k, _find_frame, _load_frame)
-
-
-def open_xyz_series(
-    path: str | os.PathLike[str],
-    default_radius: float = DEFAULT_RADIUS,
-    attributes: Sequence[str] | None = None,
-) -> TimeSeries:
-    """Every frame as a lazy TimeSeries: one scan for offsets, each frame parsed when indexed."""
-    request = ReadRequest.of(path, default_radius, attributes)
-    frames = scan_xyz(request.path)
+def _check_series(path: str, frames: list[XyzFrame], attributes: Sequence[str] | None) -> None:
+    """Every frame's properties must serve ``attributes``."""
     for f in frames:
-        _choose(request.path, f, attributes)
-    return lazy_series(request, frames, _load_frame)
+        _choose(path, f, attributes)
+
+
+FRAMES = StepFile("read_xyz", "frame", "the file holds", _frames, _check_series, _load_frame)
+# The readers (StepFile's methods): one frame (``index``, or the older ``frame=``), a lazy
+# series, and the header scan.
+read_xyz = FRAMES.read
+open_xyz_series = FRAMES.series
+scan_xyz = FRAMES.scan
 
 
 def xyz_columns(path: str | os.PathLike[str]) -> list[tuple[str, str]]:
     """The properties of a file's first frame as (name, role) (see io.scene_columns)."""
-    frame = _find_frame(os.fspath(path), 0)
+    frame = FRAMES.find(os.fspath(path), 0)
     radius = _radius_property(frame)
     out = []
     for p in frame.properties:
