@@ -72,6 +72,8 @@ MAX_AO_SAMPLES = 64  # n x n rays per set, at most 64 x 64
 # sign on the major axis are traced again one ray a lane; on JP8 at 1024^2, 4 x 4 AO rays
 # took about half the time with one ray a lane (experiments/bench_ambient_occlusion.py).
 AO_RAYS_PER_LANE = 1
+_SAMPLING_OPTIONS = ("sets", "first_set", "seed", "rays_per_lane", "key")  # ao_rays' keywords
+_TRAVERSAL_OPTIONS = ("culling", "ranges", "range_macrocells", "frozen")  # trace_ao_rays'
 
 
 @dataclass
@@ -198,22 +200,23 @@ def ambient_occlusion(
     d: Array3f,
     n: int,
     distance: float,
-    *,
-    culling: bool = True,
-    ranges: dict[int, tuple[float, float]] | None = None,
-    range_macrocells: bool = True,
-    frozen: bool = FREEZE_SECONDARY,
-    **sampling: Any,
+    **options: Any,
 ) -> Float:
     """AO of every primary ray: the unoccluded fraction of its ``sets * n^2`` rays (1 on a
-    miss). The sum runs in sample order, so the result is deterministic. ``sampling``:
-    :func:`ao_rays`' ``sets``, ``first_set``, ``seed``, ``rays_per_lane`` and ``key``;
-    ``frozen``: the traversal replayed (``traversal/frozen.py``)."""
+    miss). The sum runs in sample order, so the result is deterministic.
+
+    ``options``: :func:`ao_rays`' ``sets``, ``first_set``, ``seed``, ``rays_per_lane`` and
+    ``key``, and :func:`trace_ao_rays`' ``culling``, ``ranges``, ``range_macrocells`` and
+    ``frozen`` (the traversal replayed, ``traversal/frozen.py``).
+    """
+    sampling = {k: options.pop(k) for k in _SAMPLING_OPTIONS if k in options}
+    unknown = sorted(set(options) - set(_TRAVERSAL_OPTIONS))
+    if unknown:
+        raise TypeError(f"ambient_occlusion() got an unexpected keyword argument {unknown[0]!r}")
     rays = ao_rays(hits, o, d, n, distance, **sampling)
     if rays.rays.hit_count == 0:
         return dr.full(Float, 1.0, rays.rays.count)
-    open_ = trace_ao_rays(grid, rays, culling=culling, ranges=ranges,
-                          range_macrocells=range_macrocells, frozen=frozen)  # fmt: skip
+    open_ = trace_ao_rays(grid, rays, **options)
     (count,) = sum_per_hit((dr.select(open_, 1.0, 0.0),), rays.rays)
     return per_primary_ray(count / Float(rays.rays.per_hit), rays.rays, 1.0)
 

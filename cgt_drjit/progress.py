@@ -26,7 +26,7 @@ import sys
 import threading
 import time
 from types import TracebackType
-from typing import TextIO
+from typing import Any, TextIO
 
 __all__ = ["DEFAULT_DELAY", "Progress", "enabled", "progress"]
 
@@ -143,13 +143,9 @@ class Progress:
             self._draw("failed" if exc_type is not None else "done", end="\n")
 
 
-def progress(
-    label: str,
-    steps: int | None = None,
-    *,
-    stream: TextIO | None = None,
-    force: bool | None = None,
-    delay: float | None = None,
-) -> Progress:
-    """A progress bar for one step (``with progress(label) [as bar]:``; module notes)."""
-    return Progress(label, steps, stream=stream, force=force, delay=delay)
+def progress(label: str, steps: int | None = None, **options: Any) -> Progress:
+    """A progress bar for one step (``with progress(label) [as bar]:``; module notes).
+
+    ``options``: Progress' keywords ``stream``, ``force`` and ``delay``.
+    """
+    return Progress(label, steps, **options)

@@ -134,6 +134,18 @@ class Light:
         """The matching Mitsuba 3 scene entry (an emitter, or an emitting shape)."""
         raise NotImplementedError
 
+    def _check_fields(self, vectors: tuple[str, ...], colours: tuple[str, ...]) -> None:
+        """Check the named 3-vector and RGB fields and store them as float tuples."""
+        for name in vectors:
+            object.__setattr__(self, name, _vec3(getattr(self, name), self.source, name))
+        for name in colours:
+            object.__setattr__(self, name, _rgb(getattr(self, name), self.source, name))
+
+    def _emitter(self, vector: str, colour: str) -> dict[str, Any]:
+        """A Mitsuba emitter of this type with one 3-vector and one RGB parameter."""
+        rgb = {"type": "rgb", "value": list(getattr(self, colour))}
+        return {"type": self.type, vector: list(getattr(self, vector)), colour: rgb}
+
 
 @dataclass(frozen=True)
 class Headlight(Light):
@@ -157,15 +169,10 @@ class PointLight(Light):
     intensity: Vec3
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position", _vec3(self.position, self.source, "position"))
-        object.__setattr__(self, "intensity", _rgb(self.intensity, self.source, "intensity"))
+        self._check_fields(("position",), ("intensity",))
 
     def to_mitsuba(self) -> dict[str, Any]:
-        return {
-            "type": "point",
-            "position": list(self.position),
-            "intensity": {"type": "rgb", "value": list(self.intensity)},
-        }
+        return self._emitter("position", "intensity")
 
 
 @dataclass(frozen=True)
@@ -177,10 +184,8 @@ class DirectionalLight(Light):
     irradiance: Vec3
 
     def __post_init__(self) -> None:
-        direction = _vec3(self.direction, self.source, "direction")
-        _nonzero(direction, self.source, "direction")
-        object.__setattr__(self, "direction", direction)
-        object.__setattr__(self, "irradiance", _rgb(self.irradiance, self.source, "irradiance"))
+        self._check_fields(("direction",), ("irradiance",))
+        _nonzero(self.direction, self.source, "direction")
 
     def towards_light(self) -> np.ndarray:
         """Unit vector from a surface towards the light (minus the travel direction)."""
@@ -188,11 +193,7 @@ class DirectionalLight(Light):
         return -d / np.linalg.norm(d)
 
     def to_mitsuba(self) -> dict[str, Any]:
-        return {
-            "type": "directional",
-            "direction": list(self.direction),
-            "irradiance": {"type": "rgb", "value": list(self.irradiance)},
-        }
+        return self._emitter("direction", "irradiance")
 
 
 @dataclass(frozen=True)
@@ -206,10 +207,8 @@ class RectangleLight(Light):
     radiance: Vec3
 
     def __post_init__(self) -> None:
-        src = self.source
-        center = _vec3(self.center, src, "center")
-        edge_u = _vec3(self.edge_u, src, "edge_u")
-        edge_v = _vec3(self.edge_v, src, "edge_v")
+        self._check_fields(("center", "edge_u", "edge_v"), ("radiance",))
+        src, edge_u, edge_v = self.source, self.edge_u, self.edge_v
         _nonzero(edge_u, src, "edge_u")
         _nonzero(edge_v, src, "edge_v")
         sine = np.linalg.norm(np.cross(edge_u, edge_v)) / (
@@ -220,10 +219,6 @@ class RectangleLight(Light):
                 f"{src}: fields 'edge_u' {list(edge_u)} and 'edge_v' {list(edge_v)} are "
                 "parallel: the rectangle has no area"
             )
-        object.__setattr__(self, "center", center)
-        object.__setattr__(self, "edge_u", edge_u)
-        object.__setattr__(self, "edge_v", edge_v)
-        object.__setattr__(self, "radiance", _rgb(self.radiance, src, "radiance"))
 
     @property
     def normal(self) -> np.ndarray:
