@@ -73,10 +73,8 @@ class Light:
     """Base of the light types; ``Light.from_dict`` / ``Light.load`` pick the type by name."""
 
     type: ClassVar[str] = ""
+    colour: ClassVar[str] = ""  # the RGB field; every other field is a 3-vector
     source: str = field(default="<memory>", compare=False, repr=False, kw_only=True)
-
-    def __post_init__(self) -> None:
-        """Validate and normalise the fields (vectors to float triples)."""
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
@@ -130,21 +128,21 @@ class Light:
         """Write the light as JSON (the schema of to_dict)."""
         write_json(path, self.to_dict())
 
+    def __post_init__(self) -> None:
+        """Validate and normalise the fields: 3-vectors, and the RGB ``colour`` one, stored as
+        float triples (subclasses add their own checks after this)."""
+        for name in self.field_names():
+            check = _rgb if name == self.colour else _vec3
+            object.__setattr__(self, name, check(getattr(self, name), self.source, name))
+
     def to_mitsuba(self) -> dict[str, Any]:
-        """The matching Mitsuba 3 scene entry (an emitter, or an emitting shape)."""
-        raise NotImplementedError
-
-    def _check_fields(self, vectors: tuple[str, ...], colours: tuple[str, ...]) -> None:
-        """Check the named 3-vector and RGB fields and store them as float tuples."""
-        for name in vectors:
-            object.__setattr__(self, name, _vec3(getattr(self, name), self.source, name))
-        for name in colours:
-            object.__setattr__(self, name, _rgb(getattr(self, name), self.source, name))
-
-    def _emitter(self, vector: str, colour: str) -> dict[str, Any]:
-        """A Mitsuba emitter of this type with one 3-vector and one RGB parameter."""
-        rgb = {"type": "rgb", "value": list(getattr(self, colour))}
-        return {"type": self.type, vector: list(getattr(self, vector)), colour: rgb}
+        """The matching Mitsuba 3 scene entry (an emitter, or an emitting shape); by default
+        the emitter of this ``type`` with the light's fields (the colour as an RGB)."""
+        entry: dict[str, Any] = {"type": self.type}
+        for name in self.field_names():
+            value = list(getattr(self, name))
+            entry[name] = {"type": "rgb", "value": value} if name == self.colour else value
+        return entry
 
 
 @dataclass(frozen=True)
@@ -165,14 +163,9 @@ class PointLight(Light):
     """An isotropic point light of ``intensity`` (W/sr per channel) at ``position``."""
 
     type: ClassVar[str] = "point"
+    colour: ClassVar[str] = "intensity"
     position: Vec3
     intensity: Vec3
-
-    def __post_init__(self) -> None:
-        self._check_fields(("position",), ("intensity",))
-
-    def to_mitsuba(self) -> dict[str, Any]:
-        return self._emitter("position", "intensity")
 
 
 @dataclass(frozen=True)
@@ -180,11 +173,12 @@ class DirectionalLight(Light):
     """A distant light travelling along ``direction`` with ``irradiance`` (W/m^2)."""
 
     type: ClassVar[str] = "directional"
+    colour: ClassVar[str] = "irradiance"
     direction: Vec3
     irradiance: Vec3
 
     def __post_init__(self) -> None:
-        self._check_fields(("direction",), ("irradiance",))
+        super().__post_init__()
         _nonzero(self.direction, self.source, "direction")
 
     def towards_light(self) -> np.ndarray:
@@ -192,22 +186,20 @@ class DirectionalLight(Light):
         d = np.asarray(self.direction, dtype=np.float64)
         return -d / np.linalg.norm(d)
 
-    def to_mitsuba(self) -> dict[str, Any]:
-        return self._emitter("direction", "irradiance")
-
 
 @dataclass(frozen=True)
 class RectangleLight(Light):
     """A one-sided parallelogram emitter: corners center +- edge_u/2 +- edge_v/2."""
 
     type: ClassVar[str] = "rectangle"
+    colour: ClassVar[str] = "radiance"
     center: Vec3
     edge_u: Vec3
     edge_v: Vec3
     radiance: Vec3
 
     def __post_init__(self) -> None:
-        self._check_fields(("center", "edge_u", "edge_v"), ("radiance",))
+        super().__post_init__()
         src, edge_u, edge_v = self.source, self.edge_u, self.edge_v
         _nonzero(edge_u, src, "edge_u")
         _nonzero(edge_v, src, "edge_v")

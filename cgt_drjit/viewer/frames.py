@@ -104,6 +104,7 @@ class PageView:
         self.delivered: list[float] = []  # wall-clock times of the last frames (frames/s)
 
 
+@dataclass(eq=False)
 class RenderLoop:
     """The render thread: picks the next frame any page needs and delivers it.
 
@@ -111,21 +112,14 @@ class RenderLoop:
     step)`` when playing advanced a page's step.
     """
 
-    def __init__(
-        self,
-        scene: SceneSource,
-        base: Settings,
-        light: Light,
-        deliver: Callable[[int, FrameResult], None],
-        step_changed: Callable[[int, int], None] = lambda page, step: None,
-        rest_s: float = REST_S,
-    ) -> None:
-        self.scene = scene
-        self.base = base
-        self.light = light
-        self.deliver = deliver
-        self.step_changed = step_changed
-        self.rest_s = rest_s
+    scene: SceneSource
+    base: Settings
+    light: Light
+    deliver: Callable[[int, FrameResult], None]
+    step_changed: Callable[[int, int], None] = lambda page, step: None
+    rest_s: float = REST_S
+
+    def __post_init__(self) -> None:
         self.pages: dict[int, PageView] = {}
         self.cond = threading.Condition()
         self.errors: list[str] = []

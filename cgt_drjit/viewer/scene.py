@@ -37,20 +37,17 @@ class StepGrid:
     load_ms: float
 
 
+@dataclass(eq=False)
 class SceneSource:
     """A TimeSeries (one step for a single scene) with per-step grids built on demand."""
 
-    def __init__(
-        self,
-        series: TimeSeries,
-        name: str,
-        lambda_: float = DEFAULT_LAMBDA,
-        macrocell: int = DEFAULT_MACROCELL,
-    ) -> None:
-        self.series = series
-        self.name = name
-        self.lambda_ = lambda_
-        self.macrocell = macrocell
+    series: TimeSeries
+    name: str
+    lambda_: float = DEFAULT_LAMBDA
+    macrocell: int = DEFAULT_MACROCELL
+
+    def __post_init__(self) -> None:
+        series = self.series
         first = series[0]
         self.bounds = tuple(np.asarray(b, dtype=float) for b in first.bounds)
         self.limits = Limits(
