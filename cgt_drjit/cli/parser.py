@@ -80,10 +80,10 @@ def _size(text: str) -> tuple[int, int]:
 
 def build_parser() -> argparse.ArgumentParser:
     from ..camera import DEFAULT_SIZE
-    from ..framing import VIEWS
     from ..colormaps import colormap_names
+    from ..framing import VIEWS
     from ..grid.layout import DEFAULT_LAMBDA, DEFAULT_MACROCELL
-    from ..io.lammps import DEFAULT_RADIUS
+    from ..particles import DEFAULT_RADIUS
     from ..render import METHODS, Settings
 
     default = Settings()  # every render option defaults to what Settings() renders

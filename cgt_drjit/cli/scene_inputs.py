@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..io.lammps import DEFAULT_RADIUS
+from ..particles import DEFAULT_RADIUS
 from .checks import check_attributes, parse_cull
 from .parser import MAX_IMAGE_SIDE, MAX_RAYS, UsageError
 
