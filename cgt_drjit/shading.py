@@ -70,10 +70,12 @@ def _nonzero(v: Vec3, source: str, name: str) -> None:
 
 @dataclass(frozen=True)
 class Light:
-    """Base of the light types; ``Light.from_dict`` / ``Light.load`` pick the type by name."""
+    """Base of the light types; ``Light.from_dict`` / ``Light.load`` pick the type by name.
+
+    A light's fields are 3-vectors, then its RGB colour (intensity, irradiance, radiance).
+    """
 
     type: ClassVar[str] = ""
-    colour: ClassVar[str] = ""  # the RGB field; every other field is a 3-vector
     source: str = field(default="<memory>", compare=False, repr=False, kw_only=True)
 
     @classmethod
@@ -129,19 +131,21 @@ class Light:
         write_json(path, self.to_dict())
 
     def __post_init__(self) -> None:
-        """Validate and normalise the fields: 3-vectors, and the RGB ``colour`` one, stored as
-        float triples (subclasses add their own checks after this)."""
-        for name in self.field_names():
-            check = _rgb if name == self.colour else _vec3
+        """Validate and normalise the fields: 3-vectors, and the RGB colour (the last field),
+        stored as float triples (subclasses add their own checks after this)."""
+        names = self.field_names()
+        for name in names:
+            check = _rgb if name == names[-1] else _vec3
             object.__setattr__(self, name, check(getattr(self, name), self.source, name))
 
     def to_mitsuba(self) -> dict[str, Any]:
         """The matching Mitsuba 3 scene entry (an emitter, or an emitting shape); by default
         the emitter of this ``type`` with the light's fields (the colour as an RGB)."""
         entry: dict[str, Any] = {"type": self.type}
-        for name in self.field_names():
+        names = self.field_names()
+        for name in names:
             value = list(getattr(self, name))
-            entry[name] = {"type": "rgb", "value": value} if name == self.colour else value
+            entry[name] = {"type": "rgb", "value": value} if name == names[-1] else value
         return entry
 
 
@@ -163,7 +167,6 @@ class PointLight(Light):
     """An isotropic point light of ``intensity`` (W/sr per channel) at ``position``."""
 
     type: ClassVar[str] = "point"
-    colour: ClassVar[str] = "intensity"
     position: Vec3
     intensity: Vec3
 
@@ -173,7 +176,6 @@ class DirectionalLight(Light):
     """A distant light travelling along ``direction`` with ``irradiance`` (W/m^2)."""
 
     type: ClassVar[str] = "directional"
-    colour: ClassVar[str] = "irradiance"
     direction: Vec3
     irradiance: Vec3
 
@@ -192,7 +194,6 @@ class RectangleLight(Light):
     """A one-sided parallelogram emitter: corners center +- edge_u/2 +- edge_v/2."""
 
     type: ClassVar[str] = "rectangle"
-    colour: ClassVar[str] = "radiance"
     center: Vec3
     edge_u: Vec3
     edge_v: Vec3
