@@ -13,8 +13,7 @@ from cgt_drjit.colormaps import apply_colormap_numpy, colormap
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.render import Settings, render
 from cgt_drjit.shading import PointLight
-
-NO_HIT = 0xFFFFFFFF
+from cgt_drjit.traversal import NO_HIT
 
 
 def scene():
