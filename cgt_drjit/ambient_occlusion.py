@@ -70,7 +70,7 @@ MAX_AO_SAMPLES = 64  # n x n rays per set, at most 64 x 64
 # One AO ray per Dr.Jit lane: AO rays of a hit spread over the whole hemisphere, so four in
 # a lane (the shadow rays' mapping) make a wide frustum, and lanes whose rays disagree in
 # sign on the major axis are traced again one ray a lane; on JP8 at 1024^2, 4 x 4 AO rays
-# took about half the time with one ray a lane (experiments/bench_ambient_occlusion.py).
+# took about half the time with one ray a lane (experiments/bench/bench_ambient_occlusion.py).
 AO_RAYS_PER_LANE = 1
 _SAMPLING_OPTIONS = ("sets", "first_set", "seed", "rays_per_lane", "key")  # ao_rays' keywords
 _TRAVERSAL_OPTIONS = ("culling", "ranges", "range_macrocells", "frozen")  # trace_ao_rays'

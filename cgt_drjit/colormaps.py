@@ -1,8 +1,8 @@
 """Named colour maps as RGB lookup tables, and their application to attribute values.
 
-The tables are matplotlib's maps sampled to 256 entries by ``experiments/export_colormaps.py``
-and shipped in ``cgt_drjit/data/colormaps.npz``, so rendering needs no matplotlib. Entry i of
-a table is the map at i / (K - 1).
+The tables are matplotlib's maps sampled to 256 entries by
+``experiments/figures/export_colormaps.py`` and shipped in ``cgt_drjit/data/colormaps.npz``,
+so rendering needs no matplotlib. Entry i of a table is the map at i / (K - 1).
 
 Colour spaces: matplotlib's values are sRGB-encoded (what a screen shows), while the renderer
 shades in linear RGB and its PNG writer encodes linear to sRGB. So :func:`colormap` gives the

@@ -1,5 +1,5 @@
 """Validation of every traversal against Mitsuba 3 on the same rays (shared by tests and
-``experiments/validate_mitsuba.py``).
+``experiments/bench/validate_mitsuba.py``).
 
 Three scene kinds: uniform random spheres, a packed paper analog (the Cylinder
 lattice), and polydisperse radii. Mitsuba renders them as ``sphere`` shapes (its

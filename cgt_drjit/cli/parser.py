@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..io._text import is_number
+
 EXIT_BAD_INPUT = 2
 MAX_IMAGE_SIDE = 16384  # pixels, --width / --height / a camera file's size
 MAX_SHADOW_SAMPLES = 64  # --shadows N: at most 64 x 64 shadow rays a hit
@@ -29,14 +31,6 @@ class _Parser(argparse.ArgumentParser):
         return super().parse_known_args(_join_view(args), namespace)
 
 
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
 def _join_view(args: list[str] | None) -> list[str]:
     """``--view AZ EL`` as one token, so that --view takes one value (a preset name or
     the two angles) and never swallows the scene that may follow it."""
@@ -45,7 +39,7 @@ def _join_view(args: list[str] | None) -> list[str]:
     while i < len(args):
         if args[i] == "--view":
             pair = args[i + 1 : i + 3]
-            if len(pair) == 2 and all(map(_is_number, pair)):
+            if len(pair) == 2 and all(map(is_number, pair)):
                 out.append(f"--view={pair[0]} {pair[1]}")
                 i += 3
                 continue

@@ -49,7 +49,7 @@ def load_particles(args: argparse.Namespace):
         step = args.step if args.timestep is None else _step_of_timestep(path, args.timestep)
         radius = DEFAULT_RADIUS if args.radius is None else args.radius
         try:
-            particles = load_scene(path, step=step, attributes=wanted, default_radius=radius,
+            particles = load_scene(path, index=step, attributes=wanted, default_radius=radius,
                                    reader=args.reader)  # fmt: skip
         except IndexError as exc:  # the step is out of range; the message names the file
             raise UsageError(f"--step {args.step}: {exc}") from exc

@@ -37,9 +37,10 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import drjit as dr
-from drjit.llvm import Array3f, Array4f, Bool, Float, Int32, UInt32
+from drjit.llvm import Array3f, Bool, Float, Int32, UInt32
 
 from ..grid.layout import GridParams
+from ..grid.particle_data import fetch_sphere
 from ..grid.sphere_center import SphereCenterGrid
 from ..grid.standard import StandardGrid
 from .counters import STAT_NAMES, WORK, count, new_counters
@@ -389,7 +390,7 @@ def _fetch_and_cull(
     rec = p if refs is None else dr.gather(UInt32, refs, p, active)
     seen = Mailbox.holds(box, rec)
     active = Bool(active) & ~seen
-    sphere = dr.gather(Array4f, records, rec * 2, active)
+    sphere = fetch_sphere(records, rec, active)
     wanted = in_range(records, rec, skip, active)
     center = Array3f(sphere.x, sphere.y, sphere.z)
     r = sphere.w

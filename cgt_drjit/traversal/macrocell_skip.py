@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import drjit as dr
 from drjit.llvm import Array4f, Bool, Float, Int32, UInt32
 
+from ..grid.particle_data import fetch_attributes
 from .kernel_grid import KernelGrid
 
 
@@ -70,7 +71,7 @@ def in_range(records: Float, rec: UInt32, skip: MacrocellSkip, active: Bool) -> 
     if dr.hint(skip.compiled_in, mode="scalar"):
         check = skip.on & active
         while check:  # runs at most once, and not at all while no range is set
-            values = dr.gather(Array4f, records, rec * 2 + 1)
+            values = fetch_attributes(records, rec)
             ok = dr.all((values >= skip.lo) & (values <= skip.hi))
             check = Bool(False)
     return ok
