@@ -120,6 +120,44 @@ def shot(pg) -> np.ndarray:
     return iio.imread(io.BytesIO(pg.screenshot(clip=IMAGE)))[..., :3].astype(np.int16)
 
 
+def steady_shot(pg, timeout: float = TIMEOUT_S) -> np.ndarray:
+    """A screenshot once the browser has drawn the last frame: two shots 300 ms apart that
+    agree (the frame counter can show a frame before its image is decoded and drawn)."""
+    deadline = time.monotonic() + timeout
+    last = shot(pg)
+    while time.monotonic() < deadline:
+        pg.wait_for_timeout(300)
+        now = shot(pg)
+        if np.array_equal(now, last):
+            return now
+        last = now
+    raise AssertionError("the page's image kept changing")
+
+
+def jpeg_sent(rgb: np.ndarray) -> np.ndarray:
+    """The image the viewer sends for a linear RGB frame, decoded (8-bit sRGB, its JPEG)."""
+    import imageio.v3 as iio
+    from viser._scene_api import _encode_image_binary
+
+    from cgt_drjit.viewer.app import JPEG_QUALITY, srgb8_display
+
+    _, data = _encode_image_binary(srgb8_display(rgb), "jpeg", jpeg_quality=JPEG_QUALITY)
+    return iio.imread(io.BytesIO(data))[..., :3].astype(np.int16)
+
+
+def all_passes(pg, server):
+    """The server's frame once every pass at rest is accumulated (a final frame may hold
+    fewer passes, with noisier shadows), with the page showing it; returns that frame."""
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline:
+        last = server.view.last
+        if last and last.final and last.passes == server.settings.passes:
+            wait_final(pg, after=server.frames - 1)
+            return last
+        pg.wait_for_timeout(100)
+    raise AssertionError(f"no frame with all {server.settings.passes} passes; last {last}")
+
+
 def changed(a: np.ndarray, b: np.ndarray) -> float:
     """Fraction of pixels that differ by more than 24/255 in some channel."""
     return float((np.abs(a - b).max(axis=-1) > 24).mean())
@@ -328,22 +366,24 @@ def test_09_ao_rays_change_the_image(page, viewer):
     carry ambient occlusion, which darkens the crevices between particles in the image
     the browser shows (the headlight's ambient term is 0.15: a few levels of 255 each)."""
     server = settled(page, viewer)
-    before, camera, plain = shot(page), server.view.camera, server.view.last.rgb
+    before, camera, plain = steady_shot(page), server.view.camera, server.view.last.rgb
     # a click on the slider's track (arrow keys would also turn viser's camera)
     box = page.locator(f"[id='{widget_id(page, 'AO rays N')}']").bounding_box()
     page.mouse.click(box["x"] + box["width"] * 1.2 / MAX_AO, box["y"] + box["height"] / 2)
     deadline = time.monotonic() + TIMEOUT_S
-    while time.monotonic() < deadline:  # the server has rendered the last AO pass
-        last = server.view.last
-        if server.settings.ao > 0 and last and last.final and last.passes == server.settings.passes:
-            break
+    while time.monotonic() < deadline and server.settings.ao == 0:
         page.wait_for_timeout(100)
-    else:
-        raise AssertionError(f"no final AO frame; AO N {server.settings.ao}, last {last}")
-    wait_final(page, after=server.frames - 1)  # and the page shows it
-    after = shot(page)
+    assert server.settings.ao > 0, "the click did not turn AO on"
+    last = all_passes(page, server)  # the last AO pass rendered, and the page shows it
+    after = steady_shot(page)
     assert server.view.camera == camera  # the same view, only AO changed
     assert np.all(last.rgb <= plain + 1e-6)  # AO only takes light away ...
+    # ... also in the JPEG images the page is sent (measured: 0.1 % of pixels brighter by
+    # over 8/255, JPEG ringing at the silhouettes; 8.4 % darker) ...
+    sent = (jpeg_sent(plain) - jpeg_sent(last.rgb)).max(axis=-1)
+    assert (sent < -8).mean() < 0.005 and (sent > 8).mean() > 0.04
+    # ... and the page shows the darker image (measured: 12.8 % of the screen's pixels
+    # darker by over 8/255; 0.9 % brighter, the ringing spread by the browser's upscaling).
     darker = (before - after).max(axis=-1)
-    assert (darker > 8).mean() > 0.04  # ... 9 % of the pixels by over 8/255 when measured
-    assert (darker < -8).mean() < 0.005  # (JPEG noise aside)
+    assert (darker > 8).mean() > 0.04
+    assert (darker < -8).mean() < 0.25 * (darker > 8).mean()
