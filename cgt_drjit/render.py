@@ -9,7 +9,13 @@ camera or new settings compile nothing.
 Settings           type    default   meaning
 =================  ======  ========  ===================================================
 method             str     "cgt"     "cgt" (sphere-center grid), "standard" (CGT over the
-                                     standard grid) or "single" (per-ray 3D-DDA)
+                                     standard grid), "single" (per-ray 3D-DDA) or
+                                     "impostor" (screen-space splatting of each sphere's
+                                     projected rectangle, exact per pixel: impostor.py;
+                                     its shadow and AO rays use the grid's CGT)
+splat_mode         str     "atomic"  impostor nearest hit: "atomic" (minimum of a packed
+                                     (t, record) key per pixel) or "tiles" (binning)
+splat_tile         int     4         tile edge of splat_mode "tiles"
 packet             int     2         packet edge P (P x P rays share a frustum)
 unroll             int     2         kernel mapping: U x U rays unrolled in each lane (U
                                      divides P); 1 = one lane per ray. 2 x 2 packets, each
@@ -76,13 +82,15 @@ from .ambient_occlusion import ambient_occlusion, check_ao, default_ao_distance
 from .camera import Camera
 from .colormaps import apply_colormap, colormap, colormap_names, lut_to_drjit
 from .grid import SphereCenterGrid, StandardGrid
+from .impostor import DEFAULT_MODE, DEFAULT_TILE, Projection, check_mode, splat
 from .shading import Headlight, Light, shade
 from .shadows import shadow_visibility
 from .traversal import NO_HIT, Hits, trace_cgt, trace_single_ray
 from .traversal.frozen import trace_cgt_frozen, trace_single_ray_frozen
+from .traversal.hits import finish_hits
 from .traversal.work_order import PacketWork, packet_order, packet_work
 
-METHODS = ("cgt", "standard", "single")
+METHODS = ("cgt", "standard", "single", "impostor")
 LANE_ORDERS = ("tile", "work")
 
 
@@ -114,10 +122,16 @@ class Settings:
     ao_set: int = 0
     ambient: float = 0.15
     background: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    splat_mode: str = DEFAULT_MODE
+    splat_tile: int = DEFAULT_TILE
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"settings: method is {self.method!r}; expected one of {METHODS}")
+        try:
+            check_mode(self.splat_mode, self.splat_tile)
+        except ValueError as exc:
+            raise ValueError(f"settings: {exc}") from None
         if not isinstance(self.packet, int) or not 1 <= self.packet <= 64:
             raise ValueError(f"settings: packet is {self.packet!r}; expected an int in 1..64")
         if self.unroll not in (1, 2, 4) or self.packet % self.unroll:
@@ -183,7 +197,8 @@ class Frame:
 
 
 def grid_for_method(method: str) -> type[SphereCenterGrid] | type[StandardGrid]:
-    """The grid a method traverses: CGT and single-ray use the sphere-center grid."""
+    """The grid a method traverses: CGT and single-ray use the sphere-center grid (so do
+    impostors, which splat its records and trace their shadow and AO rays with its CGT)."""
     if method not in METHODS:
         raise ValueError(f"method is {method!r}; expected one of {METHODS}")
     return StandardGrid if method == "standard" else SphereCenterGrid
@@ -197,15 +212,21 @@ def trace(
     settings: Settings,
     lane_work: bool = False,
     parallel: bool = False,
+    camera: Camera | None = None,
 ) -> Hits:
     """Nearest hits of rays ordered as ``camera.generate_rays("tile", tile, unroll)``, where
     ``tile`` is ``packet`` or (when a lane is a whole packet) any multiple of it, or of
     whole packets of them in any order. ``lane_work``: also each lane's loop iterations
-    (CGT methods only). ``parallel``: parallel rays from their own origins (orthographic)."""
+    (CGT methods only). ``parallel``: parallel rays from their own origins (orthographic).
+    ``method="impostor"`` needs ``camera`` and its rays in scanline order."""
     expected = grid_for_method(settings.method)
     if settings.method != "single" and not isinstance(grid, expected):
         raise TypeError(f"method {settings.method!r} needs a {expected.__name__}")
     ranges = attribute_ranges(grid, settings.cull)
+    if settings.method == "impostor":
+        if camera is None:
+            raise ValueError("the impostor method splats into a camera's image: pass camera")
+        return trace_impostor(grid, camera, o, d, settings, ranges)
     if settings.method == "single":
         if ranges:
             raise ValueError("range culling is not available with the single-ray method")
@@ -218,6 +239,23 @@ def trace(
                      culling=settings.culling, stats=settings.stats, flat=settings.flat,
                      ranges=ranges, range_macrocells=settings.range_macrocells,
                      lane_work=lane_work, parallel=parallel)  # fmt: skip
+
+
+def trace_impostor(
+    grid: SphereCenterGrid,
+    camera: Camera,
+    o: Array3f,
+    d: Array3f,
+    settings: Settings,
+    ranges: dict[int, tuple[float, float]],
+) -> Hits:
+    """Hits of ``camera``'s scanline rays (o, d) by splatting the grid's records."""
+    origin = dr.opaque(Array3f, list(camera.origin)) if not camera.orthographic else o
+    s = splat(grid.records, grid.n, Projection.from_camera(camera), d, origin,
+              mode=settings.splat_mode, tile=settings.splat_tile, ranges=ranges)  # fmt: skip
+    t, ids, normal = finish_hits(o, d, s.t, s.record, grid.records, grid.ids)
+    stats = {"fragments": s.fragments} if settings.stats else {}
+    return Hits(t, ids, normal, stats, record=s.record)
 
 
 def attribute_ranges(grid, cull) -> dict[int, tuple[float, float]]:
@@ -331,7 +369,7 @@ def render(
     """
     check_projection(camera, settings)
     w, h = camera.width, camera.height
-    by_work = settings.lane_order == "work" and settings.method != "single"
+    by_work = settings.lane_order == "work" and settings.method not in ("single", "impostor")
     layout = (w, h, settings.method, settings.ray_tile, settings.packet, settings.unroll)
     order, sort_ms = None, 0.0
     if by_work and previous is not None and previous.packet_work is not None:
@@ -343,13 +381,16 @@ def render(
             dr.sync_thread()
             sort_ms = (time.perf_counter() - sort_start) * 1e3
     # The rays are made in the packets' order (generation is not timed, in either order).
-    rays = camera.generate_rays("tile", settings.ray_tile, settings.unroll,
-                                packet_order=order, packet_rays=settings.packet**2)  # fmt: skip
+    if settings.method == "impostor":  # one ray per pixel, lane = pixel (splat's order)
+        rays = camera.generate_rays("scanline")
+    else:
+        rays = camera.generate_rays("tile", settings.ray_tile, settings.unroll,
+                                    packet_order=order, packet_rays=settings.packet**2)  # fmt: skip
     dr.eval(rays.o, rays.d, rays.valid, rays.pixel)
     dr.sync_thread()
     start = time.perf_counter()
     hits = trace(grid, rays.o, rays.d, rays.valid, settings, lane_work=by_work,
-                 parallel=camera.orthographic)  # fmt: skip
+                 parallel=camera.orthographic, camera=camera)  # fmt: skip
     ao = hit_ambient_occlusion(grid, hits, rays.o, rays.d, settings, rays.pixel)
     rgb = shade_hits(grid, hits, rays.o, rays.d, settings, ao)
     image = _scatter_image(rays.pixel, rays.valid, w * h, rgb, hits)
@@ -392,7 +433,7 @@ def empty_frame(camera: Camera, settings: Settings) -> Frame:
 def check_projection(camera: Camera, settings: Settings) -> None:
     """Refuse CGT packets of several lanes for an orthographic camera (see ``render``)."""
     packet_lanes = (settings.packet // settings.unroll) ** 2
-    if camera.orthographic and settings.method != "single" and packet_lanes > 1:
+    if camera.orthographic and settings.method in ("cgt", "standard") and packet_lanes > 1:
         raise ValueError(
             f"settings: an orthographic camera's rays share no origin, so CGT packets of "
             f"{settings.packet}x{settings.packet} rays over {packet_lanes} lanes have no "

@@ -102,7 +102,12 @@ def main(argv: list[str] | None = None) -> int:
             f"{report['scene']}: {report['particles']:,} particles, grid "
             f"{'x'.join(map(str, report['grid']['dims']))} ({report['memory_bytes'] / 2**20:.1f} "
             f"MiB), build {report['build_ms']:.1f} ms, render {report['render_ms']:.1f} ms "
-            f"({report['method']}, {report['packet']}x{report['packet']} packets"
+            f"({report['method']}"
+            + (
+                ""
+                if report["method"] == "impostor"
+                else f", {report['packet']}x{report['packet']} packets"
+            )
             + (
                 ""
                 if report["timed"]

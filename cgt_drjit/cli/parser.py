@@ -227,7 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
     expert = p.add_argument_group("expert (traversal and grid)")
     expert.add_argument("--method", choices=METHODS, default=default.method,
                         help="cgt: coherent grid traversal; standard: CGT over the standard "
-                             "grid; single: per-ray 3D-DDA")  # fmt: skip
+                             "grid; single: per-ray 3D-DDA; impostor: screen-space splatting "
+                             "of each sphere, exact per pixel (shadow/AO rays by CGT)")  # fmt: skip
     expert.add_argument(
         "--packet",
         type=int,

@@ -239,6 +239,17 @@ def plain(obj: Any) -> Any:
     return obj
 
 
+def revive(obj: Any) -> Any:
+    """The inverse of ``plain``: every summary dict (median, samples, ...) a Spread again."""
+    if isinstance(obj, dict) and "samples" in obj and "median" in obj:
+        return Spread(obj["samples"], obj.get("compile_ms"))
+    if isinstance(obj, dict):
+        return {k: revive(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [revive(v) for v in obj]
+    return obj
+
+
 def median_of(v: Any) -> float:
     """The number a JSON field holds: a plain number or a Spread's summary dict."""
     return float(v["median"]) if isinstance(v, dict) else float(v)

@@ -7,20 +7,29 @@ single-ray 3D-DDA over the sphere-center grid and over the standard grid; Mitsub
 1.0, Embree BVH); a full Mitsuba render (``mi.render``, 1 spp at pixel centres, ``direct``
 integrator with one emitter sample and no BSDF sample, a diffuse 0.8 grey BSDF and a point
 light at the camera: primary visibility, one shadow ray per hit, Lambertian headlight
-shading); and OVITO's Tachyon and OSPRay renderers (when the ``ovito`` package and a
-Vulkan loader are present) with anti-aliasing, shadows and ambient occlusion off.
+shading); OVITO's Tachyon and OSPRay renderers (when the ``ovito`` package and a
+Vulkan loader are present) with anti-aliasing, shadows and ambient occlusion off; and
+impostor splatting, the paper's GPU method rebuilt in Dr.Jit on this machine
+(``Settings(method="impostor")``: the atomic (t, id) minimum, the default, and tile
+binning as the ablation; cgt_drjit/impostor.py).
 
 Every peer gets its best ray order: the single-ray DDA and Mitsuba's traversal run on the
 same primary rays in scanline order and in CGT's tile order (8x8 tiles of 2x2 blocks, the
 same rays reordered; Mitsuba also with and without its ``coherent`` flag), and the faster
 one enters the ratios. Three interleaved loops per dataset, each with CGT in it: (A) CGT
 and the four single-ray frames; (B) CGT, Mitsuba's four traversals and mi.render; (C) CGT
-and OVITO's two renderers. Each ratio pairs CGT with the peer of the same loop.
+and OVITO's two renderers; (D) CGT and the two impostor modes. Each ratio pairs CGT
+with the peer of the same loop.
+
+``--impostor-only`` measures loop D alone and merges it into the existing
+``paper_tables/table10.json`` (its other loops, with every sample, are kept as they
+were measured), so the new column costs minutes instead of the full table's quarter hour.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 import warnings
 from collections.abc import Callable
@@ -36,7 +45,7 @@ from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Settings, grid_for_method, render
 
 from ..lib.claims import Claim, Missing, load, noise_note, span, speedup_verdict
-from ..lib.common import interleave, ratio, timed
+from ..lib.common import TABLES, Spread, interleave, machine_info, ratio, revive, timed
 from ..lib.describe import caption, packets_of
 from ..lib.paper_values import TABLE_X, paper_range, ratios
 from ..lib.tables import (
@@ -194,6 +203,23 @@ def ovito_loop(ps: ParticleSet, camera: Camera, cgt: Callable[[], float],
         pipeline.remove_from_scene()
 
 
+IMPOSTOR_MODES = {"impostor_atomic": Settings(method="impostor"),
+                  "impostor_tiles": Settings(method="impostor", splat_mode="tiles")}  # fmt: skip
+
+
+def impostor_loop(grid: Any, camera: Camera, cgt: Callable[[], float],
+                  repeats: int) -> dict[str, Any]:  # fmt: skip
+    """Loop D: CGT and impostor splatting (atomic minimum, tile binning), interleaved."""
+    runs = {"cgt": cgt, **{k: frames_run(grid, camera, s) for k, s in IMPOSTOR_MODES.items()}}
+    out: dict[str, Any] = interleave(runs, repeats)
+    out["fragments"] = render(grid, camera, Settings(method="impostor", stats=True)).stats[
+        "fragments"
+    ]
+    out["best"] = best_of(out, list(IMPOSTOR_MODES))
+    out["impostor"] = out[out["best"]]
+    return out
+
+
 def measure(name: str, ps: ParticleSet, mode: Mode, ovito_ok: bool) -> dict[str, Any]:
     """Every method's frame ms for one dataset, in the three interleaved loops."""
     camera = camera_for(ps, mode.size)
@@ -214,7 +240,15 @@ def measure(name: str, ps: ParticleSet, mode: Mode, ovito_ok: bool) -> dict[str,
     result["mitsuba"] = mitsuba_loop(ps, camera, cgt, mode.repeats)
     ovito_repeats = mode.args.ovito_repeats or mode.repeats
     result["ovito"] = ovito_loop(ps, camera, cgt, ovito_repeats) if ovito_ok else {}
+    result["impostor"] = impostor_loop(grids["sc"], camera, cgt, mode.repeats)
     return result
+
+
+def measure_impostors(name: str, ps: ParticleSet, mode: Mode) -> dict[str, Any]:
+    """Loop D alone for one dataset (``--impostor-only``)."""
+    camera = camera_for(ps, mode.size)
+    grid = grid_for_method("impostor").build(ps)
+    return impostor_loop(grid, camera, frames_run(grid, camera, Settings()), mode.repeats)
 
 
 def frames_run(grid: Any, camera: Camera, settings: Settings) -> Callable[[], float]:
@@ -235,6 +269,9 @@ def ovito_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ovito-repeats", type=int, default=None,
                         help="timed OVITO frames (default: --repeats); OVITO's frames take "
                         "seconds per million particles")  # fmt: skip
+    parser.add_argument("--impostor-only", action="store_true",
+                        help="measure only CGT against impostor splatting (loop D) and merge "
+                        "it into the existing paper_tables/table10.json")  # fmt: skip
 
 
 def best_of(loop: dict[str, Any], keys: list[str]) -> str:
@@ -244,13 +281,43 @@ def best_of(loop: dict[str, Any], keys: list[str]) -> str:
 
 def main() -> None:
     mode = parse_mode(CAPTION, ovito_arguments)
+    if mode.args.impostor_only:
+        path = TABLES / "table10.json"
+        if not path.exists():
+            raise SystemExit(f"{path.name} is absent: run the full table first")
+        old = json.loads(path.read_text())
+        if bool(old.get("quick")) != mode.quick:
+            raise SystemExit(f"{path.name} is a {'quick' if old.get('quick') else 'full'} run; "
+                             "pass --quick to match it, or neither")  # fmt: skip
+        results = revive(old["results"])
+        for r, (name, ps) in zip(results, datasets(mode), strict=True):
+            r["impostor"] = measure_impostors(name, ps, mode)
+            print(name, {k: float(v) for k, v in r["impostor"].items()
+                         if isinstance(v, Spread)}, flush=True)  # fmt: skip
+        note = old.get("ovito", {})
+        dates = old.get("loop_dates") or {"loops A-C": old["machine"]["date"]}
+        dates["loop D"] = machine_info()["date"]
+        write(results, mode, bool(note.get("available")), str(note.get("note", "")),
+              old["settings"], dates)  # fmt: skip
+        return
     ovito_ok, ovito_note = ovito_status()
     print("OVITO:", ovito_note, flush=True)
-    results, rows = [], []
+    results = []
     for name, ps in datasets(mode):
-        r = measure(name, ps, mode, ovito_ok)
-        results.append(r)
+        results.append(measure(name, ps, mode, ovito_ok))
+        print(name, "measured", flush=True)
+    write(results, mode, ovito_ok, ovito_note)
+
+
+def write(results: list[dict[str, Any]], mode: Mode, ovito_ok: bool, ovito_note: str,
+          old_settings: dict[str, Any] | None = None,
+          dates: dict[str, str] | None = None) -> None:  # fmt: skip
+    """Rows, reading and paper_tables/table10.{md,json} from every dataset's loops."""
+    rows = []
+    for r in results:
+        name = r["dataset"]
         a, mit, ov = r["loop_a"], r["mitsuba"], r["ovito"]
+        imp = r.get("impostor", {})
         singles = [k for k in a if k.startswith("single_")]
         r["best_single"] = best_of(a, singles)
         order = {o: best_of(mit, [f"preliminary_{o}", f"preliminary_{o}_coherent"])
@@ -260,7 +327,7 @@ def main() -> None:
         r["ovito_best"] = ovito_best
         with_build = ratio(ov[ovito_best], a["cgt"] + float(build)) if ovito_best else ABSENT
         p_cgt, p_rtrt, p_gpu = TABLE_X[name]
-        rows.append([name, ps.n, fps(a["cgt"]),
+        rows.append([name, r["particles"], fps(a["cgt"]),
                      *(fps(a[f"single_{g}_{o}"]) for g in ("sc", "std")
                        for o in ("tile", "scanline")),
                      ratio(a[r["best_single"]], a["cgt"]), build,
@@ -270,7 +337,10 @@ def main() -> None:
                      peer_fps(mit, "render"), peer_ratio(mit, "render"),
                      peer_fps(ov, "tachyon"), peer_fps(ov, "ospray"),
                      peer_ratio(ov, "tachyon"), peer_ratio(ov, "ospray"), with_build,
-                     p_cgt, p_rtrt, p_gpu, p_cgt / p_rtrt])  # fmt: skip
+                     peer_fps(imp, "cgt"),
+                     peer_fps(imp, "impostor_atomic"), peer_fps(imp, "impostor_tiles"),
+                     peer_ratio(imp, "impostor"),
+                     p_cgt, p_rtrt, p_gpu, p_cgt / p_rtrt, p_cgt / p_gpu])  # fmt: skip
         print(name, " ".join(f"{v:.1f}" if isinstance(v, float) else str(v) for v in rows[-1]),
               flush=True)  # fmt: skip
     header = ["dataset", "particles", "CGT fps",
@@ -282,9 +352,12 @@ def main() -> None:
               "Mitsuba traversal fps (scanline)", "Mitsuba traversal fps (tile order)",
               "CGT / Mitsuba traversal", "Mitsuba render fps", "CGT / Mitsuba render",
               "OVITO Tachyon fps", "OVITO OSPRay fps", "CGT / OVITO Tachyon",
-              "CGT / OVITO OSPRay", "CGT build + frame / faster OVITO", "paper CGT fps",
+              "CGT / OVITO OSPRay", "CGT build + frame / faster OVITO",
+              "CGT fps (loop D, beside the impostors)",
+              "impostor fps (atomic minimum)", "impostor fps (tile binning)",
+              "CGT / impostor (faster mode)", "paper CGT fps",
               "paper RTRT single-ray fps", "paper GPU impostors fps",
-              "paper CGT / RTRT"]  # fmt: skip
+              "paper CGT / RTRT", "paper CGT / GPU impostors"]  # fmt: skip
     skipped = [f"{r['dataset']}: Mitsuba {r['mitsuba']['skipped']}" for r in results
                if "skipped" in r["mitsuba"]] + [
         f"{r['dataset']}: OVITO {r['ovito']['skipped']}" for r in results
@@ -328,19 +401,48 @@ def main() -> None:
             else f"absent: {ovito_note}."
         )
         + " The paper's GPU column is a 2006 GeForce 7800 GT impostor renderer; it cannot "
-        "be rerun, and is quoted for reference."
+        "be rerun, and is quoted for reference. Its method is rebuilt here as impostor "
+        "splatting on this CPU (cgt_drjit/impostor.py): per particle its conservative "
+        "projected rectangle, per covered pixel the same robust float32 ray/sphere root on "
+        "the same rays, the nearest hit by an atomic minimum of a packed (t, id) key per "
+        "pixel or by binning particles into 4x4 pixel tiles; the frame is render()'s (splat "
+        "+ the same shading and image scatter as CGT), timed in loop D interleaved with CGT"
+        + (
+            " (fragments per frame: "
+            + ", ".join(
+                f"{r['dataset']} {r['impostor']['fragments']:,}"
+                for r in results
+                if "fragments" in r.get("impostor", {})
+            )
+            + ")"
+            if any("impostor" in r for r in results)
+            else ""
+        )
+        + ". 'CGT / impostor' pairs CGT with the faster of the two modes. Loop D was "
+        "measured on a machine shared with other jobs; only its paired ratio compares with "
+        "the paper's CGT / GPU ratio (its own GPU, its own CPU)."
+        + (
+            " Measured: " + "; ".join(f"{k} {v}" for k, v in dates.items()) + " (the machine "
+            "line gives the last run)."
+            if dates
+            else ""
+        )
         + (" Skipped: " + "; ".join(skipped) + "." if skipped else "")
     )
-    write_table(10, CAPTION, header, rows, mode,
-                {"image": f"{mode.size}^2", "CGT": f"Settings(): {packets_of(Settings())}",
+    settings = old_settings or {"image": f"{mode.size}^2",
+                 "CGT": f"Settings(): {packets_of(Settings())}",
                  "single-ray": "Settings(method='single')",
                  "Mitsuba": "llvm_ad_rgb, ellipsoids extent 1.0, direct, 1 spp",
                  "Mitsuba rays": "scanline and tile order (8x8 tiles of 2x2), coherent off/on",
                  "single-ray rays": "scanline and tile order",
                  "repeats": mode.repeats,
-                 "OVITO repeats": mode.args.ovito_repeats or mode.repeats}, reading, "all cores",
+                 "OVITO repeats": mode.args.ovito_repeats or mode.repeats}  # fmt: skip
+    settings["impostor"] = ("Settings(method='impostor'): atomic minimum; tile binning "
+                            "with splat_tile 4")  # fmt: skip
+    settings["impostor repeats"] = mode.repeats
+    write_table(10, CAPTION, header, rows, mode, settings, reading, "all cores",
                 {"results": results, "ovito": {"available": ovito_ok, "note": ovito_note},
-                 "skipped": skipped})  # fmt: skip
+                 "skipped": skipped, **({"loop_dates": dates} if dates else {})})  # fmt: skip
 
 
 # --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
@@ -364,10 +466,25 @@ def claim_single_ray() -> tuple[str, str]:
 
 
 def claim_gpu() -> tuple[str, str]:
-    """The 2006 GPU cannot be rerun; the verdict counts the datasets where CGT beats modern
-    peers (beyond the noise) on the same frames."""
+    """The 2006 GPU cannot be rerun, but its method can: the verdict is CGT over impostor
+    splatting on this machine (the 'CGT / impostor' column) against the paper's range;
+    then the datasets where CGT beats modern peers (beyond the noise) on the same frames."""
     t = load("table10")
     parts, wins, total = [], 0, 0
+    impostor_verdict = None
+    try:
+        speed = t.values("CGT / impostor")
+    except Missing:
+        speed = {}
+    if speed:
+        impostor_verdict, _, speed = speedup_verdict("table10", "CGT / impostor", PAPER_GPU,
+                                                     lambda v: v > 1.0)  # fmt: skip
+        lo, hi = PAPER_GPU
+        inside = [k for k, v in speed.items() if lo <= v <= hi]
+        parts.append(f"CGT / impostor splatting on this CPU (the faster of atomic minimum and "
+                     f"tile binning) {span(speed)}x; {len(inside)} of {len(speed)} datasets in "
+                     f"the paper's {lo:.2f}-{hi:.2f}x"
+                     + noise_note(t, "CGT / impostor"))  # fmt: skip
     for label, needle in (("Mitsuba traversal (best ray order)", "CGT / Mitsuba traversal"),
                           ("Mitsuba render", "CGT / Mitsuba render"),
                           ("OVITO Tachyon, its per-call scene preparation included, our "
@@ -396,6 +513,10 @@ def claim_gpu() -> tuple[str, str]:
         raise Missing("table10 has no peer ratios")
     verdict = (f"not reproducible (2006 GPU); against modern peers CGT is faster in {wins} of "
                f"{total} dataset/peer pairs")  # fmt: skip
+    if impostor_verdict is not None:
+        verdict = (f"{impostor_verdict} against impostors rebuilt on this CPU (the 2006 GPU "
+                   f"itself is not reproducible); against modern peers CGT is faster in {wins} "
+                   f"of {total} dataset/peer pairs")  # fmt: skip
     return verdict, "; ".join(parts)
 
 
