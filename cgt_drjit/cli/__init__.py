@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from .checks import check_args, parse_cull
+from .cluster import cluster_requested
 from .parser import EXIT_BAD_INPUT, UsageError, build_parser
 from .scene_inputs import load_particles, load_series, make_camera, make_settings
 from .series import run_series
@@ -75,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise UsageError(f"--list-columns: {args.scene}: no such file")
             print(columns_table(args.scene))
             return 0
-        report = run_series(args) if args.frames or args.video else run(args)
+        series = args.frames or args.video or cluster_requested(args)  # --dask: a series
+        report = run_series(args) if series else run(args)
     except (*user_errors(), OSError) as exc:  # files that cannot be read or written
         if args.debug:
             raise
@@ -117,4 +119,6 @@ def main(argv: list[str] | None = None) -> int:
             + f"), {report['hit_pixels']:,} pixels hit"
             + (f" -> {report['out']}" if report["out"] else "")
         )
+    if report.get("failed_steps"):  # each printed above as it came; the rest written
+        return EXIT_BAD_INPUT
     return 0

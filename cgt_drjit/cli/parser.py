@@ -223,6 +223,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--video", type=Path, help="also write the frames as out.mp4 or out.gif")
     run.add_argument("--camera-per-frame", action="store_true",
                      help="auto-frame every step (default: the first step's camera)")  # fmt: skip
+    run.add_argument("--dask", metavar="ADDRESS",
+                     help="render the --frames as tasks of a running Dask distributed cluster "
+                          "(e.g. tcp://host:8786; pip install 'cgt_drjit[dask]')")  # fmt: skip
+    run.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="render the --frames on a local Dask cluster of N worker processes",
+    )
 
     expert = p.add_argument_group("expert (traversal and grid)")
     expert.add_argument("--method", choices=METHODS, default=default.method,

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from .checks import check_grid
+from .cluster import check_cluster_args, cluster_requested, run_on_cluster
 from .parser import VIDEO_SUFFIXES, UsageError
 from .scene_inputs import load_series, make_camera, make_settings, note_camera_inside
 
@@ -33,6 +34,8 @@ def run_series(args: argparse.Namespace) -> dict[str, Any]:
         if "\x00" in first_name:  # %c
             raise UsageError(f"--out {pattern!r}: the pattern makes file names with a NUL")
         Path(first_name).parent.mkdir(parents=True, exist_ok=True)
+    if cluster_requested(args):  # --dask / --workers: options checked before loading
+        check_cluster_args(args, pattern)
     series = load_series(args)
     try:
         steps = parse_frames(args.frames or ":", len(series))
@@ -54,6 +57,8 @@ def run_series(args: argparse.Namespace) -> dict[str, Any]:
 
     check_grid(SphereCenterGrid, first, args)
     note_camera_inside(camera, first)
+    if cluster_requested(args):
+        return run_on_cluster(args, steps, first, camera, settings, pattern)
 
     def per_frame_camera(particles):
         camera = make_camera(args, particles)
