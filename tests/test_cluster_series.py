@@ -199,6 +199,16 @@ def test_cluster_usage_errors(extra, needle, tmp_path, capsys, monkeypatch):
     assert code == 2 and needle in err and err.count("\n") == 1, err
 
 
+def test_scheduler_without_workers_is_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cli_cluster, "CONNECT_TIMEOUT_S", 1)
+    with distributed.LocalCluster(n_workers=0, dashboard_address=":0",
+                                  silence_logs=logging.ERROR) as empty:  # fmt: skip
+        code = main([*SERIES, "--frames", "0:2", "--out", str(tmp_path / "%03d.png"),
+                     "--dask", empty.scheduler_address])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "has no workers" in err and err.count("\n") == 1, err
+
+
 def test_cluster_needs_an_out_pattern(capsys):
     code = main([*SERIES, "--frames", "0:2", "--workers", "2"])
     err = capsys.readouterr().err

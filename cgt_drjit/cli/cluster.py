@@ -81,6 +81,11 @@ def open_client(args: argparse.Namespace) -> Iterator[Any]:
         raise UsageError(f"--dask {args.dask}: cannot reach the scheduler within "
                          f"{CONNECT_TIMEOUT_S} s ({reason})") from None  # fmt: skip
     with client:
+        try:  # tasks would wait for ever on a scheduler without workers
+            client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+        except TimeoutError:
+            raise UsageError(f"--dask {args.dask}: the scheduler has no workers (start some: "
+                             f"dask worker {args.dask} --nthreads 1)") from None  # fmt: skip
         yield client
 
 
