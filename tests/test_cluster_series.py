@@ -184,6 +184,33 @@ def test_partials_are_temporary_names_beside_the_frame(tmp_path):
     assert _frames_of(tmp_path) == ["other.png"]
 
 
+def test_a_write_that_dies_leaves_the_old_frame_whole(tmp_path, monkeypatch):
+    """A writer that fails halfway (as a killed one would) never touches the frame's name:
+    the frame already there stays as it was, and the half-written temporary goes."""
+    import cgt_drjit.image_io as image_io
+    from cgt_drjit.cluster_series import write_frame
+    from cgt_drjit.render import Frame
+
+    target = tmp_path / "003.png"
+    target.write_bytes(b"the frame of an earlier run")
+    frame = Frame(rgb=np.zeros((4, 4, 3), np.float32), depth=np.zeros((4, 4), np.float32),
+                  normal=np.zeros((4, 4, 3), np.float32), ids=np.zeros((4, 4), np.uint32),
+                  render_ms=0.0)  # fmt: skip
+
+    def dies_halfway(path, rgb, alpha=None):
+        Path(path).write_bytes(b"\x89PNG half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(image_io, "write_png", dies_halfway)
+    with pytest.raises(KeyboardInterrupt):
+        write_frame(target, frame)
+    assert _frames_of(tmp_path) == ["003.png"]
+    assert target.read_bytes() == b"the frame of an earlier run"
+    monkeypatch.undo()
+    write_frame(target, frame)  # and a whole write replaces it
+    assert imageio.imread(target).shape == (4, 4, 3) and _frames_of(tmp_path) == ["003.png"]
+
+
 @pytest.mark.parametrize(
     ("extra", "needle"),
     [
