@@ -76,10 +76,15 @@ def open_client(args: argparse.Namespace) -> Iterator[Any]:
         return
     try:
         client = Client(args.dask, timeout=CONNECT_TIMEOUT_S)
-    except (OSError, TimeoutError, ValueError) as exc:  # refused, timed out, a bad address
-        reason = " ".join(str(exc).split()) or type(exc).__name__
+    except (OSError, TimeoutError) as exc:  # refused, timed out
         raise UsageError(f"--dask {args.dask}: cannot reach the scheduler within "
-                         f"{CONNECT_TIMEOUT_S} s ({reason})") from None  # fmt: skip
+                         f"{CONNECT_TIMEOUT_S} s ({_reason(exc)})") from exc  # fmt: skip
+    except ValueError as exc:  # not an address
+        raise UsageError(f"--dask {args.dask}: not a scheduler address such as "
+                         f"tcp://host:8786 ({_reason(exc)})") from exc  # fmt: skip
+    except Exception as exc:  # a protocol whose backend is missing here (e.g. ucx://)
+        raise UsageError(f"--dask {args.dask}: cannot connect ({type(exc).__name__}: "
+                         f"{_reason(exc)})") from exc  # fmt: skip
     with client:
         try:  # tasks would wait for ever on a scheduler without workers
             client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
@@ -87,6 +92,10 @@ def open_client(args: argparse.Namespace) -> Iterator[Any]:
             raise UsageError(f"--dask {args.dask}: the scheduler has no workers (start some: "
                              f"dask worker {args.dask} --nthreads 1)") from None  # fmt: skip
         yield client
+
+
+def _reason(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _absolute(args: argparse.Namespace) -> argparse.Namespace:
