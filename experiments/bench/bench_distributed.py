@@ -235,7 +235,8 @@ def main() -> None:
                       f"throughput ({NOOPS} no-op tasks at once), {r['noop_round_trip_ms']:.2f} "
                       "ms one no-op's round trip" for r in results) + ".", "",
           f"## Model: N machines, one worker each (all cores), {MODEL_FRAMES} frames", "",
-          f"Per frame on one worker (1-worker row): {one['task_ms']:.0f} ms a task (load "
+          f"Per frame on one worker (1-worker row): {one['task_ms']:.0f} ms a task, median "
+          f"(medians of its parts: load "
           f"{one['load_ms']:.0f} + build {one['build_ms']:.0f} + render {one['render_ms']:.0f} "
           f"+ write {one['write_ms']:.0f} ms); scheduler {one['scheduler_ms_per_task']:.2f} ms "
           f"a task; a machine's first task {first_s:.1f} s (compile or disk-cache load, JP8 "
