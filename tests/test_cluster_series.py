@@ -10,6 +10,7 @@ processes, closed by their fixtures.
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import logging
 import os
@@ -39,6 +40,15 @@ def _local_cluster() -> distributed.LocalCluster:
     return distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                     dashboard_address=":0",
                                     silence_logs=logging.ERROR)  # fmt: skip
+
+
+@pytest.fixture(autouse=True)
+def stacks_if_stuck():
+    """Should a test here ever hang (a cluster that never answers), print every thread's
+    stack after 5 minutes, so that the log says where (no time limit is asserted)."""
+    faulthandler.dump_traceback_later(300, exit=False)
+    yield
+    faulthandler.cancel_dump_traceback_later()
 
 
 @pytest.fixture(scope="module")
