@@ -236,7 +236,7 @@ def _values(files: dict[str, str]) -> dict[str, st.SearchStrategy]:
         "--save-camera": st.sampled_from([f"{root}/saved.json", f"{root}/no/saved.json"]),
         "--view": st.tuples(real | small, real | small) | st.sampled_from(["top", "iso", "up"]),
         "--dask": st.sampled_from(["nonsense:::", "x", "", "tcp://"]),  # no scheduler: fast
-        "--workers": st.sampled_from(["0", "-1", "257", "1"]),
+        "--workers": st.sampled_from(["0", "-1", "257"]),  # no cluster started here
     }
     return {option: st.one_of(*[good] * 5, junk) for option, good in plausible.items()}
 
