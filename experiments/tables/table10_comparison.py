@@ -418,9 +418,8 @@ def write(results: list[dict[str, Any]], mode: Mode, ovito_ok: bool, ovito_note:
             if any("impostor" in r for r in results)
             else ""
         )
-        + ". 'CGT / impostor' pairs CGT with the faster of the two modes. Loop D was "
-        "measured on a machine shared with other jobs; only its paired ratio compares with "
-        "the paper's CGT / GPU ratio (its own GPU, its own CPU)."
+        + ". 'CGT / impostor' pairs CGT with the faster of the two modes; only this paired "
+        "ratio compares with the paper's CGT / GPU ratio (its own GPU, its own CPU)."
         + (
             " Measured: " + "; ".join(f"{k} {v}" for k, v in dates.items()) + " (the machine "
             "line gives the last run)."
