@@ -195,6 +195,8 @@ def _read_srgb8(path: Path):
 
 def _report(args, records, written, failed, camera, cluster) -> dict[str, Any]:
     """The timing JSON: run_series's keys, the cluster, and the steps that failed."""
+    from .series import series_report
+
     full = [r for r in written if r["particles"]] or written
     warm = [r for r in full if r["compiled"] == 0] or full  # tasks that compiled nothing
     done = sorted(r["done_s"] for r in records)
@@ -202,30 +204,17 @@ def _report(args, records, written, failed, camera, cluster) -> dict[str, Any]:
     def median(key: str) -> float | None:
         return statistics.median(r[key] for r in warm) if warm else None
 
-    frame_ms = median("frame_ms")
-    build_ms = median("build_ms")
+    medians = {key: median(key) for key in ("frame_ms", "build_ms", "render_ms", "load_ms",
+                                             "write_ms")}  # fmt: skip
+    report = series_report(args, camera, [r["step"] for r in written], records, medians, done,
+                           str(args.out))  # fmt: skip
     return {
-        "scene": str(args.scene),
-        "series": True,
-        "steps": [r["step"] for r in written],
-        "frames": records,
-        "width": camera.width,
-        "height": camera.height,
-        "frame_ms": frame_ms,
-        "build_ms": build_ms,
-        "render_ms": median("render_ms"),
-        "load_ms": median("load_ms"),
-        "write_ms": median("write_ms"),
-        # The cluster's rate: frames done over the run's wall clock (compiles included) ...
+        **report,
+        # The cluster's rate: frames done over the run's wall clock (compiles included).
         "frames_per_s": len(records) / done[-1] if done and done[-1] > 0 else None,
-        # ... and from the third frame done on, as run_series reports it.
-        "wall_frames_per_s": (len(done) - 3) / (done[-1] - done[2]) if len(done) > 3 else None,
-        "build_share": build_ms / frame_ms if frame_ms else None,
         "compiled_after_first": sum(r["compiled"] for r in _after_first(written)),
         "failed_steps": failed,
         "cluster": cluster,
-        "out": str(args.out),
-        "video": str(args.video) if args.video else None,
     }
 
 

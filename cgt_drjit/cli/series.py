@@ -96,23 +96,31 @@ def run_series(args: argparse.Namespace) -> dict[str, Any]:
             writer.close()
     full = [f for f in frames if f["particles"]] or frames  # empty steps cost nothing
     later = full[2:] or full
-    frame_ms = statistics.median(f["frame_ms"] for f in later)
-    build_ms = statistics.median(f["build_ms"] for f in later)
+    medians = {key: statistics.median(f[key] for f in later)
+               for key in ("frame_ms", "build_ms", "render_ms")}  # fmt: skip
+    report = series_report(args, camera, [f["step"] for f in frames], frames, medians, wall,
+                           pattern)  # fmt: skip
+    return {**report, "frames_per_s": 1e3 / medians["frame_ms"]}
+
+
+def series_report(args: argparse.Namespace, camera, steps: list[int], frames: list[dict],
+                  medians: dict[str, float | None], wall: list[float],
+                  out: str | None) -> dict[str, Any]:  # fmt: skip
+    """The timing JSON's keys every series run reports (one process or a cluster):
+    ``medians`` of the per-frame ms, and the wall clock from the third frame done on
+    (loading, build, render and writing, as a viewer sees it)."""
+    frame_ms, build_ms = medians["frame_ms"], medians["build_ms"]
     return {
         "scene": str(args.scene),
         "series": True,
-        "steps": [f["step"] for f in frames],
+        "steps": steps,
         "frames": frames,
         "width": camera.width,
         "height": camera.height,
-        "frame_ms": frame_ms,
-        "build_ms": build_ms,
-        "render_ms": statistics.median(f["render_ms"] for f in later),
-        "frames_per_s": 1e3 / frame_ms,
-        # Wall clock from frame 3 on: loading, build, render and writing, as a viewer sees it.
+        **medians,
         "wall_frames_per_s": (len(wall) - 3) / (wall[-1] - wall[2]) if len(wall) > 3 else None,
-        "build_share": build_ms / frame_ms,
-        "out": pattern,
+        "build_share": build_ms / frame_ms if frame_ms else None,
+        "out": out,
         "video": str(args.video) if args.video else None,
     }
 
