@@ -140,3 +140,40 @@ def test_11_claims_quote_the_paper_columns_and_captions_come_from_docstrings():
     line = describe.describe(Settings(packet=8, unroll=1, culling=False), lambda_note="x")
     assert line["packets"].startswith("8x8, unroll 1") and line["culling"] == "off"
     assert line["lambda_note"] == "x"
+
+
+def test_12_table10_keeps_the_loops_a_killed_dataset_process_finished(tmp_path, monkeypatch):
+    """A dataset's child process that dies (here SIGKILL, as the out-of-memory killer sends)
+    after saving loop A: its row keeps loop A, says where it stopped and why, and the table
+    is still written."""
+    import argparse
+    import subprocess
+
+    from experiments.lib.tables import Mode
+
+    real_popen = subprocess.Popen
+
+    def dies_after_loop_a(command, *args, **kwargs):
+        result = Path(command[command.index("--result") + 1])
+        saved = {"dataset": "JP8", "particles": 5, "loop_a": {"cgt": common.Spread([10.0, 20.0])}}
+        result.write_text(json.dumps(common.plain(saved)))
+        kill = "import os, signal; os.kill(os.getpid(), signal.SIGKILL)"
+        return real_popen([sys.executable, "-c", kill])
+
+    monkeypatch.setattr(table10_comparison.subprocess, "Popen", dies_after_loop_a)
+    mode = Mode(quick=True, repeats=2, args=argparse.Namespace(ovito_repeats=None))
+    result = table10_comparison.measure_in_process("JP8", mode, tmp_path)
+    assert "SIGKILL" in result["stopped"] and "the CGT build timing" in result["stopped"]
+    assert isinstance(result["loop_a"]["cgt"], common.Spread) and result["peak_rss_gb"] > 0
+
+    written = {}
+
+    def write_table(number, title, header, rows, mode, settings, reading, *rest, **kwargs):
+        written.update(rows=rows, reading=reading)
+
+    monkeypatch.setattr(table10_comparison, "write_table", write_table)
+    table10_comparison.write([result], mode, False, "absent")
+    row = written["rows"][0]
+    assert row[:2] == ["JP8", 5] and float(row[2]) == 75.0  # loop A's CGT fps (of 10, 20 ms), kept
+    assert row[3] == row[8] == table10_comparison.ABSENT  # no single-ray frames, no build
+    assert "JP8 stopped in the CGT build timing: killed by SIGKILL" in written["reading"]

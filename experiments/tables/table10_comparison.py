@@ -21,6 +21,11 @@ and the four single-ray frames; (B) CGT, Mitsuba's four traversals and mi.render
 and OVITO's two renderers; (D) CGT and the two impostor modes. Each ratio pairs CGT
 with the peer of the same loop.
 
+Each dataset is measured in a process of its own, which saves its loops as it finishes
+them: a dataset whose process dies (the out-of-memory killer, on a machine too small for
+BulletTorso's peers) keeps the loops it finished, its row says where it stopped and why,
+and the other datasets are measured as usual. Each process's peak memory is in the JSON.
+
 ``--impostor-only`` measures loop D alone and merges it into the existing
 ``paper_tables/table10.json`` (its other loops, with every sample, are kept as they
 were measured), so the new column costs minutes instead of the full table's quarter hour.
@@ -30,24 +35,31 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
 import time
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import drjit as dr
 import numpy as np
 
 from cgt_drjit.camera import Camera
+from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid
 from cgt_drjit.mitsuba_scene import ensure_variant
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Settings, grid_for_method, render
 
 from ..lib.claims import Claim, Missing, load, noise_note, span, speedup_verdict
-from ..lib.common import TABLES, Spread, interleave, machine_info, ratio, revive, timed
+from ..lib.common import TABLES, Spread, interleave, machine_info, plain, ratio, revive, timed
 from ..lib.describe import caption, packets_of
-from ..lib.paper_values import TABLE_X, paper_range, ratios
+from ..lib.paper_values import DATASETS, TABLE_X, paper_range, ratios
 from ..lib.tables import (
     Mode,
     camera_for,
@@ -220,10 +232,21 @@ def impostor_loop(grid: Any, camera: Camera, cgt: Callable[[], float],
     return out
 
 
-def measure(name: str, ps: ParticleSet, mode: Mode, ovito_ok: bool) -> dict[str, Any]:
-    """Every method's frame ms for one dataset, in the three interleaved loops."""
+LOOPS = {"loop_a": "loop A (CGT and single-ray)", "cgt_build": "the CGT build timing",
+         "mitsuba": "loop B (Mitsuba)", "ovito": "loop C (OVITO)",
+         "impostor": "loop D (impostors)"}  # fmt: skip
+
+
+Save = Callable[[dict[str, Any]], None]
+
+
+def measure(name: str, ps: ParticleSet, mode: Mode, ovito_ok: bool,
+            save: Save = lambda result: None) -> dict[str, Any]:  # fmt: skip
+    """Every method's frame ms for one dataset, in the interleaved loops; ``save`` is handed
+    the result after each loop (so a process that dies later keeps what it measured)."""
     camera = camera_for(ps, mode.size)
     result: dict[str, Any] = {"dataset": name, "particles": ps.n}
+    save(result)
     grids = {"sc": grid_for_method("cgt").build(ps), "std": grid_for_method("standard").build(ps)}
     best = Settings()
     cgt = frames_run(grids["sc"], camera, best)
@@ -235,13 +258,59 @@ def measure(name: str, ps: ParticleSet, mode: Mode, ovito_ok: bool) -> dict[str,
         runs[f"single_{key}_tile"] = frames_run(grid, camera, single)
         runs[f"single_{key}_scanline"] = rays_frame(grid, scanline, single)
     result["loop_a"] = interleave(runs, mode.repeats)
+    save(result)
     del grids["std"], runs, scanline
+    dr.flush_malloc_cache()  # the standard grid's memory back to the system, for Mitsuba/OVITO
     result["cgt_build"] = time_builds({"sc": SphereCenterGrid}, ps, mode.repeats)["sc"]
+    save(result)
     result["mitsuba"] = mitsuba_loop(ps, camera, cgt, mode.repeats)
+    save(result)
     ovito_repeats = mode.args.ovito_repeats or mode.repeats
     result["ovito"] = ovito_loop(ps, camera, cgt, ovito_repeats) if ovito_ok else {}
+    save(result)
     result["impostor"] = impostor_loop(grids["sc"], camera, cgt, mode.repeats)
+    save(result)
     return result
+
+
+def measure_in_process(name: str, mode: Mode, folder: Path) -> dict[str, Any]:
+    """``measure`` one dataset in a child process; what it saved, and, where it died, the
+    loop it stopped in and why. ``peak_rss_gb``: the child's peak resident memory."""
+    path = folder / f"{name}.json"
+    command = [sys.executable, "-m", __spec__.name if __spec__ else "experiments.tables."
+               "table10_comparison", "--one-dataset", name, "--result", str(path),
+               "--repeats", str(mode.repeats)]  # fmt: skip
+    if mode.quick:
+        command.append("--quick")
+    if mode.args.ovito_repeats:
+        command += ["--ovito-repeats", str(mode.args.ovito_repeats)]
+    child = subprocess.Popen(command)
+    _, status, usage = os.wait4(child.pid, 0)
+    child.returncode = code = os.waitstatus_to_exitcode(status)
+    result = revive(json.loads(path.read_text())) if path.exists() else {"dataset": name}
+    result["peak_rss_gb"] = round(usage.ru_maxrss / 2**20, 2)  # ru_maxrss: KiB on Linux
+    if code != 0:
+        unfinished = [loop for loop in LOOPS if loop not in result]
+        where = LOOPS[unfinished[0]] if unfinished else "after its last loop"
+        why = f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit status {code}"
+        if code == -signal.SIGKILL:
+            why += f" (the out-of-memory killer?), at a peak of {result['peak_rss_gb']} GB"
+        result["stopped"] = f"stopped in {where}: {why}"
+        print(name, result["stopped"], flush=True)
+    return result
+
+
+def measure_one(mode: Mode) -> None:
+    """The child's side of ``measure_in_process``: one dataset, saved after each loop."""
+    name, path = mode.args.one_dataset, Path(mode.args.result)
+    ovito_ok, _ = ovito_status()
+
+    def save(result: dict[str, Any]) -> None:
+        partial = path.with_suffix(".partial")
+        partial.write_text(json.dumps(plain(result)))
+        partial.replace(path)
+
+    measure(name, make_dataset(name, scale=mode.scale(name)), mode, ovito_ok, save)
 
 
 def measure_impostors(name: str, ps: ParticleSet, mode: Mode) -> dict[str, Any]:
@@ -269,6 +338,10 @@ def ovito_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ovito-repeats", type=int, default=None,
                         help="timed OVITO frames (default: --repeats); OVITO's frames take "
                         "seconds per million particles")  # fmt: skip
+    parser.add_argument("--one-dataset", choices=DATASETS, default=None,
+                        help="measure one dataset into --result (what a full run's child "
+                        "processes do)")  # fmt: skip
+    parser.add_argument("--result", default=None, help="with --one-dataset: its JSON file")
     parser.add_argument("--impostor-only", action="store_true",
                         help="measure only CGT against impostor splatting (loop D) and merge "
                         "it into the existing paper_tables/table10.json")  # fmt: skip
@@ -281,6 +354,11 @@ def best_of(loop: dict[str, Any], keys: list[str]) -> str:
 
 def main() -> None:
     mode = parse_mode(CAPTION, ovito_arguments)
+    if mode.args.one_dataset:
+        if not mode.args.result:
+            raise SystemExit("--one-dataset needs --result FILE")
+        measure_one(mode)
+        return
     if mode.args.impostor_only:
         path = TABLES / "table10.json"
         if not path.exists():
@@ -303,9 +381,10 @@ def main() -> None:
     ovito_ok, ovito_note = ovito_status()
     print("OVITO:", ovito_note, flush=True)
     results = []
-    for name, ps in datasets(mode):
-        results.append(measure(name, ps, mode, ovito_ok))
-        print(name, "measured", flush=True)
+    with tempfile.TemporaryDirectory(prefix="table10-") as folder:
+        for name in DATASETS:
+            results.append(measure_in_process(name, mode, Path(folder)))
+            print(name, "measured", flush=True)
     write(results, mode, ovito_ok, ovito_note)
 
 
@@ -316,21 +395,23 @@ def write(results: list[dict[str, Any]], mode: Mode, ovito_ok: bool, ovito_note:
     rows = []
     for r in results:
         name = r["dataset"]
-        a, mit, ov = r["loop_a"], r["mitsuba"], r["ovito"]
+        # a dataset whose process stopped early lacks the loops it did not finish
+        a, mit, ov = r.get("loop_a", {}), r.get("mitsuba", {}), r.get("ovito", {})
         imp = r.get("impostor", {})
         singles = [k for k in a if k.startswith("single_")]
-        r["best_single"] = best_of(a, singles)
+        r["best_single"] = best_of(a, singles) if singles else None
         order = {o: best_of(mit, [f"preliminary_{o}", f"preliminary_{o}_coherent"])
                  for o in ("scanline", "tile")} if "preliminary" in mit else {}  # fmt: skip
-        build = r["cgt_build"]["total"]
+        build = r["cgt_build"]["total"] if "cgt_build" in r else ABSENT
         ovito_best = best_of(ov, ["tachyon", "ospray"]) if ov.get("tachyon") else None
         r["ovito_best"] = ovito_best
-        with_build = ratio(ov[ovito_best], a["cgt"] + float(build)) if ovito_best else ABSENT
+        with_build = (ratio(ov[ovito_best], a["cgt"] + float(build))
+                      if ovito_best and "cgt" in a and build != ABSENT else ABSENT)  # fmt: skip
         p_cgt, p_rtrt, p_gpu = TABLE_X[name]
-        rows.append([name, r["particles"], fps(a["cgt"]),
-                     *(fps(a[f"single_{g}_{o}"]) for g in ("sc", "std")
+        rows.append([name, r.get("particles", ABSENT), peer_fps(a, "cgt"),
+                     *(peer_fps(a, f"single_{g}_{o}") for g in ("sc", "std")
                        for o in ("tile", "scanline")),
-                     ratio(a[r["best_single"]], a["cgt"]), build,
+                     peer_ratio(a, r["best_single"]) if singles else ABSENT, build,
                      peer_fps(mit, "preliminary"),
                      *(peer_fps(mit, order[o]) if order else ABSENT for o in ("scanline", "tile")),
                      peer_ratio(mit, "preliminary"),
@@ -359,15 +440,16 @@ def write(results: list[dict[str, Any]], mode: Mode, ovito_ok: bool, ovito_note:
               "paper RTRT single-ray fps", "paper GPU impostors fps",
               "paper CGT / RTRT", "paper CGT / GPU impostors"]  # fmt: skip
     skipped = [f"{r['dataset']}: Mitsuba {r['mitsuba']['skipped']}" for r in results
-               if "skipped" in r["mitsuba"]] + [
+               if "skipped" in r.get("mitsuba", {})] + [
         f"{r['dataset']}: OVITO {r['ovito']['skipped']}" for r in results
         if "skipped" in r.get("ovito", {})]  # fmt: skip
+    stopped = [f"{r['dataset']} {r['stopped']}" for r in results if "stopped" in r]
     orders = {}
     for r in results:
-        if "best_preliminary" in r["mitsuba"]:
+        if "best_preliminary" in r.get("mitsuba", {}):
             orders[r["dataset"]] = r["mitsuba"]["best_preliminary"].removeprefix("preliminary_")
     single_orders = ", ".join(f"{r['dataset']} {r['best_single'].removeprefix('single_')}"
-                              for r in results)  # fmt: skip
+                              for r in results if r["best_single"])  # fmt: skip
     reading = (
         "Every column renders the same particles from the same camera at the same size on "
         "all cores. CGT and our single-ray 3D-DDA time trace + shading + image scatter "
@@ -427,6 +509,11 @@ def write(results: list[dict[str, Any]], mode: Mode, ovito_ok: bool, ovito_note:
             else ""
         )
         + (" Skipped: " + "; ".join(skipped) + "." if skipped else "")
+        + (
+            " Not measured (n/a) where a dataset's process stopped: " + "; ".join(stopped) + "."
+            if stopped
+            else ""
+        )
     )
     settings = old_settings or {"image": f"{mode.size}^2",
                  "CGT": f"Settings(): {packets_of(Settings())}",
@@ -441,7 +528,8 @@ def write(results: list[dict[str, Any]], mode: Mode, ovito_ok: bool, ovito_note:
     settings["impostor repeats"] = mode.repeats
     write_table(10, CAPTION, header, rows, mode, settings, reading, "all cores",
                 {"results": results, "ovito": {"available": ovito_ok, "note": ovito_note},
-                 "skipped": skipped, **({"loop_dates": dates} if dates else {})})  # fmt: skip
+                 "skipped": skipped, "stopped": stopped,
+                 **({"loop_dates": dates} if dates else {})})  # fmt: skip
 
 
 # --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
