@@ -33,7 +33,12 @@ def test_pair_reads_equal_plain_reads(n):
 def test_pair_view_index_arrays_are_even_and_start_with_the_grid_arrays():
     for grid_cls in GRIDS.values():
         grid = grid_cls.build(scene("uniform"))
+        assert grid.kernel_copy_bytes == 0
         view = kernel_grid(grid, pairs=True)
+        index_arrays = dr.width(grid.cell_start) + dr.width(grid.macrocells.count)
+        index_arrays += dr.width(grid.refs) if view.refs is not None else 0
+        assert index_arrays * 4 <= grid.kernel_copy_bytes <= (index_arrays + 3) * 4
+        assert grid.summary()["kernel_copy_bytes"] == grid.kernel_copy_bytes
         assert kernel_grid(grid) is not view and kernel_grid(grid).cell_start is grid.cell_start
         with pytest.raises(ValueError, match="pairs"):
             kernel_grid(kernel_grid(grid), pairs=True)

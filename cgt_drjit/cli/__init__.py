@@ -59,6 +59,12 @@ def _error_line(exc: BaseException) -> str:
     return "cgt-render: error: " + " ".join(text.split())
 
 
+def pair_copies(report: dict) -> str:
+    """The memory line's note of the grid's index copies for pair reads, where made."""
+    copies = report["grid"].get("kernel_copy_bytes", 0)
+    return f" + {copies / 2**20:.1f} MiB of index copies for pair reads" if copies else ""
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
@@ -103,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{report['scene']}: {report['particles']:,} particles, grid "
             f"{'x'.join(map(str, report['grid']['dims']))} ({report['memory_bytes'] / 2**20:.1f} "
-            f"MiB), build {report['build_ms']:.1f} ms, render {report['render_ms']:.1f} ms "
+            f"MiB{pair_copies(report)}), build {report['build_ms']:.1f} ms, render "
+            f"{report['render_ms']:.1f} ms "
             f"({report['method']}"
             + (
                 ""

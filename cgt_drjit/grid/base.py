@@ -124,6 +124,13 @@ class GridBase:
         )
 
     @property
+    def kernel_copy_bytes(self) -> int:
+        """Bytes of the index-array copies the traversals' kernel views made of this grid (the
+        pair view's even-length copies, ``traversal/kernel_grid.py``): memory held beside
+        ``memory_bytes``, 0 until such a view is made."""
+        return int(self.__dict__.get("_kernel_copy_bytes", 0))
+
+    @property
     def build_ms(self) -> float:
         return sum(self.phase_ms.values())
 
@@ -143,5 +150,6 @@ class GridBase:
             "r_max": self.r_max,
             "memory_bytes": self.memory_bytes,
             "bytes_per_particle": self.memory_bytes / self.n,
+            "kernel_copy_bytes": self.kernel_copy_bytes,
             "phase_ms": dict(self.phase_ms),
         }

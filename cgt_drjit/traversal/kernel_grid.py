@@ -8,7 +8,8 @@ value of an old grid can be baked into them.
 
 A traversal that reads index arrays in pairs (``index_gather.py``) takes a second view,
 made on first use, whose cell starts, macrocell counts and references are copies of even
-length (one entry of padding): ``kernel_grid(grid, pairs=True)``.
+length (one entry of padding): ``kernel_grid(grid, pairs=True)``; the grid counts their
+bytes as its ``kernel_copy_bytes``.
 """
 
 from __future__ import annotations
@@ -71,4 +72,7 @@ def kernel_grid(
             even=pairs,
         )
         grid.__dict__[key] = view
+        if pairs:  # the copies, counted as the grid's kernel_copy_bytes
+            copies = [a for a in (view.cell_start, view.refs, view.macro_count) if a is not None]
+            grid.__dict__["_kernel_copy_bytes"] = sum(4 * dr.width(a) for a in copies)
     return view
