@@ -57,7 +57,7 @@ from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Settings, grid_for_method, render
 
 from ..lib.claims import Claim, Missing, load, noise_note, span, speedup_verdict
-from ..lib.common import TABLES, Spread, interleave, machine_info, plain, ratio, revive, timed
+from ..lib.common import ROOT, TABLES, Spread, interleave, machine_info, plain, ratio, revive, timed
 from ..lib.describe import caption, packets_of
 from ..lib.paper_values import DATASETS, TABLE_X, paper_range, ratios
 from ..lib.tables import (
@@ -284,7 +284,7 @@ def measure_in_process(name: str, mode: Mode, folder: Path) -> dict[str, Any]:
         command.append("--quick")
     if mode.args.ovito_repeats:
         command += ["--ovito-repeats", str(mode.args.ovito_repeats)]
-    child = subprocess.Popen(command)
+    child = subprocess.Popen(command, cwd=ROOT)  # where python -m finds the experiments
     _, status, usage = os.wait4(child.pid, 0)
     child.returncode = code = os.waitstatus_to_exitcode(status)
     result = revive(json.loads(path.read_text())) if path.exists() else {"dataset": name}
