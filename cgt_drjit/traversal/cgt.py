@@ -466,7 +466,7 @@ def _traverse(
                 lane, rays, scene, p, nearest, box, counters, pending
             )
             p = dr.select(pending, p + 1, p)
-            alive = _still(alive, nearest, any_hit)  # any-hit rays: each has one, done
+            alive = _still(alive, nearest, rays, any_hit)  # any-hit rays: each has one, done
             # -- advance step: a lane with nothing pending moves to its next slice ...
             if ~pending & (cb > cells.cb1):
                 walk, cells, ca, cb, done, counters = _enter_slice(
@@ -483,10 +483,10 @@ def _traverse(
                 lane, walk, scene, nearest, d_k, n_slices, any_hit, counters
             )
             # -- cell loop: rows along B, each a run of cells along A cut at macrocells
-            while _still(cb <= cells.cb1, nearest, any_hit):
+            while _still(cb <= cells.cb1, nearest, rays, any_hit):
                 p, p_end, ca, cb, counters = _next_run(lane, cells, ca, cb, scene, counters)
                 # -- sphere loop: cull mask, then intersection
-                while _still(p < p_end, nearest, any_hit):
+                while _still(p < p_end, nearest, rays, any_hit):
                     nearest, box, counters = _visit_sphere(
                         lane, rays, scene, p, nearest, box, counters, Bool(True)
                     )
@@ -562,14 +562,14 @@ def _visit_sphere(
     return nearest, box, counters
 
 
-def _still(more: Bool, nearest: _Nearest, any_hit: bool) -> Bool:
-    """``more`` work in the current slice, and, for any-hit rays, a ray without a hit
-    yet: a lane whose rays all have one leaves the slice at once, not at its end."""
+def _still(more: Bool, nearest: _Nearest, rays: LaneRays, any_hit: bool) -> Bool:
+    """``more`` work in the current slice, and, for any-hit rays, a real ray without a
+    hit yet: a lane whose rays all have one leaves the slice at once, not at its end."""
     if not any_hit:
         return more
     open_ = Bool(False)
-    for record in nearest.record:
-        open_ |= record == NO_HIT
+    for record, real in zip(nearest.record, rays.active, strict=True):
+        open_ |= real & (record == NO_HIT)
     return more & open_
 
 
