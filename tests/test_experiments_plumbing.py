@@ -177,3 +177,7 @@ def test_12_table10_keeps_the_loops_a_killed_dataset_process_finished(tmp_path, 
     assert row[:2] == ["JP8", 5] and float(row[2]) == 75.0  # loop A's CGT fps (of 10, 20 ms), kept
     assert row[3] == row[8] == table10_comparison.ABSENT  # no single-ray frames, no build
     assert "JP8 stopped in the CGT build timing: killed by SIGKILL" in written["reading"]
+    assert (
+        f"Peak memory of each dataset's process (all its loops): JP8 {result['peak_rss_gb']:.1f} GB"
+        in written["reading"]
+    )

@@ -514,6 +514,15 @@ def write(results: list[dict[str, Any]], mode: Mode, ovito_ok: bool, ovito_note:
             if stopped
             else ""
         )
+        + (
+            " Peak memory of each dataset's process (all its loops): "
+            + ", ".join(
+                f"{r['dataset']} {r['peak_rss_gb']:.1f} GB" for r in results if "peak_rss_gb" in r
+            )
+            + "."
+            if any("peak_rss_gb" in r for r in results)
+            else ""
+        )
     )
     settings = old_settings or {"image": f"{mode.size}^2",
                  "CGT": f"Settings(): {packets_of(Settings())}",
