@@ -117,7 +117,7 @@ def main() -> None:
     print(f"mapping: 4 a lane / 1 a lane = {mapping['four_over_one']:.2f}", flush=True)
 
     info = common.machine_info()
-    payload = {"machine": info, "shared_machine": True, "particles": ps.n, "size": size,
+    payload = {"machine": info, "particles": ps.n, "size": size,
                "hit_pixels": hit_pixels, "mean_radius": r_mean, "default_distance": d_default,
                "frames": frames, "primary_pass_ms": primary_ms,
                "primary_ns_per_ray": per_primary_ns, "primary_ns_per_hit_ray": per_hit_primary_ns,
@@ -135,8 +135,7 @@ def write_markdown(p: dict, repeats: int, quick: bool) -> None:
     cheaper = four["vs_primary_ray"] < 1
     md = ["# Ambient occlusion (JP8 analog)", "",
           ("**Quick mode** (small scene and image; a smoke test). " if quick else "")
-          + common.machine_markdown(p["machine"])
-          + " Measured on a machine shared with other work: compare the ratios of one run.",
+          + common.machine_markdown(p["machine"]),
           "",
           f"{p['particles']:,} particles, {p['size']}x{p['size']} pixels, "
           f"{p['hit_pixels']:,} of them hit; default traversal (2x2 packets, unrolled), "
