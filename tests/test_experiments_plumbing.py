@@ -181,3 +181,23 @@ def test_12_table10_keeps_the_loops_a_killed_dataset_process_finished(tmp_path, 
         f"Peak memory of each dataset's process (all its loops): JP8 {result['peak_rss_gb']:.1f} GB"
         in written["reading"]
     )
+
+
+def test_13_cpu_model_names_the_family_and_model(monkeypatch):
+    """Virtual machines call Zen 1 and Zen 3 both "AMD EPYC": the machine line adds the
+    first processor's family and model, so tables from different generations differ."""
+    cpuinfo = ("processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 25\nmodel\t\t: 1\n"
+               "model name\t: AMD EPYC\n\nprocessor\t: 1\ncpu family\t: 23\nmodel\t\t: 49\n"
+               "model name\t: AMD EPYC\n")  # fmt: skip
+
+    class FakePath:
+        def __init__(self, path):
+            assert path == "/proc/cpuinfo"
+
+        def read_text(self):
+            return cpuinfo
+
+    monkeypatch.setattr(common, "Path", FakePath)
+    assert common._cpu_model() == "AMD EPYC (family 25, model 1)"
+    cpuinfo = "processor\t: 0\nmodel name\t: Some CPU\n"
+    assert common._cpu_model() == "Some CPU"

@@ -42,10 +42,20 @@ def _cpu_flags() -> set[str]:
 
 
 def _cpu_model() -> str:
+    """The CPU's model name and, where the kernel gives them, its family and model numbers:
+    virtual machines name different generations alike ("AMD EPYC" for Zen 1 and Zen 3)."""
     try:
+        fields: dict[str, str] = {}
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            key, _, value = line.partition(":")
+            if not key.strip() and fields:
+                break  # the first processor's block ends
+            fields.setdefault(key.strip(), value.strip())
+        name = fields.get("model name")
+        if name:
+            if "cpu family" in fields and "model" in fields:
+                name += f" (family {fields['cpu family']}, model {fields['model']})"
+            return name
     except OSError:
         pass
     return platform.processor() or "unknown"
