@@ -201,3 +201,10 @@ def test_13_cpu_model_names_the_family_and_model(monkeypatch):
     assert common._cpu_model() == "AMD EPYC (family 25, model 1)"
     cpuinfo = "processor\t: 0\nmodel name\t: Some CPU\n"
     assert common._cpu_model() == "Some CPU"
+
+
+def test_14_load_note_reports_the_measured_load_not_a_fixed_claim():
+    note = common.load_note([0.3, 2.1], 2)
+    assert "0.3 before the run and 2.1 after it, on 2 cores" in note and "shared" not in note
+    assert "keeps no load average" in common.load_note(None, 2)  # a record from before
+    assert common.load_average() >= 0.0

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import os
 import tempfile
 import time
 from functools import partial
@@ -43,6 +42,8 @@ from cgt_drjit.render import Settings
 from ..lib.common import (
     TABLES,
     Spread,
+    load_average,
+    load_note,
     machine_info,
     machine_markdown,
     markdown_table,
@@ -122,7 +123,7 @@ def main() -> None:
     steps = [round(i * (JP8_STEPS - 1) / (args.frames - 1)) for i in range(args.frames)]
     names = [f"{n} worker{'s' if n > 1 else ''}" for n in WORKERS]
 
-    load_before = os.getloadavg()
+    load_before = load_average()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         clusters, clients, jobs = [], [], []
@@ -190,13 +191,13 @@ def main() -> None:
         model.append({"machines": n, "frames_per_s": rate, "series_s": total, "bound": bound})
 
     info = machine_info()
-    load_after = os.getloadavg()
-    payload = {"machine": info, "shared_machine": True, "quick": args.quick,
+    load_after = load_average()
+    payload = {"machine": info, "quick": args.quick,
                "scale": args.scale, "particles": particles, "size": args.size, "steps": steps,
                "batches": args.batches, "results": results, "play_frames_per_s": play_fps,
                "speedup_2_over_1": speedup, "model": model,
                "model_frames": MODEL_FRAMES,
-               "load_average_before_after": [load_before[0], load_after[0]]}  # fmt: skip
+               "load_average_before_after": [load_before, load_after]}  # fmt: skip
     write_json(TABLES / "distributed.json", payload)
     for r in results:
         print(f"{r['config']}: {r['frames_per_s']:.2f} frames/s ({r['frames_per_s'].lo:.2f}-"
@@ -205,10 +206,8 @@ def main() -> None:
     print(f"no Dask (play): {play_fps:.2f} frames/s; 2 over 1 worker: {speedup:.2f}x")
 
     md = ["# A series over Dask distributed (JP8 analog, local workers)", "",
-          machine_markdown(info) + " Measured on a machine shared with other jobs (2 cores "
-          "for every process here and for other work; 1-minute load average "
-          f"{load_before[0]:.1f} before the run, {load_after[0]:.1f} after): compare the rows "
-          "of this run only.",
+          machine_markdown(info) + " " + load_note([load_before, load_after], info["cores"])
+          + " The scheduler, the workers and the client share these cores.",
           "",
           f"{particles:,} particles a step, {args.size}^2 pixels, a batch of {len(steps)} "
           f"steps spread over the {JP8_STEPS}, Lambertian headlight coloured by temperature, "

@@ -78,6 +78,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=common.REPEATS)
     parser.add_argument("--quick", action="store_true", help="100k atoms (a smoke test)")
     args = parser.parse_args()
+    load_before = common.load_average()
     n = 100_000 if args.quick else args.atoms
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "step.lammpstrj"
@@ -93,16 +94,18 @@ def main() -> None:
     imports = common.Spread([pandas_import_ms() for _ in range(3)])
     rates = {name: t.map(lambda ms: size_mb / (ms / 1e3)) for name, t in times.items()}
     info = common.machine_info()
-    payload = {"machine": info, "shared_machine": True, "atoms": n, "columns": COLUMNS,
+    loads = [load_before, common.load_average()]
+    payload = {"machine": info, "load_average_before_after": loads, "atoms": n, "columns": COLUMNS,
                "text_mb": size_mb, "gz_mb": gz_mb, "load_ms": times, "mb_per_s": rates,
                "pandas_import_ms": imports, "goal_mb_per_s": 50.0}  # fmt: skip
     common.write_json(common.TABLES / "bench_loading.json", payload)
     lines = [
         f"# Loading a {n:,}-atom LAMMPS text step ({size_mb:.1f} MB, `{COLUMNS}`)",
         "",
-        common.machine_markdown(info) + " Measured on a machine shared with other jobs: compare "
-        "the rows of this table with each other (timed round-robin in one loop), not with "
-        "other runs.",
+        common.machine_markdown(info)
+        + " "
+        + common.load_note(loads, info["cores"])
+        + " The rows were timed round-robin in one loop.",
         "",
         "| reader | load ms median (min-max) | MB/s median (min-max) |",
         "|---|---|---|",

@@ -81,6 +81,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=common.REPEATS)
     parser.add_argument("--quick", action="store_true", help="32k atoms at 256 x 256")
     args = parser.parse_args()
+    load_before = common.load_average()
     n, size = (32_000, 256) if args.quick else (args.atoms, args.size)
     cli = [sys.executable, "-m", "cgt_drjit.cli"]
     with tempfile.TemporaryDirectory() as folder:
@@ -113,7 +114,8 @@ def main() -> None:
     goal = common.ratio(times["one-shot"], floor_sum)
     before = common.ratio(times["--repeat 1"], floor_sum)
     info = common.machine_info()
-    payload = {"machine": info, "shared_machine": True, "atoms": n, "size": size,
+    loads = [load_before, common.load_average()]
+    payload = {"machine": info, "load_average_before_after": loads, "atoms": n, "size": size,
                "wall_s": times, "floor_phases_s": parts, "floor_s": floor_sum,
                "oneshot_over_floor": goal, "repeat1_over_floor": before, "goal": 1.3}  # fmt: skip
     common.write_json(common.TABLES / "bench_oneshot.json", payload)
@@ -124,8 +126,10 @@ def main() -> None:
     lines = [
         f"# One-shot render wall time ({n:,} atoms, {size} x {size}, --light auto --shadows 4)",
         "",
-        common.machine_markdown(info) + " Measured on a machine shared with other jobs: the rows "
-        "were timed round-robin in one loop; compare them with each other only.",
+        common.machine_markdown(info)
+        + " "
+        + common.load_note(loads, info["cores"])
+        + " The rows were timed round-robin in one loop.",
         "",
         "| process | wall s median (min-max) | / floor |",
         "|---|---|---|",

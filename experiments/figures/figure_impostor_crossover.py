@@ -34,6 +34,8 @@ from ..lib.common import (  # noqa: E402
     REPEATS,
     TABLES,
     interleave,
+    load_average,
+    load_note,
     machine_info,
     machine_markdown,
     markdown_table,
@@ -94,6 +96,7 @@ def describe(rows: list[dict[str, Any]], key: str, unit: str) -> str:
 
 
 def measure(args: argparse.Namespace) -> dict[str, Any]:
+    load_before = load_average()
     if args.quick:
         counts, sizes, fixed_size, fixed_ns = [10**3, 10**4, 10**5], [64, 128, 256], 128, [10**4]
     else:
@@ -111,7 +114,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
             print(rows[-1], flush=True)
         by_image.append({"particles": fixed_n, "rows": rows})
     return {"machine": machine_info(), "quick": args.quick, "repeats": args.repeats,
-            "shared_machine": True, "by_particles": {"image": fixed_size, "rows": by_count},
+            "load_average_before_after": [load_before, load_average()],
+            "by_particles": {"image": fixed_size, "rows": by_count},
             "by_image": by_image}  # fmt: skip
 
 
@@ -140,9 +144,10 @@ def report(data: dict[str, Any]) -> None:
           f"cores. Frame ms: median (min-max) of {data['repeats']} frames after 2 warm-ups, "
           "CGT (Settings()) and impostors (atomic minimum) interleaved frame by frame; the "
           "ratio is per round, and a method counts as faster only where the ratio's whole "
-          "range lies on its side of 1. Measured on a machine shared with other jobs (load "
-          "average 7-9 on its 2 cores): absolute times wander, and the same configuration "
-          "measured twice (10^5 particles at 512^2 is in both sweeps) can differ.", "",
+          "range lies on its side of 1. "
+          + load_note(data.get("load_average_before_after"), data["machine"].get("cores"))
+          + " Absolute times wander between runs: the same configuration measured twice "
+          "(10^5 particles at 512^2 is in both sweeps) can differ.", "",
           f"## (a) particle count, {fixed_size}^2", "", table(by_count), "",
           f"Reading: {data['by_particles']['summary']}.", "",
           *(line for sweep in data["by_image"] for line in (
@@ -175,8 +180,8 @@ def report(data: dict[str, Any]) -> None:
             ax.set_xticks(ticks, [str(t) for t in ticks])
             ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.legend(fontsize=7)
-    fig.suptitle("impostors vs CGT, all cores (median, min-max; shared machine; dotted: "
-                 "median ratio crosses 1)", fontsize=9)  # fmt: skip
+    fig.suptitle("impostors vs CGT, all cores (median, min-max; dotted: median ratio "
+                 "crosses 1)", fontsize=9)  # fmt: skip
     fig.tight_layout()
     fig.savefig(FIGURES / "impostor_crossover.png", dpi=90)
     plt.close(fig)

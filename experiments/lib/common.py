@@ -94,6 +94,26 @@ def machine_markdown(info: dict[str, Any]) -> str:
     )
 
 
+def load_average() -> float:
+    """The machine's 1-minute load average (0.0 where the system reports none)."""
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return 0.0
+
+
+def load_note(before_after: Sequence[float] | None, cores: int | None) -> str:
+    """What a run's record says of the machine's load: the measured 1-minute load averages
+    before and after it, or, for a record made before they were kept, that it was shared."""
+    if not before_after:
+        return ("Measured on a machine shared with other jobs (this record keeps no load "
+                "average): compare the rows of this run with each other only.")  # fmt: skip
+    before, after = before_after
+    return (f"1-minute load average {before:.1f} before the run and {after:.1f} after it, on "
+            f"{cores} cores (the run's own work included): compare the rows of this run with "
+            "each other only.")  # fmt: skip
+
+
 REPEATS = 7  # timed runs per figure (the design's minimum), in quick mode too
 WARMUP = 2  # untimed runs first: the first compiles, the second pays first-touch costs
 
