@@ -25,6 +25,10 @@ flat               bool    False     one flat traversal loop instead of nested l
 pair_gathers       bool    None      read cell starts, macrocell counts and references in
                                      pairs (traversal/index_gather.py); None: this
                                      machine's measured default (on for AMD AVX2 CPUs)
+run_macrocells     bool    False     CGT: cut each row of a slice's cells at macrocell
+                                     bounds and pass over empty macrocells (range culling
+                                     always does); off, a row is one run and empty space is
+                                     passed over slab by slab, faster in bench_traversal
 frozen             bool    True      replay the traversal's recorded kernels instead of
                                      tracing its Python code every frame
                                      (traversal/frozen.py; statistics are never frozen,
@@ -106,6 +110,7 @@ class Settings:
     unroll: int = 2
     flat: bool = False
     pair_gathers: bool | None = None
+    run_macrocells: bool = False
     frozen: bool = True
     lane_order: str = "tile"
     cull: tuple[tuple[str, float, float], ...] = ()
@@ -244,7 +249,8 @@ def trace(
                      culling=settings.culling, stats=settings.stats, flat=settings.flat,
                      ranges=ranges, range_macrocells=settings.range_macrocells,
                      lane_work=lane_work, parallel=parallel,
-                     pair_gathers=settings.pair_gathers)  # fmt: skip
+                     pair_gathers=settings.pair_gathers,
+                     run_macrocells=settings.run_macrocells)  # fmt: skip
 
 
 def trace_impostor(

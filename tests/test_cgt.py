@@ -278,3 +278,27 @@ def test_12_scene_far_from_the_origin(grid_kind):
     ps = ParticleSet(base.positions + 1e3, base.radii)
     grid = GRIDS[grid_kind].build(ps)
     check(ps, grid, framing(ps, azimuth=30, elevation=25), 4)
+
+
+@pytest.mark.parametrize("grid_kind", list(GRIDS))
+def test_13_runs_cut_at_macrocells_hit_the_same(grid_kind):
+    """A row of a slice's cells as one run (the default) or cut at macrocells with each
+    macrocell's count tested (``run_macrocells``, range culling's form): the same hits on
+    scenes with empty macrocells (two clusters far apart, a flat layer), in every loop form;
+    only the cut form counts macrocell skips."""
+    rng = np.random.default_rng(5)
+    clusters = ParticleSet(np.concatenate([rng.random((600, 3)) * 4,
+                                           rng.random((600, 3)) * 4 + 20]), 0.3)  # fmt: skip
+    for ps in (clusters, scene("flat"), scene("uniform")):
+        grid = GRIDS[grid_kind].build(ps, macrocell=2)
+        rays = framing(ps, 64, 48).generate_rays("tile", 4, 2)
+        for mapping in ({"rays_per_lane": 4}, {"packet_lanes": 4, "rays_per_lane": 4},
+                        {"rays_per_lane": 4, "flat": True}):  # fmt: skip
+            runs = {cut: trace_cgt(grid, rays.o, rays.d, rays.valid, stats=True,
+                                   run_macrocells=cut, **mapping)
+                    for cut in (False, True)}  # fmt: skip
+            assert np.array_equal(runs[False].ids.numpy(), runs[True].ids.numpy())
+            assert np.array_equal(runs[False].t.numpy(), runs[True].t.numpy())
+            assert int(dr.count(runs[False].ids != 0xFFFFFFFF)[0]) > 0
+            assert runs[False].stats["macrocell_skips"] == 0
+        assert ps is not clusters or runs[True].stats["macrocell_skips"] > 0

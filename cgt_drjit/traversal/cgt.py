@@ -25,8 +25,10 @@ Per packet, in the paper's order:
    enlargement, skipping whole slabs of M slices whose macrocells in the frustum are
    empty;
 3. cell loop (``_next_run``) over the slice's [a0,a1] x [b0,b1] range as runs of cells
-   along A (one contiguous particle range each), cut at macrocell bounds so that empty
-   macrocells are skipped;
+   along A, one contiguous particle range each: a run is a whole row of the range (empty
+   space is passed over slab by slab), or, under range culling (or ``run_macrocells``),
+   a row cut at macrocell bounds, so that each macrocell can be passed over by its
+   count and attribute bounds;
 4. cull mask (``_fetch_and_cull``): a sphere whose centre lies farther than its radius
    outside one of the four frustum planes is not tested;
 5. ray/sphere intersection (``_visit_sphere``, ``intersect.py``), nearest t wins.
@@ -93,6 +95,7 @@ def trace_cgt(
     lane_work: bool = False,
     parallel: bool = False,
     pair_gathers: bool | None = None,
+    run_macrocells: bool = False,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * rays_per_lane`` a packet.
 
@@ -115,7 +118,9 @@ def trace_cgt(
     rays are parallel, each from its own origin (an orthographic camera); a lane is then
     a whole packet (``packet_lanes=1``), bounded by lines through each ray's origin.
     ``pair_gathers``: read cell starts, macrocell counts and references in pairs
-    (``index_gather.py``; None: this machine's measured default).
+    (``index_gather.py``; None: this machine's measured default). ``run_macrocells``: cut
+    each row of cells at macrocell bounds and pass over the empty macrocells, as range
+    culling always does (off: a row is one run; slower in ``bench_traversal``).
 
     Shadow rays: ``t_max`` (per ray) keeps only hits closer than the light, ``ignore``
     (per ray) names a record never to report (the sphere the ray leaves), and
@@ -125,7 +130,7 @@ def trace_cgt(
         packet_lanes=packet_lanes, rays_per_lane=rays_per_lane, culling=culling, stats=stats,
         flat=flat, ranges=ranges, range_macrocells=range_macrocells, any_hit=any_hit,
         mailbox=mailbox, lane_work=lane_work, parallel=parallel,
-        pair_gathers=pair_gathers,
+        pair_gathers=pair_gathers, run_macrocells=run_macrocells,
     )  # fmt: skip
     view = kernel_grid(grid, options.pair_gathers)
     first = first_pass(view, o, d, active, t_max, ignore, options)
@@ -148,6 +153,7 @@ class CgtOptions:
     lane_work: bool = False
     parallel: bool = False  # parallel rays, each from its own origin
     pair_gathers: bool = False  # index arrays read in pairs (index_gather.py)
+    run_macrocells: bool = False  # rows of cells cut at macrocells, each one tested
 
     @classmethod
     def of(
@@ -208,6 +214,7 @@ def first_pass(
         culling=dr.opaque(Bool, options.culling),
         mailbox=options.mailbox if view.standard else 0,
         pairs=view.even,  # the view of options.pair_gathers (trace_cgt, frozen.py)
+        run_macrocells=options.run_macrocells or bool(options.ranges),
     )  # fmt: skip
     nearest, counters, handled = _traverse(
         rays, packet, scene, flat=options.flat, any_hit=options.any_hit, stats=options.stats,
@@ -258,8 +265,8 @@ def complete_hits(
 @dataclass
 class _Scene:
     """What every lane reads: grid parameters, records, CSR cell starts, the standard
-    grid's references, the macrocell skip test, the cull switch, the mailbox size and
-    whether index arrays are read in pairs."""
+    grid's references, the macrocell skip test, the cull switch, the mailbox size,
+    whether index arrays are read in pairs and whether runs stop at macrocells."""
 
     g: GridParams
     records: Float
@@ -269,6 +276,7 @@ class _Scene:
     culling: Bool
     mailbox: int
     pairs: bool
+    run_macrocells: bool
 
 
 @dataclass
@@ -356,17 +364,24 @@ def _slice(lane: LaneFrame, i: Int32, skip_test: MacrocellSkip, check_slab: Bool
 
 
 def _run(lane: LaneFrame, j: Int32, mk: Int32, ca: Int32, cb: Int32, ca0: Int32, ca1: Int32,
-         skip_test: MacrocellSkip, cell_start: UInt32, pairs: bool):  # fmt: skip
-    """The run of cells from (ca, cb) along A to the end of its macrocell (or of the range).
+         scene: _Scene):  # fmt: skip
+    """The run of cells from (ca, cb) along A to the end of the row (``run_macrocells``: of
+    its macrocell) or a single cell where cells along A are not consecutive in memory.
 
-    Returns its particle range [p, p_end) (empty if the macrocell is), the cell where the
-    next run starts (the next row at the end of this one), and the cells the run covered
-    and macrocells it skipped (for the statistics).
+    Returns its particle range [p, p_end) (empty if its macrocell can be passed over), the
+    cell where the next run starts (the next row at the end of this one), and the cells
+    the run covered and macrocells it skipped (for the statistics).
     """
-    ma = macro_of(ca, lane.inv_m)
-    run_end = dr.select(lane.contiguous, dr.minimum((ma + 1) * lane.m, ca1 + 1), ca + 1)
-    macro = mk * lane.mstride_k + ma * lane.mstride_a + macro_of(cb, lane.inv_m) * lane.mstride_b
-    macro_empty = macro_skipped(skip_test, UInt32(macro))
+    if scene.run_macrocells:
+        ma = macro_of(ca, lane.inv_m)
+        run_end = dr.select(lane.contiguous, dr.minimum((ma + 1) * lane.m, ca1 + 1), ca + 1)
+        mb = macro_of(cb, lane.inv_m)
+        macro = mk * lane.mstride_k + ma * lane.mstride_a + mb * lane.mstride_b
+        macro_empty = macro_skipped(scene.skip, UInt32(macro))
+    else:  # measured faster: one test of a macrocell's count costs more than it saves here
+        run_end = dr.select(lane.contiguous, ca1 + 1, ca + 1)
+        macro_empty = Bool(False)
+    cell_start, pairs = scene.cell_start, scene.pairs
     cell = UInt32(j * lane.stride_k + ca * lane.stride_a + cb * lane.stride_b)
     p = gather_index(cell_start, cell, pairs=pairs)
     p_end = gather_index(cell_start, cell + UInt32(run_end - ca), ~macro_empty, pairs)
@@ -388,8 +403,7 @@ def _next_run(
 ) -> tuple[UInt32, UInt32, Int32, Int32, dict[str, UInt32]]:
     """The run of cells starting at (ca, cb): its spheres [p, p_end) and the next run's cell."""
     p, p_end, ca, cb, n_cells, skipped = _run(lane, cells.j, cells.mk, ca, cb, cells.ca0,
-                                              cells.ca1, scene.skip, scene.cell_start,
-                                              scene.pairs)  # fmt: skip
+                                              cells.ca1, scene)  # fmt: skip
     counters = count(counters, cells=n_cells, macrocell_skips=skipped, work=Bool(True))
     return p, p_end, ca, cb, counters
 

@@ -65,6 +65,12 @@ OTHER_INDEX_READS = ("CGT unrolled-2x2 2x2 (a lane is a packet)", "single ray, s
                      "single ray, standard grid")  # fmt: skip
 
 
+# Rows run a second time with each row of a slice's cells cut at macrocells, every
+# macrocell tested for emptiness (Settings.run_macrocells; what range culling does).
+RUN_MACROCELLS = ("CGT unrolled-2x2 2x2 (a lane is a packet)", "CGT unrolled-2x2 8x8",
+                  "CGT standard grid unrolled-2x2 8x8")  # fmt: skip
+
+
 # Rows run a second time without dr.freeze: the traversal traced by Python every frame.
 TRACED = ("CGT unrolled-2x2 2x2 (a lane is a packet)", "single ray, sphere-center grid",
           "single ray, standard grid")  # fmt: skip
@@ -96,13 +102,14 @@ def analog_scene(name: str, scale: float, size: int) -> tuple[ParticleSet, Camer
 
 
 def bench_config(grids, camera, label, method, packet, unroll, culling, order="tile",
-                 frozen=True, pair_gathers=None) -> dict:  # fmt: skip
+                 frozen=True, pair_gathers=None, run_macrocells=False) -> dict:  # fmt: skip
     """One configuration: its timed run (trace only, evaluated and synced) and what it hits
-    (``pair_gathers``: the form of index reads, None: the machine's default)."""
+    (``pair_gathers``: the form of index reads, None: the machine's default;
+    ``run_macrocells``: cell runs cut at macrocells, each tested)."""
     grid = grids["standard" if method in ("standard", "single-standard") else "sc"]
     settings = Settings(method="single" if method.startswith("single") else method,
                         packet=packet, unroll=unroll, culling=culling, frozen=frozen,
-                        pair_gathers=pair_gathers)  # fmt: skip
+                        pair_gathers=pair_gathers, run_macrocells=run_macrocells)  # fmt: skip
     rays = (camera.generate_rays("scanline") if order == "scanline"
             else camera.generate_rays("tile", settings.ray_tile, unroll))  # fmt: skip
     dr.eval(rays.o, rays.d, rays.valid)
@@ -155,7 +162,7 @@ def bench_config(grids, camera, label, method, packet, unroll, culling, order="t
         return {
             "config": label, "method": method, "packet": packet, "unroll": unroll,
             "culling": culling, "order": order, "render_ms": timing,
-            "pair_gathers": resolve_pairs(pair_gathers),
+            "pair_gathers": resolve_pairs(pair_gathers), "run_macrocells": run_macrocells,
             "compile_ms": timing.compile_ms, "second_frame_compile_ms": second_compile_ms,
             "mrays_per_s": n / timing / 1e3,
             "ray_sphere_tests_per_ray": stats.get("ray_sphere_tests", 0) / n,
@@ -238,6 +245,10 @@ def main() -> None:
                 label = c[0] + (", index reads in pairs" if other_reads else ", plain index reads")
                 configs[label] = bench_config(grids, camera, label, *c[1:],
                                               pair_gathers=other_reads)  # fmt: skip
+        for c in CONFIGS:  # runs cut at macrocells, each macrocell tested (the old default)
+            if c[0] in RUN_MACROCELLS:
+                label = c[0] + ", runs cut at macrocells"
+                configs[label] = bench_config(grids, camera, label, *c[1:], run_macrocells=True)
         for c in CONFIGS:  # packets ordered by the previous frame's work (work_order.py)
             if c[0] in WORK_ORDERED:
                 label = c[0] + ", ordered by work"
@@ -274,7 +285,10 @@ def main() -> None:
           "ray: ray/sphere intersections actually evaluated (culled ones excluded), per "
           "primary ray. Index reads (cell starts, macrocell counts, references) are plain "
           f"gathers or reads in pairs by this machine's default ({default_reads} here); the "
-          "rows marked otherwise use the other form.", ""]  # fmt: skip
+          "rows marked otherwise use the other form. A CGT cell run is a whole row of a "
+          "slice's cells (empty space is passed over slab by slab); 'runs cut at "
+          "macrocells' rows cut each row at macrocell bounds and test each macrocell's "
+          "count, as range culling does.", ""]  # fmt: skip
     for res in results:
         md += [f"## {res['scene']} ({res['particles']:,} particles, {res['width']}x"
                f"{res['height']})", ""]  # fmt: skip
