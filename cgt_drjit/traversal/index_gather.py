@@ -10,9 +10,9 @@ by Dr.Jit itself as per-lane loads with no branch, so the pair holding an entry,
 as a packet and then selected from, replaces the branchy form there. Measured on a
 2-core AMD EPYC (Zen 1, AVX2), CGT traversal at 1024^2 (``bench_traversal``, which keeps
 both forms as rows): 1.07x (1M uniform), 1.04x (Cylinder), 1.10x (JP8), 1.07x and 1.05x
-(the LAMMPS heap and slab) faster, the same hits; on a Zen 3 EPYC within noise (medians
-0.93-1.10x, every range spanning 1). Where LLVM uses hardware gathers (AVX-512) the
-plain gather stays the default: the pair form was not measured there.
+(the LAMMPS heap and slab) faster, the same hits; on a Zen 3 EPYC 1.03-1.08x (beyond
+the noise on four of the five). Where LLVM uses hardware gathers (AVX-512) the plain
+gather stays the default: the pair form was not measured there.
 
 A packet gather needs a source of even length (a pair read of the last entry of an odd
 one would reach past it), so the arrays read in pairs are copies of even length
