@@ -496,7 +496,8 @@ def _traverse(
             walk, cells, ca, cb, _, counters = _enter_slice(
                 lane, walk, scene, nearest, d_k, n_slices, any_hit, counters
             )
-            # -- cell loop: rows along B, each a run of cells along A cut at macrocells
+            # -- cell loop: rows along B, each one run of cells along A (cut at macrocells
+            #    under range culling)
             while _still(cb <= cells.cb1, nearest, rays, any_hit):
                 p, p_end, ca, cb, counters = _next_run(lane, cells, ca, cb, scene, counters)
                 # -- sphere loop: cull mask, then intersection
