@@ -277,9 +277,8 @@ def measure_in_process(name: str, mode: Mode, folder: Path) -> dict[str, Any]:
     """``measure`` one dataset in a child process; what it saved, and, where it died, the
     loop it stopped in and why. ``peak_rss_gb``: the child's peak resident memory."""
     path = folder / f"{name}.json"
-    command = [sys.executable, "-m", __spec__.name if __spec__ else "experiments.tables."
-               "table10_comparison", "--one-dataset", name, "--result", str(path),
-               "--repeats", str(mode.repeats)]  # fmt: skip
+    command = [sys.executable, "-m", __spec__.name, "--one-dataset", name, "--result",
+               str(path), "--repeats", str(mode.repeats)]  # fmt: skip
     if mode.quick:
         command.append("--quick")
     if mode.args.ovito_repeats:
