@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
+from drjit.llvm import UInt32
 from jit_checks import compiled_kernels
 
 from cgt_drjit import ParticleSet
-from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid, counting_sort, resolution
+from cgt_drjit.grid.counting_sort import cell_slots
 from cgt_drjit.grid.layout import cell_coords_numpy, linear_cell_numpy
 from cgt_drjit.grid.particle_data import records_numpy
 
@@ -139,6 +144,83 @@ def test_11b_each_cells_particles_in_input_order(name, lambda_):
     cells = linear_cell_numpy(cell_coords_numpy(ps.positions, grid.layout, np.float32),
                               grid.layout)  # fmt: skip
     assert np.array_equal(grid.ids.numpy(), np.argsort(cells, kind="stable"))
+
+
+def check_slots(cells: np.ndarray, n_cells: int) -> None:
+    """cell_slots on ``cells``: exact counts, and slots that number each cell's items 0..c-1."""
+    counts, slots = cell_slots(UInt32(cells.astype(np.uint32)), n_cells)
+    counts, slots = counts.numpy(), slots.numpy()
+    assert np.array_equal(counts, np.bincount(cells, minlength=n_cells))
+    assert np.all(slots < counts[cells])
+    assert len(np.unique(cells.astype(np.int64) * len(cells) + slots)) == len(cells)
+
+
+@pytest.mark.parametrize("path", ["rounds", "atomic", "one round, then atomics"])
+def test_11c_cell_slots_unique_in_every_path(path, monkeypatch):
+    """Each item's slot is unique in its cell and below its count, whether the slots come
+    from rounds of plain stores, from atomics, or from both (rounds cut short on cells of
+    up to 40 items); and the grid built on them is still the stable sort by cell."""
+    rng = np.random.default_rng(4)
+    if path == "atomic":
+        monkeypatch.setattr(counting_sort, "ROUNDS_BELOW_SHARED", 0.0)
+    else:
+        monkeypatch.setattr(counting_sort, "ROUNDS_BELOW_SHARED", 1.01)
+    if path.startswith("one round"):
+        monkeypatch.setattr(counting_sort, "MAX_SLOT_ROUNDS", 1)
+    for n, n_cells in ((1, 3), (2, 2), (50_000, 60_000), (60_000, 1500), (9000, 40)):
+        check_slots(rng.integers(0, n_cells, n), n_cells)
+    ps = ParticleSet(rng.random((150_000, 3)) * 40, 0.3)
+    grid = SphereCenterGrid.build(ps, lambda_=0.2)
+    cells = linear_cell_numpy(cell_coords_numpy(ps.positions, grid.layout, np.float32),
+                              grid.layout)  # fmt: skip
+    assert np.array_equal(grid.ids.numpy(), np.argsort(cells, kind="stable"))
+
+
+def test_11d_slot_path_follows_input_order():
+    """Rounds for input in random order (neighbours seldom share a cell); atomics where
+    they often do (the same cells sorted)."""
+    cells = np.random.default_rng(5).integers(0, 100_000, 100_000)
+    assert counting_sort.shared_neighbours(UInt32(cells.astype(np.uint32))) < 0.01
+    ordered = UInt32(np.sort(cells).astype(np.uint32))
+    assert counting_sort.shared_neighbours(ordered) > counting_sort.ROUNDS_BELOW_SHARED
+
+
+def shared_neighbours_of(ps: ParticleSet) -> float:
+    grid = SphereCenterGrid.build(ps)
+    cells = linear_cell_numpy(cell_coords_numpy(ps.positions, grid.layout, np.float32),
+                              grid.layout)  # fmt: skip
+    return counting_sort.shared_neighbours(UInt32(cells.astype(np.uint32)))
+
+
+def test_11e_a_build_on_the_other_slot_path_compiles_nothing():
+    """A series whose steps change input order changes path; in a fresh process, the build
+    after the first compiles (or loads from disk) no kernel, on either path after either."""
+    pos = np.random.default_rng(6).random((20_000, 3)) * [30, 20, 10]
+    coherent = ParticleSet(np.repeat(pos, 3, axis=0), 0.3)  # threes: neighbours share a cell
+    shuffled = ParticleSet(pos[::-1] * 1.5, 0.3)  # random order, other dimensions
+    shared = [shared_neighbours_of(ps) for ps in (coherent, shuffled)]
+    assert shared[0] > counting_sort.ROUNDS_BELOW_SHARED > shared[1]
+    script = """
+import sys
+import drjit as dr, numpy as np
+from cgt_drjit import ParticleSet
+from cgt_drjit.grid import SphereCenterGrid
+pos = np.random.default_rng(6).random((20_000, 3)) * [30, 20, 10]
+scenes = {"coherent": ParticleSet(np.repeat(pos, 3, axis=0), 0.3),
+          "shuffled": ParticleSet(pos[::-1] * 1.5, 0.3)}
+first, second = sys.argv[1:]
+SphereCenterGrid.build(scenes[first])
+dr.set_flag(dr.JitFlag.KernelHistory, True)
+dr.kernel_history()
+SphereCenterGrid.build(scenes[second])
+history = dr.kernel_history((dr.KernelType.JIT,))
+print(len(history), sum(1 for k in history if not k["cache_hit"] or k["cache_disk"]))
+"""
+    for order in (("shuffled", "coherent"), ("coherent", "shuffled")):
+        out = subprocess.run([sys.executable, "-c", script, *order], capture_output=True,
+                             text=True, timeout=300, check=True).stdout  # fmt: skip
+        launched, fresh = map(int, out.split()[-2:])
+        assert launched > 0 and fresh == 0, f"{order}: {fresh} of {launched} kernels compiled"
 
 
 @pytest.mark.parametrize("name", ["uniform", "polydisperse", "one-point", "flat", "line"])

@@ -16,12 +16,82 @@ atomic listing reads its cell's neighbouring entries, so every read and write af
 listing itself is local (1M uniform spheres in random order, 2-core AMD EPYC: 33 ms
 against 51 ms for lanes in input order, whose every read is a cache miss; medians of 5
 interleaved builds).
+
+The slots themselves (:func:`cell_slots`) come mostly from plain stores, not atomics: an
+atomic increment that returns the old count serialises on every cache miss (Dr.Jit's
+``scatter_inc`` took 47 ms for 1M random cells on a 2-core AMD EPYC, a plain scatter 2 ms).
+In a round, every item still without a slot writes its key to its cell, and the item whose
+key stayed there takes the round's number as its slot; a cell's other items try again.
+Which item wins depends on the thread schedule, but only the slots' uniqueness matters:
+:func:`cell_order` sorts each cell by key afterwards.
 """
 
 from __future__ import annotations
 
 import drjit as dr
-from drjit.llvm import UInt32
+from drjit.llvm import Bool, UInt32
+
+# Slot rounds go on while a round gives slots to at least 1/ROUND_MIN_FRACTION of the items
+# (at most MAX_SLOT_ROUNDS): a round passes over every item, an atomic slot costs about ten
+# times an item's share of a round, so fewer winners are cheaper with atomics.
+MAX_SLOT_ROUNDS = 8
+ROUND_MIN_FRACTION = 16
+# Rounds only pay where neighbouring items seldom share a cell: Dr.Jit's atomic increment
+# takes one atomic per distinct cell of a SIMD vector, so on coherent input (most
+# simulation output, where 25-50 % of the neighbours share a cell) it is the cheaper one.
+ROUNDS_BELOW_SHARED = 0.1
+
+
+def cell_slots(cell: UInt32, n_cells: int) -> tuple[UInt32, UInt32]:
+    """Items per cell (``n_cells`` wide) and, per item, a slot unique within its cell in
+    0 .. count - 1 (see the module docstring: rounds of plain stores, then atomics)."""
+    global _both_paths_compiled
+    if not _both_paths_compiled:
+        # Which path a build takes depends on its data: compiled here both at once (on 64
+        # items), a later build that takes the other one compiles nothing.
+        _both_paths_compiled = True
+        _slots(dr.arange(UInt32, 64) & 7, 8, max_rounds=1)
+    dr.eval(cell)
+    rounds = dr.width(cell) >= 2 and shared_neighbours(cell) < ROUNDS_BELOW_SHARED
+    return _slots(cell, n_cells, max_rounds=MAX_SLOT_ROUNDS if rounds else 0)
+
+
+_both_paths_compiled = False
+
+
+def _slots(cell: UInt32, n_cells: int, max_rounds: int) -> tuple[UInt32, UInt32]:
+    """cell_slots after at most ``max_rounds`` rounds; the rest from atomics (0: all)."""
+    n = dr.width(cell)
+    dr.eval(cell)  # read by every round
+    key = dr.arange(UInt32, n)
+    # Opaque (arrays in memory, not constants): then every build launches the same kernels
+    # whatever number of rounds ran, none included (the first round's is every round's).
+    slot = dr.opaque(UInt32, 0, n)
+    left = dr.opaque(Bool, True, n)
+    owner = dr.empty(UInt32, n_cells)  # each round writes every cell it reads
+    # Rounds a cell won (a cell wins each round until its items run out): a plain store,
+    # one winner a cell. (A scatter-add would bake the cell count into its kernel.)
+    rounds_won = dr.opaque(UInt32, 0, n_cells)
+    taken = dr.opaque(UInt32, 0, n_cells)  # the items that take atomic slots after the rounds
+    rounds, remaining, won_last = 0, n, n
+    while rounds < max_rounds and remaining and won_last * ROUND_MIN_FRACTION >= n:
+        dr.scatter(owner, key, cell, left)
+        dr.eval(owner)  # every store lands before any item reads its cell back
+        won = left & (dr.gather(UInt32, owner, cell, left) == key)
+        this_round = dr.opaque(UInt32, rounds)
+        slot = dr.select(won, this_round, slot)
+        dr.scatter(rounds_won, this_round + 1, cell, won)
+        left &= ~won
+        dr.eval(rounds_won, slot, left)
+        rounds, left_before, remaining = rounds + 1, remaining, dr.count(left)[0]
+        won_last = left_before - remaining
+    if remaining:
+        later = dr.scatter_inc(taken, cell, left)
+        slot = dr.select(left, later + dr.opaque(UInt32, rounds), slot)
+        dr.eval(taken, slot)  # an atomic's result may be evaluated once only: here, together
+    counts = rounds_won + taken
+    dr.eval(counts)
+    return counts, slot
 
 
 def cell_order(
@@ -65,3 +135,10 @@ def cell_order(
     ordered = dr.empty(UInt32, n)
     dr.scatter(ordered, listed_key, start + rank)
     return ordered
+
+
+def shared_neighbours(cell: UInt32) -> float:
+    """Fraction of the items whose successor (in item order) lies in the same cell."""
+    i = dr.arange(UInt32, dr.width(cell) - 1)
+    same = dr.gather(UInt32, cell, i) == dr.gather(UInt32, cell, i + 1)
+    return dr.count(same)[0] / dr.width(i)

@@ -2,8 +2,8 @@
 
 Build = counting sort by scatter, in three Dr.Jit phases (Table IV's columns):
 
-* insert: cell of each centre; an atomic increment of that cell's count
-  yields the particle's slot inside its cell;
+* insert: cell of each centre, the count of each cell and a slot unique inside it for
+  each particle (``counting_sort.cell_slots``: mostly plain stores, few atomics);
 * merge: exclusive prefix sum of the counts (CSR ``cell_start[ncells+1]``),
   the input ids in cell order (``counting_sort.cell_order``), then one gather of
   the 8-float records by id;
@@ -23,7 +23,7 @@ import drjit as dr
 from drjit.llvm import Float, UInt32
 
 from .base import BuildInput, GridBase
-from .counting_sort import cell_order
+from .counting_sort import cell_order, cell_slots
 from .layout import cell_coords, linear_cell
 from .macrocells import macrocells_of_cell_order
 from .particle_data import RECORD_FLOATS, gather_records
@@ -46,8 +46,7 @@ class SphereCenterGrid(GridBase):
         g, n, index, record, timer = job.g, job.n, job.index, job.record, job.timer
         cell_xyz = cell_coords(dr.llvm.Array3f(record[0], record[1], record[2]), g)
         cell = linear_cell(cell_xyz, g)
-        counts = dr.zeros(UInt32, job.layout.ncells + 1)
-        slot = dr.scatter_inc(counts, cell)
+        counts, slot = cell_slots(cell, job.layout.ncells + 1)
         timer.stop("insert", counts, slot, cell)
 
         # Merge: CSR cell starts, the input ids in cell order (each cell's by input index:
