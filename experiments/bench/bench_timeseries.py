@@ -6,6 +6,10 @@ default traversal, all cores); median (min-max) from the third frame on (the fir
 compile and warm up; their frame ms are recorded apart). "frame" = build +
 render (the cost of showing a new step); "wall" adds waiting for the next step's data,
 which is generated on a background thread while the current step renders.
+Why frames differ: at the largest size every step's build, render and share of hit pixels
+is recorded, and at the first, middle and last step the traversal's work per packet and the
+trace time (trace only, same rays, 7 interleaved frames) of CGT, Mitsuba 3
+(``ray_intersect_preliminary``, its best order) and the best single-ray traversal.
 Writes paper_tables/bench_timeseries.{json,md}. Goal: >= 15 frames/s at 1024^2.
 """
 
@@ -16,12 +20,16 @@ import time
 
 from cgt_drjit.camera import Camera
 from cgt_drjit.datasets import JP8_STEPS, jp8_series
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from cgt_drjit.particles import TimeSeries
 from cgt_drjit.playback import play
-from cgt_drjit.render import Settings
+from cgt_drjit.render import Settings, render
 
+from ..lib import common
 from ..lib.claims import INTERACTIVE_FPS, Claim, Missing, load, median
 from ..lib.common import TABLES, Spread, machine_info, machine_markdown, markdown_table, write_json
 from ..lib.paper_values import column
+from .bench_traversal import bench_config, bench_mitsuba
 
 PAPER_BUILD_MS = column("IV", "sc total")["JP8"]  # sphere-center grid of a JP8 step, 8 threads
 GOAL_FPS = 15.0  # the project's goal at 1024^2 (frame = build + render)
@@ -42,6 +50,8 @@ def main() -> None:
         for item in play(series, Settings(), cam, steps):
             frames.append(item)
             wall.append(time.perf_counter())
+        per_step = [{"step": f.step, "time": f.time, "hit_share": float(f.frame.hit.mean()),
+                     "build_ms": f.build_ms, "render_ms": f.render_ms} for f in frames]  # fmt: skip
         later = frames[2:]
         build = Spread([f.build_ms for f in later])
         render = Spread([f.render_ms for f in later])
@@ -54,13 +64,15 @@ def main() -> None:
                "build_share": float(build) / float(frame),
                "wall_frames_per_s": wall_fps,
                "wall_frames_per_s_mean": (len(wall) - 3) / (wall[-1] - wall[2]),
-               "warmup_frame_ms": [f.frame_ms for f in frames[:2]],
+               "warmup_frame_ms": [f.frame_ms for f in frames[:2]], "per_step": per_step,
                "goal_frames_per_s": GOAL_FPS, "paper_build_ms": PAPER_BUILD_MS}  # fmt: skip
         results.append(row)
         print(f"{size}^2: {row['frames_per_s']:.1f} frames/s (build {build:.1f} ms, "
               f"render {render:.1f} ms), wall {row['wall_frames_per_s']:.1f} frames/s")  # fmt: skip
+    peers = step_peers(series, cam, [steps[0], steps[len(steps) // 2], steps[-1]])
     info = machine_info()
-    payload = {"machine": info, "quick": args.quick, "steps": steps, "results": results}
+    payload = {"machine": info, "quick": args.quick, "steps": steps, "results": results,
+               "peers": peers}  # fmt: skip
     write_json(TABLES / "bench_timeseries.json", payload)
     md = ["# Time-series playback (JP8 analog, grid rebuilt every step)", "",
           machine_markdown(info), "",
@@ -75,8 +87,77 @@ def main() -> None:
           f"Goal: >= {GOAL_FPS:g} frames/s at 1024^2 (frame = build + render). The wall "
           "rate also waits for the next step's data: the JP8 analog is generated "
           "procedurally on the host (numpy), which competes with the renderer for the two "
-          "cores."]  # fmt: skip
+          "cores.", "", *step_markdown(results[-1], peers)]  # fmt: skip
     (TABLES / "bench_timeseries.md").write_text("\n".join(md) + "\n")
+
+
+def step_peers(series: TimeSeries, camera: Camera, steps: list[int]) -> list[dict]:
+    """At each of ``steps``: the traversal's work per packet (a statistics render) and the
+    trace time of CGT, Mitsuba and the best single ray, interleaved on the same rays."""
+    out = []
+    for k in steps:
+        ps = series[k]
+        grids = {"sc": SphereCenterGrid.build(ps), "standard": StandardGrid.build(ps)}
+        stats = render(grids["sc"], camera, Settings(stats=True)).stats
+        packets = max(stats.get("packets", 1), 1)
+        mitsuba = bench_mitsuba(ps, camera)
+        runs = {"cgt": bench_config(grids, camera, "cgt", "cgt", 2, 2, True)["run"],
+                **{name: m["run"] for name, m in mitsuba.items()},
+                "single, standard grid": bench_config(grids, camera, "single", "single-standard",
+                                                      1, 1, False)["run"],
+                "single, sphere-center grid": bench_config(grids, camera, "single", "single",
+                                                           1, 1, False)["run"]}  # fmt: skip
+        timed = common.interleave(runs)
+        best_mitsuba = min((n for n in timed if n.startswith("mitsuba")), key=lambda n: timed[n])
+        best_single = min((n for n in timed if n.startswith("single")), key=lambda n: timed[n])
+        out.append({"step": k, "particles": ps.n,
+                    "per_packet": {n: v / packets for n, v in stats.items() if n != "packets"},
+                    "cgt_ms": timed["cgt"], "mitsuba_ms": timed[best_mitsuba],
+                    "mitsuba_config": best_mitsuba, "single_ms": timed[best_single],
+                    "single_config": best_single})  # fmt: skip
+        del grids
+    return out
+
+
+def step_markdown(largest: dict, peers: list[dict]) -> list[str]:
+    """Per-step rows at the largest size and the three steps' work and peers, with a reading."""
+    steps = largest.get("per_step", [])
+    rows = [[r["step"], f"{100 * r['hit_share']:.0f} %", f"{r['build_ms']:.1f}",
+             f"{r['render_ms']:.1f}"] for r in steps]  # fmt: skip
+    lines = [f"## Step by step at {largest['size']}^2", "",
+             "Each step's frame (the first two compile and warm up):", "",
+             markdown_table(["step", "hit pixels", "build ms", "render ms"], rows)]  # fmt: skip
+    if not peers:
+        return lines
+    work = ("slices", "cells", "sphere_visits", "culled", "ray_sphere_tests")
+    peer_rows = []
+    for p in peers:
+        cgt, mitsuba, single = (float(p[k]) for k in ("cgt_ms", "mitsuba_ms", "single_ms"))
+        peer_rows.append([p["step"], *(f"{p['per_packet'].get(k, 0.0):.1f}" for k in work),
+                          p["cgt_ms"], p["mitsuba_ms"], f"{mitsuba / cgt:.2f}", p["single_ms"],
+                          f"{single / cgt:.2f}"])  # fmt: skip
+    lines += ["", "Traversal at three steps: work per 2x2 packet (a statistics render) and "
+              "trace-only times, median (min-max) of 7 interleaved frames on the same rays:", "",
+              markdown_table(["step", "slices", "cells", "sphere visits", "culled",
+                              "ray-sphere tests", "CGT ms", "Mitsuba ms", "CGT / Mitsuba",
+                              "single-ray ms", "CGT / single"], peer_rows)]  # fmt: skip
+    first, last = peers[0], peers[-1]
+    share = {r["step"]: r["hit_share"] for r in steps}
+
+    def growth(key: str) -> float:
+        return float(last[key]) / float(first[key])
+
+    slices = last["per_packet"].get("slices", 0.0) / max(first["per_packet"].get("slices", 0.0),
+                                                         1e-9)  # fmt: skip
+    lines += ["", f"Reading: the render time follows the data. From step {first['step']} to "
+              f"step {last['step']} the hit pixels go from "
+              f"{100 * share.get(first['step'], float('nan')):.0f} % to "
+              f"{100 * share.get(last['step'], float('nan')):.0f} % of the image and a packet "
+              f"steps through {slices:.0f}x as many slices, as the fragments and the fuel spread; "
+              f"CGT's trace grows {growth('cgt_ms'):.1f}x, Mitsuba's {growth('mitsuba_ms'):.1f}x "
+              f"and the single-ray traversal's {growth('single_ms'):.1f}x. The spread of the "
+              "render column is this growth, not noise."]  # fmt: skip
+    return lines
 
 
 # --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
