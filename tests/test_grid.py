@@ -155,18 +155,18 @@ def check_slots(cells: np.ndarray, n_cells: int) -> None:
     assert len(np.unique(cells.astype(np.int64) * len(cells) + slots)) == len(cells)
 
 
-@pytest.mark.parametrize("path", ["rounds", "atomic", "one round, then atomics"])
+@pytest.mark.parametrize("path", ["default", "rounds to the end", "atomic", "one round"])
 def test_11c_cell_slots_unique_in_every_path(path, monkeypatch):
     """Each item's slot is unique in its cell and below its count, whether the slots come
-    from rounds of plain stores, from atomics, or from both (rounds cut short on cells of
-    up to 40 items); and the grid built on them is still the stable sort by cell."""
+    from rounds of plain stores, from atomics, or from both (cells of up to 225 items);
+    and the grid built on them is still the stable sort by cell."""
     rng = np.random.default_rng(4)
-    if path == "atomic":
-        monkeypatch.setattr(counting_sort, "ROUNDS_BELOW_SHARED", 0.0)
-    else:
-        monkeypatch.setattr(counting_sort, "ROUNDS_BELOW_SHARED", 1.01)
-    if path.startswith("one round"):
-        monkeypatch.setattr(counting_sort, "MAX_SLOT_ROUNDS", 1)
+    if path == "rounds to the end":
+        monkeypatch.setattr(counting_sort, "MAX_SLOT_ROUNDS", 400)
+        monkeypatch.setattr(counting_sort, "MAX_ROUND_OCCUPANCY", 1e9)
+        monkeypatch.setattr(counting_sort, "ROUND_MIN_FRACTION", 1e9)
+    elif path != "default":
+        monkeypatch.setattr(counting_sort, "MAX_SLOT_ROUNDS", 0 if path == "atomic" else 1)
     for n, n_cells in ((1, 3), (2, 2), (50_000, 60_000), (60_000, 1500), (9000, 40)):
         check_slots(rng.integers(0, n_cells, n), n_cells)
     ps = ParticleSet(rng.random((150_000, 3)) * 40, 0.3)
@@ -176,47 +176,42 @@ def test_11c_cell_slots_unique_in_every_path(path, monkeypatch):
     assert np.array_equal(grid.ids.numpy(), np.argsort(cells, kind="stable"))
 
 
-def test_11d_slot_path_follows_input_order():
-    """Rounds for input in random order (neighbours seldom share a cell); atomics where
-    they often do (the same cells sorted)."""
-    cells = np.random.default_rng(5).integers(0, 100_000, 100_000)
-    assert counting_sort.shared_neighbours(UInt32(cells.astype(np.uint32))) < 0.01
-    ordered = UInt32(np.sort(cells).astype(np.uint32))
-    assert counting_sort.shared_neighbours(ordered) > counting_sort.ROUNDS_BELOW_SHARED
+def test_11d_rounds_stop_where_cells_are_crowded():
+    """About one item an occupied cell: rounds until few are left; eight: the first only,
+    then atomics (every cell would need eight rounds over all the items)."""
+    rng = np.random.default_rng(5)
+    for per_cell, expected in ((1, range(3, 6)), (8, range(1, 2))):
+        cells = rng.integers(0, 100_000 // per_cell, 100_000).astype(np.uint32)
+        counts, slots, rounds = counting_sort._slots(UInt32(cells), 100_000 // per_cell,
+                                                     counting_sort.MAX_SLOT_ROUNDS)  # fmt: skip
+        assert rounds in expected, (per_cell, rounds)
+        assert np.array_equal(counts.numpy(), np.bincount(cells, minlength=100_000 // per_cell))
 
 
-def shared_neighbours_of(ps: ParticleSet) -> float:
-    grid = SphereCenterGrid.build(ps)
-    cells = linear_cell_numpy(cell_coords_numpy(ps.positions, grid.layout, np.float32),
-                              grid.layout)  # fmt: skip
-    return counting_sort.shared_neighbours(UInt32(cells.astype(np.uint32)))
-
-
-def test_11e_a_build_on_the_other_slot_path_compiles_nothing():
-    """A series whose steps change input order changes path; in a fresh process, the build
-    after the first compiles (or loads from disk) no kernel, on either path after either."""
-    pos = np.random.default_rng(6).random((20_000, 3)) * [30, 20, 10]
-    coherent = ParticleSet(np.repeat(pos, 3, axis=0), 0.3)  # threes: neighbours share a cell
-    shuffled = ParticleSet(pos[::-1] * 1.5, 0.3)  # random order, other dimensions
-    shared = [shared_neighbours_of(ps) for ps in (coherent, shuffled)]
-    assert shared[0] > counting_sort.ROUNDS_BELOW_SHARED > shared[1]
+def test_11e_builds_with_and_without_atomic_slots_compile_once():
+    """Whether atomics follow the rounds depends on the data (a lattice, one particle a
+    cell, needs none; crowded cells do): in a fresh process the build after the first
+    compiles (or loads from disk) no kernel, in either order."""
     script = """
 import sys
 import drjit as dr, numpy as np
 from cgt_drjit import ParticleSet
 from cgt_drjit.grid import SphereCenterGrid
+lattice = np.stack(np.meshgrid(*[np.arange(20.0)] * 3), -1).reshape(-1, 3)
 pos = np.random.default_rng(6).random((20_000, 3)) * [30, 20, 10]
-scenes = {"coherent": ParticleSet(np.repeat(pos, 3, axis=0), 0.3),
-          "shuffled": ParticleSet(pos[::-1] * 1.5, 0.3)}
-first, second = sys.argv[1:]
-SphereCenterGrid.build(scenes[first])
-dr.set_flag(dr.JitFlag.KernelHistory, True)
-dr.kernel_history()
-SphereCenterGrid.build(scenes[second])
+scenes = {"lattice": (ParticleSet(lattice, 0.3), 64.0),
+          "crowded": (ParticleSet(np.repeat(pos, 8, axis=0), 0.3), 1.0),
+          "shuffled": (ParticleSet(pos[::-1] * 1.5, 0.3), 1.0)}
+for name, first in enumerate(sys.argv[1:]):
+    ps, lambda_ = scenes[first]
+    if name:
+        dr.set_flag(dr.JitFlag.KernelHistory, True)
+        dr.kernel_history()
+    SphereCenterGrid.build(ps, lambda_)
 history = dr.kernel_history((dr.KernelType.JIT,))
 print(len(history), sum(1 for k in history if not k["cache_hit"] or k["cache_disk"]))
 """
-    for order in (("shuffled", "coherent"), ("coherent", "shuffled")):
+    for order in (("lattice", "crowded"), ("crowded", "shuffled"), ("shuffled", "lattice")):
         out = subprocess.run([sys.executable, "-c", script, *order], capture_output=True,
                              text=True, timeout=300, check=True).stdout  # fmt: skip
         launched, fresh = map(int, out.split()[-2:])

@@ -31,41 +31,55 @@ from __future__ import annotations
 import drjit as dr
 from drjit.llvm import Bool, UInt32
 
-# Slot rounds go on while a round gives slots to at least 1/ROUND_MIN_FRACTION of the items
-# (at most MAX_SLOT_ROUNDS): a round passes over every item, an atomic slot costs about ten
-# times an item's share of a round, so fewer winners are cheaper with atomics.
+# Slot rounds: the first always runs (its winners are the occupied cells); more follow only
+# where the occupied cells hold at most MAX_ROUND_OCCUPANCY items on average (every cell
+# needs as many rounds as it holds items, and each round passes over all of them), and
+# while a round gives slots to at least 1/ROUND_MIN_FRACTION of the items (an atomic slot
+# costs about ten times an item's share of a round), MAX_SLOT_ROUNDS at most. Insert phase
+# against atomics alone (2-core AMD EPYC, Zen 3, 8 interleaved builds, same grids): 0.60x on
+# 1M uniform spheres, 0.48x on the LAMMPS slab, 0.51-0.64x on JP8 series steps of 1.5-2.1
+# items an occupied cell; where cells are crowded, and rounds stop after the first, 1.05x
+# (Bullet), 1.10x (JP8 step 172, 7.3 items), 1.11x (the LAMMPS heap), 1.12x (JP8 step 90).
+# (Run to the end, the rounds were 1.50x slower than atomics at 7.3 items a cell.)
 MAX_SLOT_ROUNDS = 8
+MAX_ROUND_OCCUPANCY = 3.0
 ROUND_MIN_FRACTION = 16
-# Rounds only pay where neighbouring items seldom share a cell: Dr.Jit's atomic increment
-# takes one atomic per distinct cell of a SIMD vector, so on coherent input (most
-# simulation output, where 25-50 % of the neighbours share a cell) it is the cheaper one.
-ROUNDS_BELOW_SHARED = 0.1
 
 
 def cell_slots(cell: UInt32, n_cells: int) -> tuple[UInt32, UInt32]:
     """Items per cell (``n_cells`` wide) and, per item, a slot unique within its cell in
     0 .. count - 1 (see the module docstring: rounds of plain stores, then atomics)."""
-    global _both_paths_compiled
-    if not _both_paths_compiled:
-        # Which path a build takes depends on its data: compiled here both at once (on 64
-        # items), a later build that takes the other one compiles nothing.
-        _both_paths_compiled = True
+    global _remainder_compiled
+    if not _remainder_compiled:
+        # Whether atomics follow the rounds depends on the data: compiled here once (on 64
+        # items in 8 cells), a later build that needs them compiles nothing.
+        _remainder_compiled = True
         _slots(dr.arange(UInt32, 64) & 7, 8, max_rounds=1)
-    dr.eval(cell)
-    rounds = dr.width(cell) >= 2 and shared_neighbours(cell) < ROUNDS_BELOW_SHARED
-    return _slots(cell, n_cells, max_rounds=MAX_SLOT_ROUNDS if rounds else 0)
+    counts, slot, _ = _slots(cell, n_cells, MAX_SLOT_ROUNDS)
+    return counts, slot
 
 
-_both_paths_compiled = False
+_remainder_compiled = False
 
 
-def _slots(cell: UInt32, n_cells: int, max_rounds: int) -> tuple[UInt32, UInt32]:
-    """cell_slots after at most ``max_rounds`` rounds; the rest from atomics (0: all)."""
+def _more_rounds(rounds: int, won_last: int, n: int) -> bool:
+    """Whether another round pays, after ``rounds`` of them (the last gave ``won_last``
+    slots to ``n`` items)."""
+    if rounds == 0:
+        return True
+    if rounds == 1 and won_last * MAX_ROUND_OCCUPANCY < n:
+        return False
+    return won_last * ROUND_MIN_FRACTION >= n
+
+
+def _slots(cell: UInt32, n_cells: int, max_rounds: int) -> tuple[UInt32, UInt32, int]:
+    """cell_slots after at most ``max_rounds`` rounds (the items left take atomic slots),
+    and the number of rounds run."""
     n = dr.width(cell)
     dr.eval(cell)  # read by every round
     key = dr.arange(UInt32, n)
     # Opaque (arrays in memory, not constants): then every build launches the same kernels
-    # whatever number of rounds ran, none included (the first round's is every round's).
+    # whatever number of rounds ran (the first round's is every round's).
     slot = dr.opaque(UInt32, 0, n)
     left = dr.opaque(Bool, True, n)
     owner = dr.empty(UInt32, n_cells)  # each round writes every cell it reads
@@ -73,8 +87,8 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int) -> tuple[UInt32, UInt32]
     # one winner a cell. (A scatter-add would bake the cell count into its kernel.)
     rounds_won = dr.opaque(UInt32, 0, n_cells)
     taken = dr.opaque(UInt32, 0, n_cells)  # the items that take atomic slots after the rounds
-    rounds, remaining, won_last = 0, n, n
-    while rounds < max_rounds and remaining and won_last * ROUND_MIN_FRACTION >= n:
+    rounds, remaining, won_last = 0, n, 0
+    while rounds < max_rounds and remaining and _more_rounds(rounds, won_last, n):
         dr.scatter(owner, key, cell, left)
         dr.eval(owner)  # every store lands before any item reads its cell back
         won = left & (dr.gather(UInt32, owner, cell, left) == key)
@@ -91,7 +105,7 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int) -> tuple[UInt32, UInt32]
         dr.eval(taken, slot)  # an atomic's result may be evaluated once only: here, together
     counts = rounds_won + taken
     dr.eval(counts)
-    return counts, slot
+    return counts, slot, rounds
 
 
 def cell_order(
@@ -135,10 +149,3 @@ def cell_order(
     ordered = dr.empty(UInt32, n)
     dr.scatter(ordered, listed_key, start + rank)
     return ordered
-
-
-def shared_neighbours(cell: UInt32) -> float:
-    """Fraction of the items whose successor (in item order) lies in the same cell."""
-    i = dr.arange(UInt32, dr.width(cell) - 1)
-    same = dr.gather(UInt32, cell, i) == dr.gather(UInt32, cell, i + 1)
-    return dr.count(same)[0] / dr.width(i)
