@@ -4,8 +4,9 @@ rebuilt every step, at 512^2 and 1024^2, and the build time beside the paper's 6
 Each size plays ``--frames`` steps spread over the 173 (Lambertian headlight, no shadows,
 default traversal, all cores); median (min-max) from the third frame on (the first two
 compile and warm up; their frame ms are recorded apart). "frame" = build +
-render (the cost of showing a new step); "wall" adds waiting for the next step's data,
-which is generated on a background thread while the current step renders.
+render (the cost of showing a new step), timed in a pass that loads each step before its
+frame, so nothing else runs beside the renderer; "wall" is a second pass as a viewer plays
+it, the next step's data generated on a background thread while the current step renders.
 Why frames differ: at the largest size every step's build, render and share of hit pixels
 is recorded, and at the first, middle and last step the traversal's work per packet and the
 trace time (trace only, same rays, 7 interleaved frames) of CGT, Mitsuba 3
@@ -46,10 +47,8 @@ def main() -> None:
     results = []
     for size in sizes:
         cam = Camera.auto_frame(*series[JP8_STEPS // 2].bounds, size, size)
-        frames, wall = [], []
-        for item in play(series, Settings(), cam, steps):
-            frames.append(item)
-            wall.append(time.perf_counter())
+        frames = list(play(series, Settings(), cam, steps, prefetch=False))
+        wall = [time.perf_counter() for _ in play(series, Settings(), cam, steps)]
         per_step = [{"step": f.step, "time": f.time, "hit_share": float(f.frame.hit.mean()),
                      "build_ms": f.build_ms, "render_ms": f.render_ms} for f in frames]  # fmt: skip
         later = frames[2:]
@@ -84,10 +83,11 @@ def main() -> None:
                          [[f"{r['size']}^2", r["build_ms"], r["render_ms"], r["frame_ms"],
                            r["frames_per_s"], f"{100 * r['build_share']:.0f} %",
                            r["wall_frames_per_s"], PAPER_BUILD_MS] for r in results]), "",
-          f"Goal: >= {GOAL_FPS:g} frames/s at 1024^2 (frame = build + render). The wall "
-          "rate also waits for the next step's data: the JP8 analog is generated "
-          "procedurally on the host (numpy), which competes with the renderer for the two "
-          "cores.", "", *step_markdown(results[-1], peers)]  # fmt: skip
+          f"Goal: >= {GOAL_FPS:g} frames/s at 1024^2 (frame = build + render, timed with "
+          "each step loaded before its frame). The wall rate is a second pass that also "
+          "waits for the next step's data: the JP8 analog is generated procedurally on the "
+          "host (numpy) while the current step renders, competing with the renderer for "
+          "the two cores.", "", *step_markdown(results[-1], peers)]  # fmt: skip
     (TABLES / "bench_timeseries.md").write_text("\n".join(md) + "\n")
 
 
