@@ -19,6 +19,8 @@ from ..lib.common import (
     REPEATS,
     TABLES,
     interleave,
+    load_average,
+    load_note,
     machine_info,
     machine_markdown,
     markdown_table,
@@ -45,6 +47,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=REPEATS)
     args = parser.parse_args()
     scale, size = (0.02, 256) if args.quick else (1.0, 1024)
+    load_before = load_average()
     ps = make_dataset("jp8", scale=scale)
     grid = SphereCenterGrid.build(ps)
     camera = camera_for(ps, size)
@@ -60,8 +63,10 @@ def main() -> None:
              same[k]] for k in configs]  # fmt: skip
     fastest = min((k for k in configs if k != "cgt"), key=times.__getitem__)
     info = machine_info()
+    loads = [load_before, load_average()]
     write_json(TABLES / "bench_impostor.json", {
-        "machine": info, "quick": args.quick, "particles": ps.n, "image": size,
+        "machine": info, "load_average_before_after": loads, "quick": args.quick,
+        "particles": ps.n, "image": size,
         "fragments": stats.get("fragments"), "hit_pixels": int(frames["cgt"].hit.sum()),
         "times_ms": times, "compile_ms": compile_ms, "fastest_impostor": fastest,
         "pixels_differing_from_cgt": same,
@@ -71,8 +76,8 @@ def main() -> None:
           f"JP8 analog ({ps.n:,} particles), {size}^2, all cores; {stats.get('fragments'):,} "
           f"fragments (pixels whose centre lies in a particle's rectangle) for "
           f"{int(frames['cgt'].hit.sum()):,} hit pixels. Frame ms: median (min-max) of "
-          f"{args.repeats} interleaved frames after 2 warm-ups; ratios per round. Measured on "
-          "a machine shared with other jobs: compare the ratios, not the absolute times.", "",
+          f"{args.repeats} interleaved frames after 2 warm-ups; ratios per round. "
+          + load_note(loads, info["cores"]), "",
           markdown_table(["configuration", "frame ms", "/ CGT", "/ impostor atomic",
                           "pixels whose id differs from CGT"], rows), "",
           "JIT compile of the first warm-up frame (not in the times): " + ", ".join(

@@ -30,7 +30,16 @@ from cgt_drjit.viewer.app import Viewer, ViewerOptions
 from cgt_drjit.viewer.scene import SceneSource
 from cgt_drjit.viewer.state import ViewSettings
 
-from ..lib.common import TABLES, Spread, machine_info, machine_markdown, markdown_table, write_json
+from ..lib.common import (
+    TABLES,
+    Spread,
+    load_average,
+    load_note,
+    machine_info,
+    machine_markdown,
+    markdown_table,
+    write_json,
+)
 
 GOAL_MS = 100.0
 DRAG = 24  # pixels: one pointer move of a drag
@@ -198,6 +207,7 @@ def main() -> None:
     chromium = shutil.which("chromium")
     if chromium is None:
         raise SystemExit("bench_viewer_latency: needs Debian's chromium (apt-get install chromium)")
+    load_before = load_average()
     particles = make_dataset("jp8", scale=scale)
     settings = ViewSettings(attribute="temperature", colormap="inferno", size=size, reduce=2)
     viewer = Viewer(SceneSource.single(particles, "jp8"),
@@ -232,7 +242,9 @@ def main() -> None:
     finally:
         viewer.stop()
     alone = server_alone(particles, settings, trials)
-    write_outputs(results, alone, particles.n, size, trials, browser_version, webgl, args.quick)
+    loads = [load_before, load_average()]
+    write_outputs(results, alone, particles.n, size, trials, browser_version, webgl, args.quick,
+                  loads)  # fmt: skip
 
 
 def server_alone(particles, settings: ViewSettings, trials: int) -> dict[str, Spread]:
@@ -282,7 +294,8 @@ def server_alone(particles, settings: ViewSettings, trials: int) -> dict[str, Sp
     return {mode: Spread(v) for mode, v in out.items()}
 
 
-def write_outputs(results, alone, particles, size, trials, browser_version, webgl, quick):
+def write_outputs(results, alone, particles, size, trials, browser_version, webgl, quick,
+                  loads):  # fmt: skip
     """paper_tables/viewer_latency.{json,md}: per mode, the latency and its parts."""
     rows, summary = [], {}
     for mode, runs in results.items():
@@ -298,7 +311,7 @@ def write_outputs(results, alone, particles, size, trials, browser_version, webg
     info = machine_info()
     info["browser"] = f"Chromium {browser_version} (headless), WebGL: {webgl}"
     payload = {"dataset": "jp8", "particles": particles, "viewport": VIEWPORT, "size": size,
-               "goal_reduced_ms": GOAL_MS, "machine": info, "shared_machine": True,
+               "goal_reduced_ms": GOAL_MS, "machine": info, "load_average_before_after": loads,
                "modes": summary}  # fmt: skip
     name = "viewer_latency_quick" if quick else "viewer_latency"
     write_json(TABLES / f"{name}.json", payload)
@@ -336,10 +349,9 @@ def write_outputs(results, alone, particles, size, trials, browser_version, webg
         markdown_table(header, rows),
         "",
         f"Goal: <= {GOAL_MS:.0f} ms in the reduced mode; measured median "
-        f"{float(reduced):.1f} ms in the browser: {verdict} it here. Taken on a machine "
-        "shared with other work: 2 cores for the renderer, the browser and its software "
-        "WebGL (SwiftShader) together, so the figures vary from run to run; compare only "
-        "the two modes of one run.",
+        f"{float(reduced):.1f} ms in the browser: {verdict} it here. The renderer, the "
+        "browser and its software WebGL (SwiftShader) share the machine's cores, so the "
+        f"figures vary from run to run. {load_note(loads, info['cores'])}",
         "",
         machine_markdown(info) + f" Browser: {info['browser']}.",
         "",

@@ -9,7 +9,7 @@ Panels per dataset (grey particles, so that only the lighting varies):
 * AO + soft shadows: an area light at 5 % of the data's solid angle with 4 x 4 shadow
   rays and 4 x 4 AO rays, ambient 0.3: ``albedo (0.3 AO + E / pi x visibility)``.
 
-Times: the second of two frames (the first compiles), all cores, on a shared machine.
+Times: the second of two frames (the first compiles), all cores.
 """
 
 from __future__ import annotations
