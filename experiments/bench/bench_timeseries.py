@@ -4,9 +4,10 @@ rebuilt every step, at 512^2 and 1024^2, and the build time beside the paper's 6
 Each size plays ``--frames`` steps spread over the 173 (Lambertian headlight, no shadows,
 default traversal, all cores); median (min-max) from the third frame on (the first two
 compile and warm up; their frame ms are recorded apart). "frame" = build +
-render (the cost of showing a new step), timed in a pass that loads each step before its
-frame, so nothing else runs beside the renderer; "wall" is a second pass as a viewer plays
-it, the next step's data generated on a background thread while the current step renders.
+render (the cost of showing a new step), timed on the steps generated beforehand and kept
+in memory, so nothing else runs beside the renderer; "wall" is a second pass as a viewer
+plays it, the next step's data generated on a background thread while the current one
+renders.
 Why frames differ: at the largest size every step's build, render and share of hit pixels
 is recorded, and at the first, middle and last step the traversal's work per packet and the
 trace time (trace only, same rays, 7 interleaved frames) of CGT, Mitsuba 3
@@ -44,26 +45,32 @@ def main() -> None:
     scale, sizes = (0.05, (128, 256)) if args.quick else (1.0, (512, 1024))
     series = jp8_series(scale=scale)
     steps = [round(i * (JP8_STEPS - 1) / (args.frames - 1)) for i in range(args.frames)]
+    in_memory = preloaded(series, steps)
     results = []
     for size in sizes:
         cam = Camera.auto_frame(*series[JP8_STEPS // 2].bounds, size, size)
-        frames = list(play(series, Settings(), cam, steps, prefetch=False))
+        # Only each frame's numbers are kept, as a player lets a shown frame go: holding every
+        # frame's buffers made each new one allocate fresh memory (JP8 at 1024^2: the early
+        # steps' render 70-80 ms instead of 34-37).
+        per_step = [{"step": f.step, "time": f.time, "particles": f.particles,
+                     "hit_share": float(f.frame.hit.mean()), "build_ms": f.build_ms,
+                     "render_ms": f.render_ms}
+                    for f in play(in_memory, Settings(), cam, steps, prefetch=False)]  # fmt: skip
         wall = [time.perf_counter() for _ in play(series, Settings(), cam, steps)]
-        per_step = [{"step": f.step, "time": f.time, "hit_share": float(f.frame.hit.mean()),
-                     "build_ms": f.build_ms, "render_ms": f.render_ms} for f in frames]  # fmt: skip
-        later = frames[2:]
-        build = Spread([f.build_ms for f in later])
-        render = Spread([f.render_ms for f in later])
-        frame = Spread([f.frame_ms for f in later])
+        later = per_step[2:]
+        build = Spread([f["build_ms"] for f in later])
+        render = Spread([f["render_ms"] for f in later])
+        frame = Spread([f["build_ms"] + f["render_ms"] for f in later])
         gaps = [b - a for a, b in zip(wall[2:], wall[3:], strict=False)]
         wall_fps = Spread([1.0 / g for g in gaps]) if gaps else float("nan")
-        row = {"size": size, "particles": frames[0].particles, "frames": len(frames),
+        row = {"size": size, "particles": per_step[0]["particles"], "frames": len(per_step),
                "build_ms": build, "render_ms": render, "frame_ms": frame,
                "frames_per_s": frame.map(lambda ms: 1e3 / ms),
                "build_share": float(build) / float(frame),
                "wall_frames_per_s": wall_fps,
                "wall_frames_per_s_mean": (len(wall) - 3) / (wall[-1] - wall[2]),
-               "warmup_frame_ms": [f.frame_ms for f in frames[:2]], "per_step": per_step,
+               "warmup_frame_ms": [f["build_ms"] + f["render_ms"] for f in per_step[:2]],
+               "per_step": per_step,
                "goal_frames_per_s": GOAL_FPS, "paper_build_ms": PAPER_BUILD_MS}  # fmt: skip
         results.append(row)
         print(f"{size}^2: {row['frames_per_s']:.1f} frames/s (build {build:.1f} ms, "
@@ -83,12 +90,19 @@ def main() -> None:
                          [[f"{r['size']}^2", r["build_ms"], r["render_ms"], r["frame_ms"],
                            r["frames_per_s"], f"{100 * r['build_share']:.0f} %",
                            r["wall_frames_per_s"], PAPER_BUILD_MS] for r in results]), "",
-          f"Goal: >= {GOAL_FPS:g} frames/s at 1024^2 (frame = build + render, timed with "
-          "each step loaded before its frame). The wall rate is a second pass that also "
+          f"Goal: >= {GOAL_FPS:g} frames/s at 1024^2 (frame = build + render, timed on the "
+          "steps generated beforehand, in memory). The wall rate is a second pass that also "
           "waits for the next step's data: the JP8 analog is generated procedurally on the "
           "host (numpy) while the current step renders, competing with the renderer for "
           "the two cores.", "", *step_markdown(results[-1], peers)]  # fmt: skip
     (TABLES / "bench_timeseries.md").write_text("\n".join(md) + "\n")
+
+
+def preloaded(series: TimeSeries, steps: list[int]) -> TimeSeries:
+    """``series`` with ``steps`` generated now and kept in memory (the others still lazy)."""
+    kept = {k: series[k] for k in steps}
+    loaders = [lambda k=k: kept[k] if k in kept else series[k] for k in range(len(series))]
+    return TimeSeries(loaders, series.times, series.source)
 
 
 def step_peers(series: TimeSeries, camera: Camera, steps: list[int]) -> list[dict]:
