@@ -188,6 +188,19 @@ def test_11d_rounds_stop_where_cells_are_crowded():
         assert np.array_equal(counts.numpy(), np.bincount(cells, minlength=100_000 // per_cell))
 
 
+def test_11d2_crowded_input_in_spatial_order_skips_the_rounds():
+    """Sorted input whose cells hold 8 items each looks crowded from its first items, and
+    takes atomics alone; the same cells in random order, or sparse sorted ones, do not."""
+    rng = np.random.default_rng(7)
+    crowded = np.sort(rng.integers(0, 20_000, 160_000)).astype(np.uint32)
+    sparse = np.sort(rng.integers(0, 200_000, 160_000)).astype(np.uint32)
+    assert counting_sort._looks_crowded(UInt32(crowded), 20_000)
+    assert not counting_sort._looks_crowded(UInt32(rng.permutation(crowded)), 20_000)
+    assert not counting_sort._looks_crowded(UInt32(sparse), 200_000)
+    for cells, n_cells in ((crowded, 20_000), (sparse, 200_000)):
+        check_slots(cells.astype(np.int64), n_cells)
+
+
 def test_11e_builds_with_and_without_atomic_slots_compile_once():
     """Whether atomics follow the rounds depends on the data (a lattice, one particle a
     cell, needs none; crowded cells do): in a fresh process the build after the first

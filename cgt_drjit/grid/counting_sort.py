@@ -35,15 +35,20 @@ from drjit.llvm import Bool, UInt32
 # where the occupied cells hold at most MAX_ROUND_OCCUPANCY items on average (every cell
 # needs as many rounds as it holds items, and each round passes over all of them), and
 # while a round gives slots to at least 1/ROUND_MIN_FRACTION of the items (an atomic slot
-# costs about ten times an item's share of a round), MAX_SLOT_ROUNDS at most. Insert phase
-# against atomics alone (2-core AMD EPYC, Zen 3, 8 interleaved builds, same grids): 0.60x on
-# 1M uniform spheres, 0.48x on the LAMMPS slab, 0.51-0.64x on JP8 series steps of 1.5-2.1
-# items an occupied cell; where cells are crowded, and rounds stop after the first, 1.05x
-# (Bullet), 1.10x (JP8 step 172, 7.3 items), 1.11x (the LAMMPS heap), 1.12x (JP8 step 90).
-# (Run to the end, the rounds were 1.50x slower than atomics at 7.3 items a cell.)
+# costs about ten times an item's share of a round), MAX_SLOT_ROUNDS at most. (Run to the
+# end, rounds were 1.50x slower than atomics alone at 7.3 items an occupied cell.)
+# Whole builds against the atomic build, alternating processes, 15 builds each, same grids,
+# 2-core AMD EPYC (Zen 3): 0.66x on 1M uniform spheres, 0.57x on the LAMMPS slab, 0.70x on
+# JP8 series step 0 (1.5 items an occupied cell); within noise where cells are crowded: JP8
+# 0.97x, its steps 90 and 172 0.98x and 0.96x, Bullet 1.03x, the LAMMPS heap 1.07x.
 MAX_SLOT_ROUNDS = 8
 MAX_ROUND_OCCUPANCY = 3.0
 ROUND_MIN_FRACTION = 16
+# Before any round, the first 1/PROBE_FRACTION of the items (input order) are counted into
+# cells: simulation output often comes spatially sorted, and where those items already
+# crowd their cells, atomics alone are used (no round is wasted). Input in random order
+# looks sparse there and is judged again by the first full round.
+PROBE_FRACTION = 16
 
 
 def cell_slots(cell: UInt32, n_cells: int) -> tuple[UInt32, UInt32]:
@@ -55,11 +60,26 @@ def cell_slots(cell: UInt32, n_cells: int) -> tuple[UInt32, UInt32]:
         # items in 8 cells), a later build that needs them compiles nothing.
         _remainder_compiled = True
         _slots(dr.arange(UInt32, 64) & 7, 8, max_rounds=1)
-    counts, slot, _ = _slots(cell, n_cells, MAX_SLOT_ROUNDS)
+    rounds = 0 if _looks_crowded(cell, n_cells) else MAX_SLOT_ROUNDS
+    counts, slot, _ = _slots(cell, n_cells, rounds)
     return counts, slot
 
 
 _remainder_compiled = False
+
+
+def _looks_crowded(cell: UInt32, n_cells: int) -> bool:
+    """Whether the first items hold more than MAX_ROUND_OCCUPANCY items an occupied cell
+    (their distinct cells counted as a round does: one winner a cell)."""
+    n = dr.width(cell)
+    m = min(n, max(n // PROBE_FRACTION, 1024))
+    key = dr.arange(UInt32, m)
+    head = dr.gather(UInt32, cell, key)
+    owner = dr.empty(UInt32, n_cells)
+    dr.scatter(owner, key, head)
+    dr.eval(owner)
+    distinct = dr.count(dr.gather(UInt32, owner, head) == key)[0]
+    return distinct * MAX_ROUND_OCCUPANCY < m
 
 
 def _more_rounds(rounds: int, won_last: int, n: int) -> bool:
