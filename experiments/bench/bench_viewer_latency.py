@@ -30,16 +30,8 @@ from cgt_drjit.viewer.app import Viewer, ViewerOptions
 from cgt_drjit.viewer.scene import SceneSource
 from cgt_drjit.viewer.state import ViewSettings
 
-from ..lib.common import (
-    TABLES,
-    Spread,
-    load_average,
-    load_note,
-    machine_info,
-    machine_markdown,
-    markdown_table,
-    write_json,
-)
+from ..lib import common
+from ..lib.common import TABLES, Spread, machine_info, machine_markdown, markdown_table, write_json
 
 GOAL_MS = 100.0
 DRAG = 24  # pixels: one pointer move of a drag
@@ -207,7 +199,7 @@ def main() -> None:
     chromium = shutil.which("chromium")
     if chromium is None:
         raise SystemExit("bench_viewer_latency: needs Debian's chromium (apt-get install chromium)")
-    load_before = load_average()
+    load_before = common.load_average()
     particles = make_dataset("jp8", scale=scale)
     settings = ViewSettings(attribute="temperature", colormap="inferno", size=size, reduce=2)
     viewer = Viewer(SceneSource.single(particles, "jp8"),
@@ -242,7 +234,7 @@ def main() -> None:
     finally:
         viewer.stop()
     alone = server_alone(particles, settings, trials)
-    loads = [load_before, load_average()]
+    loads = [load_before, common.load_average()]
     write_outputs(results, alone, particles.n, size, trials, browser_version, webgl, args.quick,
                   loads)  # fmt: skip
 
@@ -351,7 +343,7 @@ def write_outputs(results, alone, particles, size, trials, browser_version, webg
         f"Goal: <= {GOAL_MS:.0f} ms in the reduced mode; measured median "
         f"{float(reduced):.1f} ms in the browser: {verdict} it here. The renderer, the "
         "browser and its software WebGL (SwiftShader) share the machine's cores, so the "
-        f"figures vary from run to run. {load_note(loads, info['cores'])}",
+        f"figures vary from run to run. {common.load_note(loads, info['cores'])}",
         "",
         machine_markdown(info) + f" Browser: {info['browser']}.",
         "",
