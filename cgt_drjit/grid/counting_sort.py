@@ -1,7 +1,7 @@
-"""The sphere-center counting sort's last step: a deterministic order inside each cell.
+"""The sphere-center counting sort's cell slots and a deterministic order inside each cell.
 
-An atomic increment per cell (``dr.scatter_inc``) gives every item a unique slot in its
-cell, but in the order the threads happened to reach the cell, so for large inputs the
+Slots from atomics or from racing stores (:func:`cell_slots`) give every item a unique slot
+in its cell, but in the order the threads happened to reach the cell, so for large inputs the
 order inside a cell changes with the thread count and from run to run. A traversal that
 meets two spheres at exactly the same t (coincident duplicates) keeps the first it
 tests, so that order would reach the image. Instead each cell's items are put in the
@@ -12,14 +12,15 @@ costs its build nothing: ranking its references (several per particle) made it 3
 slower.
 
 The ranks are computed in cell order, not in input order: one lane per position of the
-atomic listing reads its cell's neighbouring entries, so every read and write after the
+slot listing reads its cell's neighbouring entries, so every read and write after the
 listing itself is local (1M uniform spheres in random order, 2-core AMD EPYC: 33 ms
 against 51 ms for lanes in input order, whose every read is a cache miss; medians of 5
 interleaved builds).
 
-The slots themselves (:func:`cell_slots`) come mostly from plain stores, not atomics: an
-atomic increment that returns the old count serialises on every cache miss (Dr.Jit's
-``scatter_inc`` took 47 ms for 1M random cells on a 2-core AMD EPYC, a plain scatter 2 ms).
+The slots themselves (:func:`cell_slots`) come from plain stores where cells are sparse and
+from atomics where they are crowded (see the constants below). An atomic increment that
+returns the old count serialises on every cache miss (Dr.Jit's ``scatter_inc`` took 47 ms
+for 1M random cells on a 2-core AMD EPYC, a plain scatter 2 ms).
 In a round, every item still without a slot writes its key to its cell, and the item whose
 key stayed there takes the round's number as its slot; a cell's other items try again.
 Which item wins depends on the thread schedule, but only the slots' uniqueness matters:
@@ -133,11 +134,12 @@ def cell_order(
 ) -> UInt32:
     """The keys in cell order, each cell's keys ascending (so: the grid's ``ids``).
 
-    ``slot`` is each item's atomic slot in ``cell`` (unique per cell), ``counts`` the items
+    ``slot`` is each item's slot in ``cell`` (:func:`cell_slots`: unique per cell, in an
+    order that follows the thread schedule), ``counts`` the items
     per cell and ``cell_start`` their exclusive prefix sum; keys are distinct.
     """
     n = dr.width(key)
-    # The atomic listing: each cell's keys at its start plus the atomic slot.
+    # The slot listing: each cell's keys at its start plus their slots.
     listed_key = dr.empty(UInt32, n)
     dr.scatter(listed_key, key, dr.gather(UInt32, cell_start, cell) + slot)
     # Evaluated alone: where every cell holds one item the next scatter has the same width

@@ -5,8 +5,8 @@ Build = counting sort by scatter, in three Dr.Jit phases (Table IV's columns):
 * insert: cell of each centre, the count of each cell and a slot unique inside it for
   each particle (``counting_sort.cell_slots``: mostly plain stores, few atomics);
 * merge: exclusive prefix sum of the counts (CSR ``cell_start[ncells+1]``),
-  the input ids in cell order (``counting_sort.cell_order``), then one gather of
-  the 8-float records by id;
+  the input ids in cell order (``counting_sort.cell_order``), then each 8-float
+  record stored at its place;
 * macrocells: count and attribute min/max per M^3 block, reduced run by run from
   the cell order (``macrocells.macrocells_of_cell_order``: no atomics).
 
