@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import drjit as dr
 import numpy as np
 import pytest
 from drjit.llvm import UInt32
@@ -194,9 +195,13 @@ def test_11d2_crowded_input_in_spatial_order_skips_the_rounds():
     rng = np.random.default_rng(7)
     crowded = np.sort(rng.integers(0, 20_000, 160_000)).astype(np.uint32)
     sparse = np.sort(rng.integers(0, 200_000, 160_000)).astype(np.uint32)
-    assert counting_sort._looks_crowded(UInt32(crowded), 20_000)
-    assert not counting_sort._looks_crowded(UInt32(rng.permutation(crowded)), 20_000)
-    assert not counting_sort._looks_crowded(UInt32(sparse), 200_000)
+
+    def looks_crowded(cells: np.ndarray, n_cells: int) -> bool:
+        return counting_sort._looks_crowded(UInt32(cells), dr.empty(UInt32, n_cells))
+
+    assert looks_crowded(crowded, 20_000)
+    assert not looks_crowded(rng.permutation(crowded), 20_000)
+    assert not looks_crowded(sparse, 200_000)
     for cells, n_cells in ((crowded, 20_000), (sparse, 200_000)):
         check_slots(cells.astype(np.int64), n_cells)
 

@@ -55,31 +55,37 @@ PROBE_FRACTION = 16
 def cell_slots(cell: UInt32, n_cells: int) -> tuple[UInt32, UInt32]:
     """Items per cell (``n_cells`` wide) and, per item, a slot unique within its cell in
     0 .. count - 1 (see the module docstring: rounds of plain stores, then atomics)."""
-    global _remainder_compiled
-    if not _remainder_compiled:
-        # Whether atomics follow the rounds depends on the data: compiled here once (on 64
-        # items in 8 cells), a later build that needs them compiles nothing.
-        _remainder_compiled = True
+    global _both_paths_compiled
+    if not _both_paths_compiled:
+        # Whether a build runs rounds, atomics or both depends on its data: all compiled
+        # here once (one round and atomics, on 64 items in 8 cells), so that a later build
+        # on another path compiles nothing.
+        _both_paths_compiled = True
         _slots(dr.arange(UInt32, 64) & 7, 8, max_rounds=1)
-    rounds = 0 if _looks_crowded(cell, n_cells) else MAX_SLOT_ROUNDS
-    counts, slot, _ = _slots(cell, n_cells, rounds)
+    owner = dr.empty(UInt32, n_cells)  # every use writes the cells it reads
+    rounds = 0 if _looks_crowded(cell, owner) else MAX_SLOT_ROUNDS
+    counts, slot, _ = _slots(cell, n_cells, rounds, owner)
     return counts, slot
 
 
-_remainder_compiled = False
+_both_paths_compiled = False
 
 
-def _looks_crowded(cell: UInt32, n_cells: int) -> bool:
+def _winners(owner: UInt32, key: UInt32, cell: UInt32, active: Bool) -> Bool:
+    """One round's store and read-back: the active item whose key stayed in its cell (one
+    per cell that any active item names)."""
+    dr.scatter(owner, key, cell, active)
+    dr.eval(owner)  # every store lands before any item reads its cell back
+    return active & (dr.gather(UInt32, owner, cell, active) == key)
+
+
+def _looks_crowded(cell: UInt32, owner: UInt32) -> bool:
     """Whether the first items hold more than MAX_ROUND_OCCUPANCY items an occupied cell
-    (their distinct cells counted as a round does: one winner a cell)."""
+    (their distinct cells counted as a round counts them: one winner a cell)."""
     n = dr.width(cell)
     m = min(n, max(n // PROBE_FRACTION, 1024))
     key = dr.arange(UInt32, m)
-    head = dr.gather(UInt32, cell, key)
-    owner = dr.empty(UInt32, n_cells)
-    dr.scatter(owner, key, head)
-    dr.eval(owner)
-    distinct = dr.count(dr.gather(UInt32, owner, head) == key)[0]
+    distinct = dr.count(_winners(owner, key, dr.gather(UInt32, cell, key), Bool(True)))[0]
     return distinct * MAX_ROUND_OCCUPANCY < m
 
 
@@ -93,9 +99,10 @@ def _more_rounds(rounds: int, won_last: int, n: int) -> bool:
     return won_last * ROUND_MIN_FRACTION >= n
 
 
-def _slots(cell: UInt32, n_cells: int, max_rounds: int) -> tuple[UInt32, UInt32, int]:
+def _slots(cell: UInt32, n_cells: int, max_rounds: int,
+           owner: UInt32 | None = None) -> tuple[UInt32, UInt32, int]:  # fmt: skip
     """cell_slots after at most ``max_rounds`` rounds (the items left take atomic slots),
-    and the number of rounds run."""
+    and the number of rounds run; ``owner``: scratch of ``n_cells`` entries."""
     n = dr.width(cell)
     dr.eval(cell)  # read by every round
     key = dr.arange(UInt32, n)
@@ -103,16 +110,15 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int) -> tuple[UInt32, UInt32,
     # whatever number of rounds ran (the first round's is every round's).
     slot = dr.opaque(UInt32, 0, n)
     left = dr.opaque(Bool, True, n)
-    owner = dr.empty(UInt32, n_cells)  # each round writes every cell it reads
+    if owner is None:
+        owner = dr.empty(UInt32, n_cells)  # each round writes every cell it reads
     # Rounds a cell won (a cell wins each round until its items run out): a plain store,
     # one winner a cell. (A scatter-add would bake the cell count into its kernel.)
     rounds_won = dr.opaque(UInt32, 0, n_cells)
     taken = dr.opaque(UInt32, 0, n_cells)  # the items that take atomic slots after the rounds
     rounds, remaining, won_last = 0, n, 0
     while rounds < max_rounds and remaining and _more_rounds(rounds, won_last, n):
-        dr.scatter(owner, key, cell, left)
-        dr.eval(owner)  # every store lands before any item reads its cell back
-        won = left & (dr.gather(UInt32, owner, cell, left) == key)
+        won = _winners(owner, key, cell, left)
         this_round = dr.opaque(UInt32, rounds)
         slot = dr.select(won, this_round, slot)
         dr.scatter(rounds_won, this_round + 1, cell, won)
