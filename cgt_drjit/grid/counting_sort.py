@@ -19,8 +19,8 @@ interleaved builds).
 
 The slots themselves (:func:`cell_slots`) come from plain stores where cells are sparse and
 from atomics where they are crowded (see the constants below). An atomic increment that
-returns the old count serialises on every cache miss (Dr.Jit's ``scatter_inc`` took 47 ms
-for 1M random cells on a 2-core AMD EPYC, a plain scatter 2 ms).
+returns the old count serialises on every cache miss (Dr.Jit's ``scatter_inc`` took 54 ms
+for 1M random cells on a 2-core AMD EPYC, Zen 3, a plain scatter 2.7 ms; medians of 9).
 In a round, every item still without a slot writes its key to its cell, and the item whose
 key stayed there takes the round's number as its slot; a cell's other items try again.
 Which item wins depends on the thread schedule, but only the slots' uniqueness matters:

@@ -52,7 +52,7 @@ class SphereCenterGrid(GridBase):
         # Merge: CSR cell starts, the input ids in cell order (each cell's by input index:
         # the slots follow the thread schedule), then each record stored at its place. (Read
         # in input order and stored there, not gathered by id: 1M uniform spheres, 2-core
-        # AMD EPYC, 10.3 ms against 18.8, stores not waiting on their cache misses as loads do.)
+        # AMD EPYC, 10.2 ms against 18.2, stores not waiting on their cache misses as loads do.)
         cell_start = dr.prefix_sum(counts)
         ids = cell_order(index, cell, slot, counts, cell_start)
         place = dr.empty(UInt32, n)

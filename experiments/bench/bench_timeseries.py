@@ -11,7 +11,8 @@ renders.
 Why frames differ: at the largest size every step's build, render and share of hit pixels
 is recorded, and at the first, middle and last step the traversal's work per packet and the
 trace time (trace only, same rays, 7 interleaved frames) of CGT, Mitsuba 3
-(``ray_intersect_preliminary``, its best order) and the best single-ray traversal.
+(``ray_intersect_preliminary``, its best order and coherent flag) and the best single-ray
+traversal (either grid, tile or scanline order).
 Writes paper_tables/bench_timeseries.{json,md}. Goal: >= 15 frames/s at 1024^2.
 """
 
@@ -116,11 +117,12 @@ def step_peers(series: TimeSeries, camera: Camera, steps: list[int]) -> list[dic
         packets = max(stats.get("packets", 1), 1)
         mitsuba = bench_mitsuba(ps, camera)
         runs = {"cgt": bench_config(grids, camera, "cgt", "cgt", 2, 2, True)["run"],
-                **{name: m["run"] for name, m in mitsuba.items()},
-                "single, standard grid": bench_config(grids, camera, "single", "single-standard",
-                                                      1, 1, False)["run"],
-                "single, sphere-center grid": bench_config(grids, camera, "single", "single",
-                                                           1, 1, False)["run"]}  # fmt: skip
+                **{name: m["run"] for name, m in mitsuba.items()}}  # fmt: skip
+        singles = (("single-standard", "standard grid"), ("single", "sphere-center grid"))
+        for method, grid_name in singles:
+            for order in ("tile", "scanline"):  # the single-ray DDA takes either ray order
+                runs[f"single, {grid_name}, {order}"] = bench_config(
+                    grids, camera, "single", method, 1, 1, False, order=order)["run"]  # fmt: skip
         timed = common.interleave(runs)
         best_mitsuba = min((n for n in timed if n.startswith("mitsuba")), key=lambda n: timed[n])
         best_single = min((n for n in timed if n.startswith("single")), key=lambda n: timed[n])
@@ -128,7 +130,10 @@ def step_peers(series: TimeSeries, camera: Camera, steps: list[int]) -> list[dic
                     "per_packet": {n: v / packets for n, v in stats.items() if n != "packets"},
                     "cgt_ms": timed["cgt"], "mitsuba_ms": timed[best_mitsuba],
                     "mitsuba_config": best_mitsuba, "single_ms": timed[best_single],
-                    "single_config": best_single})  # fmt: skip
+                    "single_config": best_single,
+                    # speed ratios paired round by round (the loop interleaves them)
+                    "cgt_over_mitsuba": common.ratio(timed[best_mitsuba], timed["cgt"]),
+                    "cgt_over_single": common.ratio(timed[best_single], timed["cgt"])})  # fmt: skip
         del grids
     return out
 
@@ -146,15 +151,18 @@ def step_markdown(largest: dict, peers: list[dict]) -> list[str]:
     work = ("slices", "cells", "sphere_visits", "culled", "ray_sphere_tests")
     peer_rows = []
     for p in peers:
-        cgt, mitsuba, single = (float(p[k]) for k in ("cgt_ms", "mitsuba_ms", "single_ms"))
         peer_rows.append([p["step"], *(f"{p['per_packet'].get(k, 0.0):.1f}" for k in work),
-                          p["cgt_ms"], p["mitsuba_ms"], f"{mitsuba / cgt:.2f}", p["single_ms"],
-                          f"{single / cgt:.2f}"])  # fmt: skip
+                          p["cgt_ms"], p["mitsuba_ms"], p["cgt_over_mitsuba"], p["single_ms"],
+                          p["cgt_over_single"]])  # fmt: skip
+    fastest = "; ".join(f"step {p['step']}: {p['mitsuba_config']}, {p['single_config']}"
+                        for p in peers)  # fmt: skip
     lines += ["", "Traversal at three steps: work per 2x2 packet (a statistics render) and "
               "trace-only times, median (min-max) of 7 interleaved frames on the same rays:", "",
               markdown_table(["step", "slices", "cells", "sphere visits", "culled",
                               "ray-sphere tests", "CGT ms", "Mitsuba ms", "CGT / Mitsuba",
-                              "single-ray ms", "CGT / single"], peer_rows)]  # fmt: skip
+                              "single-ray ms", "CGT / single"], peer_rows), "",
+              "CGT / peer: the peer's time over CGT's, paired round by round. Fastest peer "
+              "configurations: " + fastest + "."]  # fmt: skip
     first, last = peers[0], peers[-1]
     share = {r["step"]: r["hit_share"] for r in steps}
 
