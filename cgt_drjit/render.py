@@ -26,9 +26,10 @@ pair_gathers       bool    None      read cell starts, macrocell counts and refe
                                      pairs (traversal/index_gather.py); None: this
                                      machine's measured default (on for AMD AVX2 CPUs)
 run_macrocells     bool    False     CGT: cut each row of a slice's cells at macrocell
-                                     bounds and pass over empty macrocells (range culling
-                                     always does); off, a row is one run and empty space is
-                                     passed over slab by slab, faster in bench_traversal
+                                     bounds and pass over empty macrocells (and those
+                                     whose attributes miss the ``cull`` ranges); off, a
+                                     row is one run and such space is passed over slab by
+                                     slab, faster in bench_traversal and bench_features
 frozen             bool    True      replay the traversal's recorded kernels instead of
                                      tracing its Python code every frame
                                      (traversal/frozen.py; statistics are never frozen,
@@ -41,8 +42,10 @@ lane_order         str     "tile"    "tile": packets in screen-tile order; "work
                                      previous one of the same layout keeps tile order)
 cull               tuple   ()        run-time parameter range culling: (name, lo, hi) per
                                      attribute (at most 4); particles outside are not shown
-range_macrocells   bool    True      range culling also skips whole macrocells by their
-                                     attribute min/max (False: particle by particle only)
+range_macrocells   bool    True      range culling also skips whole slabs of macrocells
+                                     (and with ``run_macrocells`` single macrocells) by
+                                     their attribute min/max (False: particle by particle
+                                     only)
 culling            bool    True      sphere/frustum cull mask
 stats              bool    False     collect traversal statistics (a separate kernel)
 base_color         RGB     0.8 grey  colour of every particle (without ``attribute``)

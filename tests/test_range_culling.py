@@ -47,14 +47,17 @@ CASES = {
 MAPPINGS = [("cgt", 2, 2), ("cgt", 4, 1), ("cgt", 8, 2), ("standard", 4, 1)]
 
 
+@pytest.mark.parametrize("rows_cut", [False, True])
 @pytest.mark.parametrize("case", list(CASES))
 @pytest.mark.parametrize(("method", "packet", "unroll"), MAPPINGS)
-def test_culled_hits_equal_the_preprocessed_subset(case, method, packet, unroll):
+def test_culled_hits_equal_the_preprocessed_subset(case, method, packet, unroll, rows_cut):
+    """Both traversal forms: whole rows of cells (the default; macrocells whose
+    attributes miss the ranges passed over slab by slab) and rows cut at macrocells."""
     ps = scene()
     cam = camera(ps)
     cull = CASES[case]
     ids, depth, _ = frame_ids(ps, cam, Settings(method=method, packet=packet, unroll=unroll,
-                                                cull=cull))  # fmt: skip
+                                                cull=cull, run_macrocells=rows_cut))  # fmt: skip
     keep = np.ones(ps.n, bool)
     for name, lo, hi in cull:
         v = ps.attribute(name)
@@ -68,12 +71,16 @@ def test_culled_hits_equal_the_preprocessed_subset(case, method, packet, unroll)
     assert np.array_equal(depth, sub_depth)
 
 
-def test_whole_macrocells_are_skipped():
+@pytest.mark.parametrize("rows_cut", [False, True])
+def test_whole_macrocells_are_skipped(rows_cut):
+    """Out-of-range macrocells are passed over (a slab at a time, or with rows cut at
+    macrocells also one by one), so fewer spheres are visited."""
     ps = scene()
     cam = camera(ps)
-    base = Settings(stats=True)
+    base = Settings(stats=True, run_macrocells=rows_cut)
     _, _, off = frame_ids(ps, cam, base)
-    _, _, on = frame_ids(ps, cam, Settings(stats=True, cull=(("temperature", 250.0, 400.0),)))
+    cull = (("temperature", 250.0, 400.0),)
+    _, _, on = frame_ids(ps, cam, Settings(**{**vars(base), "cull": cull}))
     assert on["macrocell_skips"] + on["slab_skips"] > off["macrocell_skips"] + off["slab_skips"]
     assert on["sphere_visits"] < off["sphere_visits"]
 

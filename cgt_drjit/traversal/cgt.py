@@ -26,11 +26,12 @@ Per packet, in the paper's order:
    empty;
 3. cell loop (``_next_run``) over the slice's [a0,a1] x [b0,b1] range as runs of cells
    along A, one contiguous particle range each: a run is a whole row of the range (empty
-   space is passed over slab by slab), or, under range culling (or ``run_macrocells``),
-   a row cut at macrocell bounds, so that each macrocell can be passed over by its
-   count and attribute bounds;
+   space, and under range culling space whose attributes miss the ranges, is passed
+   over slab by slab), or, with ``run_macrocells``, a row cut at macrocell bounds, so
+   that each macrocell can be passed over by its count and attribute bounds;
 4. cull mask (``_fetch_and_cull``): a sphere whose centre lies farther than its radius
-   outside one of the four frustum planes is not tested;
+   outside one of the four frustum planes is not tested, nor (range culling) one whose
+   attributes miss their ranges, read only for spheres the frustum keeps;
 5. ray/sphere intersection (``_visit_sphere``, ``intersect.py``), nearest t wins.
 """
 
@@ -119,8 +120,9 @@ def trace_cgt(
     a whole packet (``packet_lanes=1``), bounded by lines through each ray's origin.
     ``pair_gathers``: read cell starts, macrocell counts and references in pairs
     (``index_gather.py``; None: this machine's measured default). ``run_macrocells``: cut
-    each row of cells at macrocell bounds and pass over the empty macrocells, as range
-    culling always does (off: a row is one run; slower in ``bench_traversal``).
+    each row of cells at macrocell bounds and pass over the macrocells that are empty or
+    (range culling) miss the ranges (off: a row is one run; slower in ``bench_traversal``,
+    and with range culling in ``bench_features``).
 
     Shadow rays: ``t_max`` (per ray) keeps only hits closer than the light, ``ignore``
     (per ray) names a record never to report (the sphere the ray leaves), and
@@ -214,7 +216,7 @@ def first_pass(
         culling=dr.opaque(Bool, options.culling),
         mailbox=options.mailbox if view.standard else 0,
         pairs=view.even,  # the view of options.pair_gathers (trace_cgt, frozen.py)
-        run_macrocells=options.run_macrocells or bool(options.ranges),
+        run_macrocells=options.run_macrocells,
     )  # fmt: skip
     nearest, counters, handled = _traverse(
         rays, packet, scene, flat=options.flat, any_hit=options.any_hit, stats=options.stats,
@@ -422,7 +424,6 @@ def _fetch_and_cull(
     seen = Mailbox.holds(box, rec)
     active = Bool(active) & ~seen
     sphere = fetch_sphere(records, rec, active)
-    wanted = in_range(records, rec, skip, active)
     center = Array3f(sphere.x, sphere.y, sphere.z)
     r = sphere.w
     tc = (axis_component(center, lane.k) - lane.o_k) * lane.sgn
@@ -433,7 +434,10 @@ def _fetch_and_cull(
         & ((bc - lane.o_b0 - lane.sb0 * tc) * lane.nb0 >= -r)
         & ((lane.sb1 * tc - (bc - lane.o_b1)) * lane.nb1 >= -r)
     )
-    return rec, center, r, (inside | ~culling) & wanted & ~seen, seen
+    # A sphere's attributes (the record's second half) are read only if the frustum keeps it.
+    near = inside | ~culling
+    wanted = in_range(records, rec, skip, active & near)
+    return rec, center, r, near & wanted & ~seen, seen
 
 
 @dr.syntax
@@ -497,7 +501,7 @@ def _traverse(
                 lane, walk, scene, nearest, d_k, n_slices, any_hit, counters
             )
             # -- cell loop: rows along B, each one run of cells along A (cut at macrocells
-            #    under range culling)
+            #    with run_macrocells)
             while _still(cb <= cells.cb1, nearest, rays, any_hit):
                 p, p_end, ca, cb, counters = _next_run(lane, cells, ca, cb, scene, counters)
                 # -- sphere loop: cull mask, then intersection

@@ -3,7 +3,9 @@
 * frame time at 1024^2 with no shadows and 2x2 / 4x4 / 8x8 shadow rays per pixel
   (area light at 5 % of the data's solid angle, ``--light auto``);
 * range culling keeping ~40 % of the particles (a temperature range), during
-  traversal, against rendering a grid built from only the kept particles.
+  traversal, against rendering a grid built from only the kept particles; the traversal
+  both in its default form (whole rows of cells, macrocells passed over slab by slab) and
+  with each row cut at macrocell bounds (``run_macrocells``, the paper's form).
 Median (min-max) of ``--repeats`` frames after a warm-up, each section's frames timed
 round-robin in one loop, all cores. Writes
 paper_tables/bench_features.{json,md}.
@@ -39,14 +41,18 @@ def main() -> None:
     lo, hi = (float(v) for v in np.quantile(temperature, [0.0, 0.40]))
     keep = (temperature >= np.float32(lo)) & (temperature <= np.float32(hi))
     subset_grid = SphereCenterGrid.build(ps.subset(keep))
-    times, _ = frames_ms({"culled": (grid, cam, Settings(cull=(("temperature", lo, hi),))),
+    cull = (("temperature", lo, hi),)
+    times, _ = frames_ms({"culled": (grid, cam, Settings(cull=cull)),
+                          "culled, rows cut": (grid, cam, Settings(cull=cull, run_macrocells=True)),
                           "pre": (subset_grid, cam, Settings()),
                           "full": (grid, cam, Settings())}, args.repeats)  # fmt: skip
-    culled_ms, pre_ms = times["culled"], times["pre"]
+    culled_ms, cut_ms, pre_ms = times["culled"], times["culled, rows cut"], times["pre"]
     culling = {"attribute": "temperature", "range": [lo, hi], "kept_fraction": float(keep.mean()),
                "culled_frame_ms": culled_ms, "preprocessed_frame_ms": pre_ms,
                "full_frame_ms": times["full"],
-               "culled_vs_preprocessed": common.ratio(culled_ms, pre_ms)}  # fmt: skip
+               "culled_vs_preprocessed": common.ratio(culled_ms, pre_ms),
+               "culled_rows_cut_frame_ms": cut_ms,
+               "culled_rows_cut_vs_preprocessed": common.ratio(cut_ms, pre_ms)}  # fmt: skip
 
     info = common.machine_info()
     payload = {"machine": info, "particles": ps.n, "size": size, "shadows": shadows,
@@ -61,14 +67,27 @@ def main() -> None:
                            r["frame_ms"], r["cost_vs_unshadowed"]] for r in shadows]),
           "", "Goal: 4x4 <= 6x the unshadowed frame (paper: 3.8-9.6x).", "",
           "## Run-time parameter range culling", "",
-          common.markdown_table(["kept", "culled during traversal ms", "preprocessed ms",
-                          "culled / preprocessed", "all particles ms"],
-                         [[f"{100 * culling['kept_fraction']:.1f} %", culled_ms, pre_ms,
-                           culling["culled_vs_preprocessed"], times["full"]]]),
+          common.markdown_table(["traversal", "kept", "culled during traversal ms",
+                                 "preprocessed ms", "culled / preprocessed",
+                                 "all particles ms"],
+                         [["whole rows (default)", f"{100 * culling['kept_fraction']:.1f} %",
+                           culled_ms, pre_ms, culling["culled_vs_preprocessed"], times["full"]],
+                          ["rows cut at macrocells", f"{100 * culling['kept_fraction']:.1f} %",
+                           cut_ms, pre_ms, culling["culled_rows_cut_vs_preprocessed"],
+                           times["full"]]]),
           "", f"Range: temperature in [{lo:.1f}, {hi:.1f}]. Goal: within 1.4x of the "
-          "preprocessed set (paper: 1.38-2.28x)."]  # fmt: skip
+          f"preprocessed set (paper: 1.38-2.28x): {_verdict(culling['culled_vs_preprocessed'])}. "
+          "Whole rows: a row of a slice's cells is one run, macrocells whose attributes "
+          "miss the range are passed over a slab (M slices) at a time, and a sphere's "
+          "attributes are read only where the frustum keeps it; rows cut at macrocells: "
+          "every macrocell a row crosses is tested (``Settings.run_macrocells``)."]  # fmt: skip
     (common.TABLES / "bench_features.md").write_text("\n".join(md) + "\n")
     print("\n".join(md[-12:]))
+
+
+def _verdict(ratio: float) -> str:
+    """Whether the (median) ratio meets the 1.4x goal."""
+    return f"{'met' if float(ratio) <= 1.4 else 'not met'} ({float(ratio):.2f}x)"
 
 
 if __name__ == "__main__":

@@ -66,7 +66,7 @@ OTHER_INDEX_READS = ("CGT unrolled-2x2 2x2 (a lane is a packet)", "single ray, s
 
 
 # Rows run a second time with each row of a slice's cells cut at macrocells, every
-# macrocell tested for emptiness (Settings.run_macrocells; what range culling does).
+# macrocell tested for emptiness (Settings.run_macrocells).
 RUN_MACROCELLS = ("CGT unrolled-2x2 2x2 (a lane is a packet)", "CGT unrolled-2x2 8x8",
                   "CGT standard grid unrolled-2x2 8x8")  # fmt: skip
 
@@ -288,7 +288,7 @@ def main() -> None:
           "rows marked otherwise use the other form. A CGT cell run is a whole row of a "
           "slice's cells (empty space is passed over slab by slab); 'runs cut at "
           "macrocells' rows cut each row at macrocell bounds and test each macrocell's "
-          "count, as range culling does.", ""]  # fmt: skip
+          "count.", ""]  # fmt: skip
     for res in results:
         md += [f"## {res['scene']} ({res['particles']:,} particles, {res['width']}x"
                f"{res['height']})", ""]  # fmt: skip

@@ -5,9 +5,14 @@ is also a region in space: Thunder's hottest 43.00 % by temperature (the fire ar
 container), BulletTorso's fastest-moving 34.17 % by speed (the tissue around the wound
 channel, whose speed falls off with the distance from the bullet's path). Three frames:
 (1) range culling particle by particle only (``range_macrocells=False``: macrocells are
-skipped only when empty), (2) range culling with the macrocells' attribute min/max, both
-on the full grid with no rebuild, and (3) preprocessed: a grid of only the kept particles.
-All three show the same particles (checked: identical hits).
+skipped only when empty), (2) range culling with the macrocells' attribute min/max in the
+paper's form, each row of a slice's cells cut at macrocell bounds and every macrocell
+tested (``run_macrocells=True``; with whole rows, this library's default, macrocells are
+passed over a slab at a time, which was 4-13 % slower with these 8x8 packets and within
+3 % with the default 2x2 ones: one interleaved run of 7 frames on a 2-core AMD EPYC), both
+on the full grid with no rebuild, and (3)
+preprocessed: a grid of only the kept particles. All three show the same particles
+(checked: identical hits).
 """
 
 from __future__ import annotations
@@ -74,7 +79,8 @@ def measure(name: str, ps: ParticleSet, mode, base: Settings) -> dict[str, objec
     grid = SphereCenterGrid.build(ps)
     out.update(macrocells_outside(grid, grid.attribute_names.index(attr), lo, hi))
     sub = SphereCenterGrid.build(ps.subset(keep))
-    configs = {key: (grid, cam, Settings(**{**vars(base), "cull": cull, "range_macrocells": m}))
+    configs = {key: (grid, cam, Settings(**{**vars(base), "cull": cull, "range_macrocells": m,
+                                            "run_macrocells": m}))
                for key, m in (("without", False), ("with", True))}  # fmt: skip
     configs["pre"] = (sub, cam, base)
     times, frames = frames_ms(configs, mode.repeats)  # the three frames interleaved
@@ -152,7 +158,8 @@ def main() -> None:
                  "ranges": "; ".join(f"{n}: {a[1]} by {a[0]}"
                                                      for n, a in RANGES.items()),
                  "camera": "the full data's auto-framed view for all three",
-                 "without macrocells": "Settings(range_macrocells=False)"},
+                 "without macrocells": "Settings(range_macrocells=False)",
+                 "with macrocells": "Settings(run_macrocells=True): rows cut at macrocells"},
                 reading(results), f"all cores ({n_threads})", {"results": results})  # fmt: skip
 
 
