@@ -25,7 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import drjit as dr
-from drjit.llvm import Array3f, Bool, Float, UInt32
+from drjit.llvm import Array3f, ArrayXf, Bool, Float, UInt32
 
 from .grid import SphereCenterGrid, StandardGrid
 from .int_division import Divisor
@@ -40,8 +40,10 @@ class HitRays:
 
     ``hit_index`` is the primary ray i (the key of per-ray jitter), ``sample`` the sample q
     in 0..s-1 (padding rays repeat s - 1), ``real`` is False on padding, ``hit`` tells
-    whether ray i hit at all, ``point`` is the hit point, ``normal`` the unit normal turned
-    towards the eye, ``record`` the grid record of the sphere the ray leaves.
+    whether ray i hit at all (always: every slot holds a hit), ``point`` is the hit point,
+    ``normal`` the unit normal turned towards the eye, ``record`` the grid record of the
+    sphere the ray leaves. The per-ray fields are unevaluated: each is read from its hit
+    slot's packet of 8 floats (one load a ray), evaluated with its caller's rays.
     """
 
     count: int  # primary rays
@@ -58,7 +60,6 @@ class HitRays:
     real: Bool
     hit: Bool
     point: Array3f
-    view: Array3f
     normal: Array3f
     record: UInt32
 
@@ -68,6 +69,8 @@ class HitRays:
 # sizes into its kernels (Dr.Jit makes the changed ones opaque), so another light, cull
 # range or sample count compiled kernels anew (tests/test_shadows.py, test_render_shading).
 FREEZE_SECONDARY = False
+
+_SLOT_FLOATS = 8  # a hit slot's packet: point, record (bits), normal, primary ray (bits)
 
 
 def padded_hits(hit_count: int) -> int:
@@ -94,7 +97,7 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
         none, no, nowhere = dr.zeros(UInt32, 0), dr.zeros(Bool, 0), dr.zeros(Array3f, 0)
         return HitRays(count=count, hit_count=0, slots=0, source=none, filled=no, rays=0,
                        lane_rays=lane_rays, per_hit=per_hit, stride=stride, hit_index=none,
-                       sample=none, real=no, hit=no, point=nowhere, view=nowhere,
+                       sample=none, real=no, hit=no, point=nowhere,
                        normal=nowhere, record=none)  # fmt: skip
     # Hit slots: the compacted hits, then copies of the last one (inactive) up to a size
     # that later frames are likely to share.
@@ -103,22 +106,36 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
     filled = slot_of_hit < dr.opaque(UInt32, hit_count)
     last = dr.opaque(UInt32, hit_count - 1)  # opaque: a literal would compile per count
     source = dr.gather(UInt32, compact, dr.select(filled, slot_of_hit, last))
-    ray = dr.arange(UInt32, slots * stride_n)
-    h, slot = Divisor(stride_n).divmod(ray)
-    real = (slot < per_hit) & dr.gather(Bool, filled, h)  # False: padding
-    q = dr.select(slot < per_hit, slot, per_hit - 1)
-    i = dr.gather(UInt32, source, h)
-    hit = dr.gather(Bool, hits.hit, i)
-    t = dr.gather(Float, dr.select(hits.hit, hits.t, 0.0), i)
+    # Per hit slot, once: its primary ray, hit point, eye-side normal and record, packed as
+    # 8 floats, so that each secondary ray reads its slot's with one packet load (16
+    # secondary rays a hit each gathering these from the primary arrays, scalar by scalar,
+    # were the larger part of the shadow rays' set-up kernel).
+    i = source
     view = dr.gather(Array3f, d, i)
+    t = dr.gather(Float, dr.select(hits.hit, hits.t, 0.0), i)
     p = dr.fma(view, t, dr.gather(Array3f, o, i))
     normal = dr.gather(Array3f, hits.normal, i)
     normal = dr.select(dr.dot(normal, view) > 0, -normal, normal)  # the side the eye sees
-    record = dr.gather(UInt32, hits.record, i, hit)
+    record = dr.gather(UInt32, hits.record, i)
+    bits = lambda v: dr.reinterpret_array(Float, v)  # noqa: E731  (integers as float bits)
+    packed = dr.empty(Float, _SLOT_FLOATS * slots)
+    dr.scatter(packed, ArrayXf(p.x, p.y, p.z, bits(record), normal.x, normal.y, normal.z,
+                               bits(i)), slot_of_hit)  # fmt: skip
+    dr.eval(packed)
+    # Per secondary ray: its slot's packet, its sample, whether it is real.
+    ray = dr.arange(UInt32, slots * stride_n)
+    h, slot = Divisor(stride_n).divmod(ray)
+    real = (slot < per_hit) & (h < dr.opaque(UInt32, hit_count))  # False: padding
+    q = dr.select(slot < per_hit, slot, per_hit - 1)
+    v = dr.gather(ArrayXf, packed, h, shape=(_SLOT_FLOATS, dr.width(h)))
+    p, normal = Array3f(v[0], v[1], v[2]), Array3f(v[4], v[5], v[6])
+    record = dr.reinterpret_array(UInt32, v[3])
+    i = dr.reinterpret_array(UInt32, v[7])
+    hit = Bool(True)  # every slot holds a hit (padding slots repeat the last one)
     return HitRays(count=count, hit_count=hit_count, slots=slots, source=source,
                    filled=filled, rays=slots * stride_n, lane_rays=lane_rays,
                    per_hit=per_hit, stride=stride, hit_index=i, sample=q, real=real, hit=hit,
-                   point=p, view=view, normal=normal, record=record)  # fmt: skip
+                   point=p, normal=normal, record=record)  # fmt: skip
 
 
 def trace_unoccluded(
