@@ -117,10 +117,10 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
     normal = dr.gather(Array3f, hits.normal, i)
     normal = dr.select(dr.dot(normal, view) > 0, -normal, normal)  # the side the eye sees
     record = dr.gather(UInt32, hits.record, i)
-    bits = lambda v: dr.reinterpret_array(Float, v)  # noqa: E731  (integers as float bits)
-    packed = dr.empty(Float, _SLOT_FLOATS * slots)
-    dr.scatter(packed, ArrayXf(p.x, p.y, p.z, bits(record), normal.x, normal.y, normal.z,
-                               bits(i)), slot_of_hit)  # fmt: skip
+    packed = dr.empty(Float, _SLOT_FLOATS * slots)  # the integers as float bit patterns
+    slot_values = ArrayXf(p.x, p.y, p.z, dr.reinterpret_array(Float, record),
+                          normal.x, normal.y, normal.z, dr.reinterpret_array(Float, i))  # fmt: skip
+    dr.scatter(packed, slot_values, slot_of_hit)
     dr.eval(packed)
     # Per secondary ray: its slot's packet, its sample, whether it is real.
     ray = dr.arange(UInt32, slots * stride_n)
