@@ -224,8 +224,11 @@ def test_03_range_slider_culls(page, viewer):
     page.mouse.down()
     page.mouse.move(box["x"] - 0.6 * slider.bounding_box()["width"], box["y"], steps=8)
     page.mouse.up()
-    hits2, _, _ = wait_final(page, after=frame)
-    assert hits2 < 0.9 * hits, (hits, hits2)
+    # The slider's last value rendered to the end: a final frame of a value passed during
+    # the drag (the viewer renders each as it comes) would show fewer particles culled.
+    settled(page, viewer)
+    hits2, frame2, _ = wait_final(page, after=frame)
+    assert hits2 < 0.9 * hits, (hits, hits2, frame, frame2)
     assert changed(before, shot(page)) > 0.02
     assert "speed" in page_of(viewer).settings.cull
 
