@@ -25,6 +25,9 @@ from cgt_drjit.shading import auto_rectangle_light
 from ..lib import common
 from ..lib.tables import bench_scene, frames_ms
 
+SHADOW_GOAL = 6.0  # 4x4 shadowed frame over the unshadowed one
+RANGE_GOAL = 1.4  # range-culled frame over the preprocessed set's
+
 
 def main() -> None:
     args, ps, grid, cam = bench_scene(__doc__)
@@ -65,7 +68,7 @@ def main() -> None:
           common.markdown_table(["shadow rays per hit", "frame ms", "x unshadowed"],
                          [[f"{r['shadows']}x{r['shadows']}" if r["shadows"] else "none",
                            r["frame_ms"], r["cost_vs_unshadowed"]] for r in shadows]),
-          "", "Goal: 4x4 <= 6x the unshadowed frame (paper: 3.8-9.6x).", "",
+          "", f"Goal: 4x4 <= {SHADOW_GOAL:g}x the unshadowed frame (paper: 3.8-9.6x).", "",
           "## Run-time parameter range culling", "",
           common.markdown_table(["traversal", "kept", "culled during traversal ms",
                                  "preprocessed ms", "culled / preprocessed",
@@ -75,7 +78,7 @@ def main() -> None:
                           ["rows cut at macrocells", f"{100 * culling['kept_fraction']:.1f} %",
                            cut_ms, pre_ms, culling["culled_rows_cut_vs_preprocessed"],
                            times["full"]]]),
-          "", f"Range: temperature in [{lo:.1f}, {hi:.1f}]. Goal: within 1.4x of the "
+          "", f"Range: temperature in [{lo:.1f}, {hi:.1f}]. Goal: within {RANGE_GOAL:g}x of the "
           f"preprocessed set (paper: 1.38-2.28x): {_verdict(culling['culled_vs_preprocessed'])}. "
           "Whole rows: a row of a slice's cells is one run, macrocells whose attributes "
           "miss the range are passed over a slab (M slices) at a time, and a sphere's "
@@ -86,8 +89,8 @@ def main() -> None:
 
 
 def _verdict(ratio: float) -> str:
-    """Whether the (median) ratio meets the 1.4x goal."""
-    return f"{'met' if float(ratio) <= 1.4 else 'not met'} ({float(ratio):.2f}x)"
+    """Whether the (median) ratio meets the range-culling goal."""
+    return f"{'met' if float(ratio) <= RANGE_GOAL else 'not met'} ({float(ratio):.2f}x)"
 
 
 if __name__ == "__main__":

@@ -7,11 +7,12 @@ also works where the CPU's counters are not exposed), copies the JIT-compiled ma
 code out of the child (``gdb``: Dr.Jit keeps it in anonymous memory, which ``perf``
 cannot read) and disassembles it (``objdump``). It reports
 
-* the samples by kind of instruction: loads from the grid and the particle records
-  (and the instruction after each, on which a core that waits for the load's data is
-  sampled), register spills and fills (stack loads and stores), float arithmetic,
-  masks and blends (SIMD control flow: compares, selects, mask tests, branches), and
-  integer and other instructions;
+* the samples by kind of instruction (``KINDS``): loads from the grid and the particle
+  records (and the instruction after each, on which a core that waits for the load's
+  data is sampled), gather plumbing (lane addresses moved out of vector registers, loaded
+  values into them), register spills and fills (stack loads and stores), float
+  arithmetic, masks and blends (SIMD control flow: compares, selects, mask tests,
+  branches), and integer and other instructions;
 * the hottest instructions.
 
 (The samples are not split by loop: the kernel's code interleaves its loops' blocks, and
@@ -134,28 +135,28 @@ def child(scene: str, seconds: float, ready: Path) -> None:
     import drjit as dr
 
     from cgt_drjit.grid import SphereCenterGrid
-    from cgt_drjit.traversal.frozen import trace_cgt_frozen
+    from cgt_drjit.render import Settings, trace
 
     from . import bench_traversal as bt
 
     ps, cam = bt.uniform_scene() if scene == "uniform" else bt.analog_scene(scene, 1.0, 1024)
     grid = SphereCenterGrid.build(ps)
-    rays = cam.generate_rays("tile", 8, 2, packet_rays=4)
+    settings = Settings()  # the default traversal, in its ray order
+    rays = cam.generate_rays("tile", settings.ray_tile, settings.unroll,
+                             packet_rays=settings.packet**2)  # fmt: skip
     dr.eval(rays.o, rays.d, rays.valid)
 
     def frame() -> None:
-        hits = trace_cgt_frozen(grid, rays.o, rays.d, rays.valid, rays_per_lane=4)
+        hits = trace(grid, rays.o, rays.d, rays.valid, settings)
         dr.eval(hits.t, hits.ids)
         dr.sync_thread()
 
     for _ in range(3):  # compile and record before the parent starts sampling
         frame()
     ready.write_text(str(os.getpid()))
-    end, frames = time.perf_counter() + seconds, 0
+    end = time.perf_counter() + seconds
     while time.perf_counter() < end:
         frame()
-        frames += 1
-    print(frames)
 
 
 def _run(cmd: list[str]) -> str:
@@ -163,12 +164,12 @@ def _run(cmd: list[str]) -> str:
 
 
 def sample(scene: str, seconds: float, work: Path) -> dict:
-    """Profile a child tracing ``scene``: samples, the code they fell in, its loops."""
+    """Profile a child tracing ``scene``: its samples and the JIT code they fell in."""
     ready = work / "ready"
     proc = subprocess.Popen(
         [sys.executable, "-m", "experiments.bench.profile_samples", "--child", scene,
          "--seconds", str(seconds + 60), "--ready", str(ready)],
-        cwd=common.ROOT, stdout=subprocess.PIPE, text=True,
+        cwd=common.ROOT, stdout=subprocess.DEVNULL,
     )  # fmt: skip
     try:
         while not ready.exists():
@@ -273,7 +274,7 @@ def markdown(results: list[dict], info: dict) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scene", nargs="+", default=["uniform", "jp8"],
+    parser.add_argument("--scene", nargs="+", default=["uniform", "cylinder", "jp8"],
                         choices=("uniform", "cylinder", "jp8"))  # fmt: skip
     parser.add_argument("--seconds", type=float, default=12.0)
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
