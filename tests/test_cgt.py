@@ -302,3 +302,40 @@ def test_13_runs_cut_at_macrocells_hit_the_same(grid_kind):
             assert int(dr.count(runs[False].ids != 0xFFFFFFFF)[0]) > 0
             assert runs[False].stats["macrocell_skips"] == 0
         assert ps is not clusters or runs[True].stats["macrocell_skips"] > 0
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e5])
+@pytest.mark.parametrize(("packet", "unroll", "projection"),
+                         [(1, 1, "perspective"), (4, 1, "perspective"), (2, 2, "perspective"),
+                          (2, 2, "orthographic")])  # fmt: skip
+def test_14_spheres_wholly_behind_the_rays_start_are_culled(offset, packet, unroll, projection):
+    """Rays that start among spheres (shadow and AO rays do) test none that lies wholly
+    behind the plane of their start along K, but still those that hold their start.
+
+    A lies on the view axis, its far side 0.25 behind the eye, inside the frustum's four
+    planes (so only the test of the start plane culls it); B holds the eye (every ray hits
+    its far side, t = 0.2); C lies ahead, beyond where the walk stops. Every lane visits A
+    and B in the eye's cell and tests only B: as many tests as rays. At 1e5 from the origin
+    the start plane's float32 slack (8 ulps, 0.1) is still less than A's 0.25. Depth
+    against the float64 oracle on the same rays within 1e-5 relative (7e-8 is seen).
+    """
+    centres = np.array([[0.0, 0.0, -0.75], [0.0, 0.0, -0.3], [0.0, 0.0, 3.0]]) + offset
+    ps = ParticleSet(centres, 0.5)
+    grid = SphereCenterGrid.build(ps)
+    eye = np.array([0.0, 0.0, 0.0]) + offset
+    cam = Camera(origin=tuple(eye), target=tuple(eye + [0.0, 0.0, 1.0]), up=(0, 1, 0), fov=4,
+                 width=4, height=4, projection=projection, view_height=0.02)  # fmt: skip
+    rays = cam.generate_rays("tile", packet, unroll)
+    hits = trace_cgt(grid, rays.o, rays.d, rays.valid, packet_lanes=(packet // unroll) ** 2,
+                     rays_per_lane=unroll * unroll, stats=True,
+                     parallel=cam.orthographic)  # fmt: skip
+    h = hits.numpy()
+    ref = trace_reference(host(rays.o), host(rays.d), (ps.positions.astype(np.float64), ps.radii))
+    assert np.all(h["ids"] == 1) and np.all(ref.ids == 1)
+    # B's far side, about 0.2 ahead: float32 against float64 on the same rays
+    assert np.allclose(h["t"], ref.t, rtol=1e-5, atol=0)
+    n_rays, lanes = 16, 16 // (unroll * unroll)
+    assert hits.stats["sphere_visits"] == 2 * lanes, hits.stats  # A and B, not C
+    assert hits.stats["ray_sphere_tests"] == lanes, hits.stats  # B only
+    assert hits.stats["culled"] == lanes, hits.stats
+    assert dr.width(rays.d) == n_rays

@@ -30,8 +30,9 @@ Per packet, in the paper's order:
    over slab by slab), or, with ``run_macrocells``, a row cut at macrocell bounds, so
    that each macrocell can be passed over by its count and attribute bounds;
 4. cull mask (``_fetch_and_cull``): a sphere whose centre lies farther than its radius
-   outside one of the four frustum planes is not tested, nor (range culling) one whose
-   attributes miss their ranges, read only for spheres the frustum keeps;
+   outside one of the four frustum planes is not tested, nor one wholly behind the plane
+   of the rays' start along K (secondary rays start among spheres), nor (range culling)
+   one whose attributes miss their ranges, read only for spheres the frustum keeps;
 5. ray/sphere intersection (``_visit_sphere``, ``intersect.py``), nearest t wins.
 """
 
@@ -417,7 +418,8 @@ def _fetch_and_cull(
     pairs: bool = False,
 ):  # fmt: skip
     """Sphere ``p`` of the current range, and the cull mask: keep it unless its centre
-    lies farther than its radius outside one of the four frustum planes, or (range
+    lies farther than its radius outside one of the four frustum planes or behind the
+    plane where the lane's rays start along K (``lane.k_behind``), or (range
     culling) one of its attributes lies outside its valid range, or (mailbox ``box``,
     standard grid) the lane dealt with its record a moment ago (``seen``: not fetched)."""
     rec = p if refs is None else gather_index(refs, p, active, pairs)
@@ -433,6 +435,7 @@ def _fetch_and_cull(
         & ((lane.sa1 * tc - (ac - lane.o_a1)) * lane.na1 >= -r)
         & ((bc - lane.o_b0 - lane.sb0 * tc) * lane.nb0 >= -r)
         & ((lane.sb1 * tc - (bc - lane.o_b1)) * lane.nb1 >= -r)
+        & (tc + r >= lane.k_behind)  # not wholly behind the rays' start (shadow, AO rays)
     )
     # A sphere's attributes (the record's second half) are read only if the frustum keeps it.
     near = inside | ~culling

@@ -15,6 +15,7 @@ from .frustum import (
     PacketFrustum,
     axis_component,
     cross_axes,
+    eye_margin,
     grid_upper,
     major_axis,
     ray_box_interval,
@@ -154,6 +155,7 @@ class LaneFrame:
     enlarge: Float
     h: Float
     inv_h: Float
+    k_behind: Float  # a sphere whose travel coordinates all lie below is behind every start
 
 
 def lane_setup(rays: LaneRays, packet: PacketFrustum, g: GridParams):
@@ -196,6 +198,7 @@ def lane_setup(rays: LaneRays, packet: PacketFrustum, g: GridParams):
     j_first = Int32(dr.clip(dr.floor((o_k + sgn * f.tk_start - lo_k) * g.inv_h), 0.0, n_k - 1))
     j_last = Int32(dr.clip(dr.floor((o_k + sgn * f.tk_end - lo_k) * g.inv_h), 0.0, n_k - 1))
     step = Int32(sgn)
+    k_behind = _start_plane(rays, origins, g)
     n_slices = dr.select(active & (f.tk_start <= f.tk_end), (j_last - j_first) * step + 1, 0)
     lane = LaneFrame(
         k=k, ka=ka, kb=kb, sgn=sgn,
@@ -215,9 +218,28 @@ def lane_setup(rays: LaneRays, packet: PacketFrustum, g: GridParams):
         contiguous=stride_a == 1,  # cells along A are consecutive: a run is one range
         j_first=j_first, j_last=j_last, step=step,
         m=Int32(g.macrocell), inv_m=dr.rcp(Float(g.macrocell)),
-        enlarge=rays.enlarge, h=g.h, inv_h=g.inv_h,
+        enlarge=rays.enlarge, h=g.h, inv_h=g.inv_h, k_behind=k_behind,
     )  # fmt: skip
     return lane, d_k, n_slices, handled
+
+
+def _start_plane(rays: LaneRays, origins: ParallelOrigins | None, g: GridParams) -> Float:
+    """The travel coordinate where the lane's first ray starts (parallel rays: the earliest
+    start), less float32 slack: no ray meets a sphere whose centre plus radius lies below it.
+
+    Every ray of a lane travels forwards along K (``d_K > 0``) from t = 0, so it meets
+    only points at or beyond its start's travel coordinate. Secondary rays start on a
+    sphere among its neighbours, half of which lie behind. The slack is 8 ulps of the
+    eye's, the grid's and r_max's magnitudes (the rounding of ``c_K - o_K`` and ``+ r``).
+    """
+    scale = dr.maximum(dr.max(dr.abs(g.lo)), dr.max(dr.abs(grid_upper(g))))
+    slack = eye_margin(rays.o) + 1e-6 * (scale + rays.enlarge)
+    start = Float(0.0)
+    if origins is not None:
+        start = Float(dr.inf)
+        for dk, aq in zip(origins.dk, rays.active, strict=True):
+            start = dr.select(aq, dr.minimum(start, dk), start)
+    return start - slack
 
 
 def any_of(masks: tuple) -> Bool:
