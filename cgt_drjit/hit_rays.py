@@ -90,6 +90,9 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
     lane_rays = 4 if s >= 4 and rays_per_lane == 4 else 1
     stride_n = -(-s // lane_rays) * lane_rays
     count = dr.width(hits.t)
+    # The hits' fields in one kernel: the gathers below would evaluate each alone (each
+    # normal component in a kernel of its own, every one fetching the spheres again).
+    dr.eval(hits.t, hits.normal, hits.record, hits.hit)
     compact = dr.compress(hits.hit)
     hit_count = dr.width(compact)
     per_hit, stride = dr.opaque(UInt32, s), dr.opaque(UInt32, stride_n)
@@ -156,12 +159,16 @@ def trace_unoccluded(
     hit's whole frustum). ``frozen``: the traversal replayed from a recording
     (``traversal/frozen.py``); off by default, see :data:`FREEZE_SECONDARY`.
     """
-    # Every input of the traversal in one kernel: trace_cgt gathers them, and a gather from
-    # an unevaluated array evaluates it alone (each component of each vector in a kernel of
-    # its own, recomputing the shared work: on JP8, 4x4 AO rays spent as long in those
-    # kernels as in the traversal).
     reach = reach + dr.zeros(Float, rays.rays)
-    dr.eval(rays.point, direction, reach, active, rays.record)
+    if rays.lane_rays > 1 or frozen:
+        # Every input of the traversal in one kernel: four rays a lane are gathered as
+        # packets, and a gather from an unevaluated array evaluates it alone (each component
+        # of each vector in a kernel of its own, recomputing the shared work: on JP8, 4x4 AO
+        # rays spent as long in those kernels as in the traversal).
+        dr.eval(rays.point, direction, reach, active, rays.record)
+    # One ray a lane reads its inputs as they are made: left unevaluated, the rays are
+    # generated inside the traversal kernel instead of written out and read back (AO 4x4
+    # on JP8 at 1024^2, 2-core Zen 3: 0.966x the frame, 0.962-0.984, 9 interleaved frames).
     cgt = trace_cgt_frozen if frozen else trace_cgt
     found = cgt(grid, rays.point, direction, active, rays_per_lane=rays.lane_rays,
                 culling=culling, ranges=ranges, range_macrocells=range_macrocells,
