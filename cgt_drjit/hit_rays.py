@@ -7,11 +7,13 @@ stride .. h * stride + s - 1`` of one flat array. (Without the compaction, a fra
 rays mostly miss traced mostly idle lanes: on JP8 at 1024^2, 19 % of the pixels hit.) The
 hits fill a few more slots than there are hits (:func:`padded_hits`; the extra ones are
 inactive), so that frames whose hit counts differ a little trace as many rays (a frozen
-traversal, ``frozen=True``, keys its recordings by that count). Once s >= 4, a Dr.Jit lane
-traces 4 consecutive rays from one origin (the hit point of its first ray), so ``stride``
-is s rounded up to a multiple of 4 and the padding rays are inactive copies of the hit's
-last sample: no lane mixes two hit points. With ``rays_per_lane=1`` a lane traces one ray
-(the AO rays' default, and the reference the tests compare the 4-ray mapping against).
+traversal, ``frozen=True``, keys its recordings by that count). A Dr.Jit lane traces
+``lane_rays`` consecutive rays from one origin (the hit point of its first ray):
+:func:`lane_rays_for` picks 8 where s is a multiple of 8, else 4 once s >= 4, at most the
+caller's ``rays_per_lane``. ``stride`` is s rounded up to a multiple of it and the padding
+rays are inactive copies of the hit's last sample: no lane mixes two hit points. With
+``rays_per_lane=1`` a lane traces one ray (the AO rays' default, and the reference the
+tests compare the wider mappings against).
 
 The rays are any-hit rays limited to a per-ray reach and skipping the sphere they leave
 (``trace_cgt``'s ``t_max``, ``ignore``, ``any_hit``). Sums over a hit's samples run in sample
@@ -52,7 +54,7 @@ class HitRays:
     source: UInt32  # primary ray of each hit slot (slots wide)
     filled: Bool  # slot holds a hit (False: padding; slots wide)
     rays: int  # secondary rays (slots * stride)
-    lane_rays: int  # rays a Dr.Jit lane traces (1 or 4)
+    lane_rays: int  # rays a Dr.Jit lane traces (1, 4 or 8)
     per_hit: UInt32  # s, opaque
     stride: UInt32  # s rounded up to a multiple of lane_rays, opaque
     hit_index: UInt32
@@ -81,13 +83,26 @@ def padded_hits(hit_count: int) -> int:
     return -(-hit_count // step) * step
 
 
+LANE_RAYS = (1, 4, 8)  # the rays a Dr.Jit lane may trace
+
+
+def lane_rays_for(s: int, rays_per_lane: int) -> int:
+    """Rays a lane traces for ``s`` rays a hit, at most ``rays_per_lane``: 8 only where
+    s is a multiple of 8 and 4 only once s >= 4, so that padding idles few rays."""
+    if rays_per_lane >= 8 and s % 8 == 0:
+        return 8
+    return 4 if rays_per_lane >= 4 and s >= 4 else 1
+
+
 def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4) -> HitRays:
     """The layout of ``s`` secondary rays per primary ray (see the module docstring)."""
-    if rays_per_lane not in (1, 4):
-        raise ValueError(f"secondary rays: {rays_per_lane} rays per lane; expected 1 or 4")
+    if rays_per_lane not in LANE_RAYS:
+        raise ValueError(
+            f"secondary rays: {rays_per_lane} rays per lane; expected one of {LANE_RAYS}"
+        )
     if s < 1:
         raise ValueError(f"secondary rays: {s} per hit; expected >= 1")
-    lane_rays = 4 if s >= 4 and rays_per_lane == 4 else 1
+    lane_rays = lane_rays_for(s, rays_per_lane)
     stride_n = -(-s // lane_rays) * lane_rays
     count = dr.width(hits.t)
     # The hits' fields in one kernel: the gathers below would evaluate each alone (each

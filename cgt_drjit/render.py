@@ -60,6 +60,10 @@ shadows            int     0         0: none; n >= 1: shadow rays per hit, n x n
                                      samples of a rectangle light (1: its centre), one ray
                                      for a point or directional light (cgt_drjit.shadows)
 shadow_seed        int     0         jitter of the rectangle light's samples
+shadow_lane_rays   int     8         shadow rays a Dr.Jit lane traces at most (1, 4 or 8;
+                                     8 where the rays a hit are a multiple of 8, else 4:
+                                     cgt_drjit.shadows); 8 was faster on 3 of 4
+                                     datasets at 4x4 samples and on both tried at 8x8
 ao                 int     0         0: no ambient occlusion; n >= 1: n x n cosine-weighted
                                      AO rays per hit and sample set, any hit within
                                      ao_distance (cgt_drjit.ambient_occlusion); the ambient
@@ -92,6 +96,7 @@ from .ambient_occlusion import ambient_occlusion, check_ao, default_ao_distance
 from .camera import Camera
 from .colormaps import apply_colormap, colormap, colormap_names, lut_to_drjit
 from .grid import SphereCenterGrid, StandardGrid
+from .hit_rays import LANE_RAYS
 from .impostor import DEFAULT_MODE, DEFAULT_TILE, Projection, check_mode, splat
 from .shading import Headlight, Light, shade
 from .shadows import shadow_visibility
@@ -128,6 +133,7 @@ class Settings:
     light: Light | None = None
     shadows: int = 0
     shadow_seed: int = 0
+    shadow_lane_rays: int = 8
     ao: int = 0
     ao_distance: float | None = None
     ao_sets: int = 1
@@ -170,6 +176,11 @@ class Settings:
             raise ValueError(f"settings: shadows is {self.shadows!r}; expected an int >= 0")
         if self.shadows and (self.light is None or isinstance(self.light, Headlight)):
             raise ValueError("settings: shadows need a point, directional or rectangle light")
+        if self.shadow_lane_rays not in LANE_RAYS:
+            raise ValueError(
+                f"settings: shadow_lane_rays is {self.shadow_lane_rays!r}; expected one of "
+                f"{LANE_RAYS}"
+            )
         if not 0.0 <= self.ambient <= 1.0:
             raise ValueError(f"settings: ambient is {self.ambient}; expected 0..1")
         try:
@@ -362,7 +373,8 @@ def shade_hits(
         visibility = shadow_visibility(grid, hits, o, d, settings.light, settings.shadows,
                                        settings.shadow_seed, settings.culling,
                                        attribute_ranges(grid, settings.cull),
-                                       settings.range_macrocells)  # fmt: skip
+                                       settings.range_macrocells,
+                                       settings.shadow_lane_rays)  # fmt: skip
     return shade(point, hits.normal, d, base_colors(grid, hits, settings), settings.light,
                  settings.ambient, settings.background, hits.hit, visibility, ao)  # fmt: skip
 

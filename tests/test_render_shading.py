@@ -111,7 +111,8 @@ def test_auto_light_faces_the_data_with_the_stated_solid_angle():
 def test_changing_visual_settings_between_frames_compiles_nothing():
     """Every per-frame field (colours, maps, ranges, lights, shadow samples and seed, the
     cull mask) is a kernel input. Fields that choose a kernel (method, packet size, unroll,
-    flat, stats, the light's type, range culling on/off) compile once per choice."""
+    flat, stats, the light's type, range culling on/off, the shadow rays a lane) compile
+    once per choice."""
     from cgt_drjit.shading import RectangleLight
 
     ps = scene()
@@ -131,7 +132,7 @@ def test_changing_visual_settings_between_frames_compiles_nothing():
             colormap="gray",
             value_range=(0, 2),
             light=moved,
-            shadows=4,
+            shadows=6,  # 36 rays a hit, 4 a lane like shadows=2's (16 would be 8 a lane)
             shadow_seed=3,
             cull=(("temperature", 300, 420),),
             ambient=0.5,

@@ -179,28 +179,31 @@ def _visibility(ps: ParticleSet, n: int, rays_per_lane: int) -> np.ndarray:
     return vis.numpy()
 
 
+@pytest.mark.parametrize("lane_rays", [4, 8])
 @pytest.mark.parametrize("n", range(1, 9))
-def test_four_rays_a_lane_equal_one_ray_a_lane(n):
-    """Bit-identical visibility whether a lane traces 4 shadow rays or 1: a lane's rays
-    share its first ray's origin, so they must all leave the same hit point."""
+def test_wider_lanes_equal_one_ray_a_lane(n, lane_rays):
+    """Bit-identical visibility whether a lane traces up to 4 or 8 shadow rays or 1: a
+    lane's rays share its first ray's origin, so they must all leave the same hit point
+    (8 a lane where n^2 is a multiple of 8: n = 4, 8; 4 a lane for the other n >= 2)."""
     ps = scene()
-    four, one = _visibility(ps, n, 4), _visibility(ps, n, 1)
+    wide, one = _visibility(ps, n, lane_rays), _visibility(ps, n, 1)
     assert np.mean(one < 1) > 0.05, "the scene should cast shadows"
-    differ = np.flatnonzero(four != one)
-    assert differ.size == 0, f"{differ.size} rays differ, max {np.abs(four - one).max()}"
+    differ = np.flatnonzero(wide != one)
+    assert differ.size == 0, f"{differ.size} rays differ, max {np.abs(wide - one).max()}"
 
 
 def test_another_sample_count_of_the_same_parity_compiles_nothing():
-    """n is opaque: only odd vs even (the sample order) and n^2 < 4 vs >= 4 (1 or 4 rays
-    a lane) pick another kernel; the padding of odd n to whole lanes is opaque too."""
+    """n is opaque: only odd vs even (the sample order) and the rays a lane (1 for
+    n^2 < 4, 8 where n^2 is a multiple of 8, else 4) pick another kernel; the padding of
+    odd n to whole lanes is opaque too."""
     grid = SphereCenterGrid.build(scene())
 
     def first():
-        for n in (2, 3):
+        for n in (2, 3, 4):
             render(grid, CAMERA, Settings(light=RECT, shadows=n))
 
     def later():
-        for n in (4, 5, 6, 7):
+        for n in (5, 6, 7, 8):
             render(grid, CAMERA, Settings(light=RECT, shadows=n))
 
     history, fresh = compiled_kernels(first, later)

@@ -257,22 +257,23 @@ def travel_speeds(ds: tuple, actives: tuple, k: UInt32, sgn: Float) -> tuple:
     )
 
 
-# Packet types: a lane's 4 consecutive rays read (or written) as one 4-wide record.
+# Packet types: 4 consecutive rays of a lane read (or written) as one 4-wide record.
 _PACKETS = {Float: Array4f, UInt32: Array4u, Bool: Array4b}
 
 
 def _rays_of(values, lane: UInt32, rays_per_lane: int) -> tuple:
     """Each of a lane's ray's entry of a per-ray array (Float, UInt32, Bool or Array3f):
-    one lane a ray reads its own; 4 rays a lane read their 4 consecutive entries as one
-    packet (a vector load, not 4 gathers); other counts gather ray by ray."""
+    one lane a ray reads its own; 4 or 8 rays a lane read their consecutive entries as
+    one or two packets (vector loads, not a gather a ray); other counts gather ray by ray."""
     if rays_per_lane == 1:
         return (values,)
     if isinstance(values, Array3f):
         parts = [_rays_of(values[c], lane, rays_per_lane) for c in range(3)]
         return tuple(Array3f(x, y, z) for x, y, z in zip(*parts, strict=True))
-    if rays_per_lane == 4:
-        packet = dr.gather(_PACKETS[type(values)], values, lane)
-        return tuple(packet[q] for q in range(4))
+    if rays_per_lane % 4 == 0:
+        k = rays_per_lane // 4
+        packets = [dr.gather(_PACKETS[type(values)], values, lane * k + j) for j in range(k)]
+        return tuple(packet[q] for packet in packets for q in range(4))
     first = lane * dr.opaque(UInt32, rays_per_lane)
     return tuple(dr.gather(type(values), values, first + q) for q in range(rays_per_lane))
 
@@ -319,21 +320,24 @@ def rays_of_lanes(
     t: tuple, record: tuple, handled: Bool, active: Bool, n_rays: int
 ) -> tuple[Float, UInt32, Bool]:
     """Lane results back in ray order: each ray's t and record, and whether it must be
-    traced again (its lane's own rays disagreed in sign on the major axis). 4 rays a
-    lane write their 4 consecutive entries as one packet."""
+    traced again (its lane's own rays disagreed in sign on the major axis). 4 or 8 rays
+    a lane write their consecutive entries as one or two packets."""
     rays_per_lane = len(t)
     if rays_per_lane == 1:  # a lane of one ray always agrees with itself
         return t[0], record[0], Bool(False)
-    if rays_per_lane == 4:
-        lane = dr.arange(UInt32, n_rays // 4)
+    if rays_per_lane % 4 == 0:
+        k = rays_per_lane // 4
+        lane = dr.arange(UInt32, n_rays // rays_per_lane)
         t_ray, record_ray, again = (
             dr.empty(Float, n_rays),
             dr.empty(UInt32, n_rays),
             dr.empty(Bool, n_rays),
         )
-        dr.scatter(t_ray, Array4f(*t), lane)
-        dr.scatter(record_ray, Array4u(*record), lane)
-        dr.scatter(again, Array4b(*(~handled,) * 4), lane)
+        for j in range(k):
+            quad = slice(4 * j, 4 * j + 4)
+            dr.scatter(t_ray, Array4f(*t[quad]), lane * k + j)
+            dr.scatter(record_ray, Array4u(*record[quad]), lane * k + j)
+            dr.scatter(again, Array4b(*(~handled,) * 4), lane * k + j)
         return t_ray, record_ray, again & active
     ray = dr.arange(UInt32, n_rays)
     lane_of_ray, q_of_ray = Divisor(rays_per_lane).divmod(ray)

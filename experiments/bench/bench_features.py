@@ -1,6 +1,7 @@
 """Feature benchmark: soft-shadow cost and run-time parameter range culling on the JP8 analog.
 
-* frame time at 1024^2 with no shadows and 2x2 / 4x4 / 8x8 shadow rays per pixel
+* frame time at 1024^2 with no shadows and 2x2 / 4x4 / 8x8 shadow rays per pixel, and 4x4
+  with at most 4 shadow rays a lane (the other mapping; 8 a lane is the default)
   (area light at 5 % of the data's solid angle, ``--light auto``);
 * range culling keeping ~40 % of the particles (a temperature range), during
   traversal, against rendering a grid built from only the kept particles; the traversal
@@ -19,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.hit_rays import lane_rays_for
 from cgt_drjit.render import Settings
 from cgt_drjit.shading import auto_rectangle_light
 
@@ -34,11 +36,16 @@ def main() -> None:
     size = args.size
     light = auto_rectangle_light(*ps.bounds, cam.origin, cam.up)
 
-    times, _ = frames_ms({n: (grid, cam, Settings(light=light, shadows=n))
-                          for n in (0, 2, 4, 8)}, args.repeats)  # fmt: skip
-    shadows = [{"shadows": n, "rays_per_hit": n * n, "frame_ms": ms,
-                "cost_vs_unshadowed": common.ratio(ms, times[0])}
-               for n, ms in times.items()]  # fmt: skip
+    # (n, the shadow rays a lane at most): the default 8, and 4 a lane as the other mapping.
+    shadow_configs = [(0, 8), (2, 8), (4, 8), (8, 8), (4, 4)]
+    times, _ = frames_ms({key: (grid, cam, Settings(light=light, shadows=key[0],
+                                                    shadow_lane_rays=key[1]))
+                          for key in shadow_configs}, args.repeats)  # fmt: skip
+    shadows = [{"shadows": n, "lane_rays": lane_rays_for(n * n, most) if n else 0,
+                "rays_per_hit": n * n, "frame_ms": ms,
+                "cost_vs_unshadowed": common.ratio(ms, times[(0, 8)])}
+               for (n, most), ms in times.items()]  # fmt: skip
+    lanes_of_4 = common.ratio(times[(4, 4)], times[(4, 8)])  # 4x4: 4 a lane over 8 a lane
 
     temperature = ps.attribute("temperature")
     lo, hi = (float(v) for v in np.quantile(temperature, [0.0, 0.40]))
@@ -59,16 +66,24 @@ def main() -> None:
 
     info = common.machine_info()
     payload = {"machine": info, "particles": ps.n, "size": size, "shadows": shadows,
+               "shadows_4x4_four_a_lane_vs_eight": lanes_of_4,
                "range_culling": culling}  # fmt: skip
     common.write_json(common.TABLES / "bench_features.json", payload)
     md = ["# Feature benchmark (JP8 analog)", "", common.machine_markdown(info), "",
           f"{ps.n:,} particles, {size}x{size}, default traversal; each section's frames "
           "interleaved in one loop.", "", common.timing_note(args.repeats), "",
           "## Soft shadows (area light, 5 % solid angle)", "",
-          common.markdown_table(["shadow rays per hit", "frame ms", "x unshadowed"],
+          common.markdown_table(["shadow rays per hit", "rays a lane", "frame ms",
+                                 "x unshadowed"],
                          [[f"{r['shadows']}x{r['shadows']}" if r["shadows"] else "none",
-                           r["frame_ms"], r["cost_vs_unshadowed"]] for r in shadows]),
-          "", f"Goal: 4x4 <= {SHADOW_GOAL:g}x the unshadowed frame (paper: 3.8-9.6x).", "",
+                           r["lane_rays"] or "-", r["frame_ms"], r["cost_vs_unshadowed"]]
+                          for r in shadows]),
+          "", f"Goal: 4x4 <= {SHADOW_GOAL:g}x the unshadowed frame (paper: 3.8-9.6x): "
+          f"{_verdict(shadows[2]['cost_vs_unshadowed'], SHADOW_GOAL)}. Rays a lane: the "
+          "shadow rays of one hit a Dr.Jit lane traces (``Settings.shadow_lane_rays``, "
+          "8 at most by default: 8 where the rays a hit are a multiple of 8, else 4); "
+          f"4x4 with 4 a lane takes {float(lanes_of_4):.2f}x the time of 8 a lane "
+          f"({lanes_of_4.lo:.2f}-{lanes_of_4.hi:.2f}).", "",
           "## Run-time parameter range culling", "",
           common.markdown_table(["traversal", "kept", "culled during traversal ms",
                                  "preprocessed ms", "culled / preprocessed",
@@ -79,7 +94,8 @@ def main() -> None:
                            cut_ms, pre_ms, culling["culled_rows_cut_vs_preprocessed"],
                            times["full"]]]),
           "", f"Range: temperature in [{lo:.1f}, {hi:.1f}]. Goal: within {RANGE_GOAL:g}x of the "
-          f"preprocessed set (paper: 1.38-2.28x): {_verdict(culling['culled_vs_preprocessed'])}. "
+          f"preprocessed set (paper: 1.38-2.28x): "
+          f"{_verdict(culling['culled_vs_preprocessed'], RANGE_GOAL)}. "
           "Whole rows: a row of a slice's cells is one run, macrocells whose attributes "
           "miss the range are passed over a slab (M slices) at a time, and a sphere's "
           "attributes are read only where the frustum keeps it; rows cut at macrocells: "
@@ -88,9 +104,9 @@ def main() -> None:
     print("\n".join(md[-12:]))
 
 
-def _verdict(ratio: float) -> str:
-    """Whether the (median) ratio meets the range-culling goal."""
-    return f"{'met' if float(ratio) <= RANGE_GOAL else 'not met'} ({float(ratio):.2f}x)"
+def _verdict(ratio: float, goal: float) -> str:
+    """Whether the (median) ratio meets its goal (at most ``goal``)."""
+    return f"{'met' if float(ratio) <= goal else 'not met'} ({float(ratio):.2f}x)"
 
 
 if __name__ == "__main__":
