@@ -17,15 +17,7 @@ import drjit as dr
 from drjit.llvm import Array3f, Float, UInt32
 
 from .grid import SphereCenterGrid, StandardGrid
-from .hit_rays import (
-    LANE_RAYS,
-    hash01,
-    hit_rays,
-    per_primary_ray,
-    stratum,
-    sum_per_hit,
-    trace_unoccluded,
-)
+from .hit_rays import hash01, hit_rays, per_primary_ray, stratum, sum_per_hit, trace_unoccluded
 from .shading import DirectionalLight, Headlight, Light, PointLight, RectangleLight
 from .traversal import Hits
 
@@ -61,9 +53,9 @@ def shadow_visibility(
     ``rays_per_lane`` consecutive rays from one origin, the hit point of its first ray: 8
     where s is a multiple of 8 (4 x 4 and 8 x 8 samples; two 2 x 2 blocks of strata, half
     or an eighth of the light), else 4 once s >= 4 (1 = a lane per ray, the reference the
-    tests compare against). So that no lane mixes two hit points, ``stride`` is s rounded
-    up to a multiple of the lane's rays and the padding rays are inactive copies of the
-    hit's last sample (9 samples: 12 rays, 3 of them idle). 8 rays a lane fetch and cull
+    tests compare against; ``hit_rays`` refuses other counts). So that no lane mixes two
+    hit points, ``stride`` is s rounded up to a multiple of the lane's rays and the
+    padding rays are inactive copies of the hit's last sample (9 samples: 12 rays, 3 of them idle). 8 rays a lane fetch and cull
     each sphere once for twice the rays of 4 (frames at 1024^2, 2-core Zen 3, 8 interleaved
     rounds, the same images; 8 a lane over 4 a lane: 4x4 samples 0.87x on Cylinder, 0.89x
     on Bullet, 0.96x on Thunder, but 1.08x on JP8, whose lanes of 8 more often wait for a
@@ -71,8 +63,6 @@ def shadow_visibility(
     hit's samples run in sample order, so the result is deterministic and the same for
     every mapping.
     """
-    if rays_per_lane not in LANE_RAYS:
-        raise ValueError(f"shadows: {rays_per_lane} rays per lane; expected one of {LANE_RAYS}")
     s = samples_per_hit(light, n)
     if s == 0:
         return Float(1.0)
