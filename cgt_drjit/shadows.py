@@ -51,17 +51,17 @@ def shadow_visibility(
     Layout (``cgt_drjit.hit_rays``): the shadow rays of the h-th hit are rays ``h * stride
     .. h * stride + s - 1`` (s = :func:`samples_per_hit`). A Dr.Jit lane traces up to
     ``rays_per_lane`` consecutive rays from one origin, the hit point of its first ray: 8
-    where s is a multiple of 8 (4 x 4 and 8 x 8 samples; two 2 x 2 blocks of strata, half
-    or an eighth of the light), else 4 once s >= 4 (1 = a lane per ray, the reference the
-    tests compare against; ``hit_rays`` refuses other counts). So that no lane mixes two
-    hit points, ``stride`` is s rounded up to a multiple of the lane's rays and the
-    padding rays are inactive copies of the hit's last sample (9 samples: 12 rays, 3 of them idle). 8 rays a lane fetch and cull
-    each sphere once for twice the rays of 4 (frames at 1024^2, 2-core Zen 3, 8 interleaved
-    rounds, the same images; 8 a lane over 4 a lane: 4x4 samples 0.87x on Cylinder, 0.89x
-    on Bullet, 0.96x on Thunder, but 1.08x on JP8, whose lanes of 8 more often wait for a
-    last unoccluded ray; 8x8 samples 0.83x on Cylinder, 0.90x on JP8). The sums over a
-    hit's samples run in sample order, so the result is deterministic and the same for
-    every mapping.
+    where s is a multiple of 8 (4 x 4 and 8 x 8 samples; two 2 x 2 blocks of strata, half or
+    an eighth of the light), else 4 once s >= 4 (1 = a lane per ray, the reference the tests
+    compare against; ``hit_rays`` refuses other counts). So that no lane mixes two hit
+    points, ``stride`` is s rounded up to a multiple of the lane's rays and the padding rays
+    are inactive copies of the hit's last sample (9 samples: 12 rays, 3 of them idle). 8
+    rays a lane fetch and cull each sphere once for twice the rays of 4 (frames at 1024^2,
+    2-core Zen 3, 8 interleaved rounds, the same images; 8 a lane over 4 a lane: 4x4 samples
+    0.87x on Cylinder, 0.89x on Bullet, 0.96x on Thunder, but 1.08x on JP8 (not examined
+    further); 8x8 samples 0.83x on Cylinder, 0.90x on JP8).
+    The sums over a hit's samples run in sample order, so the result is deterministic and
+    the same for every mapping.
     """
     s = samples_per_hit(light, n)
     if s == 0:
