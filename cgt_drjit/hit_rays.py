@@ -176,7 +176,7 @@ def trace_unoccluded(
     """
     reach = reach + dr.zeros(Float, rays.rays)
     if rays.lane_rays > 1 or frozen:
-        # Every input of the traversal in one kernel: four rays a lane are gathered as
+        # Every input of the traversal in one kernel: 4 or 8 rays a lane are gathered as
         # packets, and a gather from an unevaluated array evaluates it alone (each component
         # of each vector in a kernel of its own, recomputing the shared work: on JP8, 4x4 AO
         # rays spent as long in those kernels as in the traversal).
