@@ -58,8 +58,9 @@ def shadow_visibility(
     are inactive copies of the hit's last sample (9 samples: 12 rays, 3 of them idle). 8
     rays a lane fetch and cull each sphere once for twice the rays of 4 (frames at 1024^2,
     2-core Zen 3, 8 interleaved rounds, the same images; 8 a lane over 4 a lane: 4x4 samples
-    0.87x on Cylinder, 0.89x on Bullet, 0.96x on Thunder, but 1.08x on JP8 (not examined
-    further); 8x8 samples 0.83x on Cylinder, 0.90x on JP8).
+    0.87x on Cylinder, 0.89x on Bullet, 0.96x on Thunder, but 1.08x on JP8, whose lanes of 8
+    visit 1.44x the spheres of a lane of 4 (the frustum of half the light takes in more of a
+    dense neighbourhood; on Cylinder 1.06x); 8x8 samples 0.83x on Cylinder, 0.90x on JP8).
     The sums over a hit's samples run in sample order, so the result is deterministic and
     the same for every mapping.
     """
