@@ -86,7 +86,9 @@ def main() -> None:
                 {"image": f"{mode.size}^2", **describe(base, shading="Lambertian"),
                  "light": "rectangle, 5 % of the bounding sphere's solid angle "
                  "(auto_rectangle_light)",
-                 "shadow rays": "n x n stratified, jittered, any hit",
+                 "shadow rays": "n x n stratified, jittered, any hit, at most "
+                 f"{base.shadow_lane_rays} a Dr.Jit lane (8 where n^2 is a multiple of 8, "
+                 "else 4; Settings.shadow_lane_rays)",
                  "no shadows": "the same light, no shadow rays"},
                 reading(results), f"all cores ({n_threads})", {"results": results})  # fmt: skip
 
