@@ -339,3 +339,37 @@ def test_14_spheres_wholly_behind_the_rays_start_are_culled(offset, packet, unro
     assert hits.stats["ray_sphere_tests"] == lanes, hits.stats  # B only
     assert hits.stats["culled"] == lanes, hits.stats
     assert dr.width(rays.d) == n_rays
+
+
+def test_15_a_sphere_every_ray_of_a_lane_ignores_is_culled_untested():
+    """Secondary rays ignore the sphere they leave; where every real ray of a lane ignores
+    the same record, the cull mask drops it before the test (counted as culled). Where the
+    lane's rays ignore different records it is tested as before and each ray keeps its own.
+
+    The scene of test_14 (A behind the eye, B holding it, C ahead), 2 x 2 rays a lane:
+    ignoring B, every ray hits C and each lane tests C only; when the first ray of each
+    lane ignores C instead, that ray hits B's far side and the lane tests both.
+    """
+    centres = np.array([[0.0, 0.0, -0.75], [0.0, 0.0, -0.3], [0.0, 0.0, 3.0]])
+    ps = ParticleSet(centres, 0.5)
+    grid = SphereCenterGrid.build(ps)
+    cam = Camera(origin=(0.0, 0.0, 0.0), target=(0.0, 0.0, 1.0), up=(0, 1, 0), fov=4,
+                 width=4, height=4)  # fmt: skip
+    rays = cam.generate_rays("tile", 2, 2)
+    lanes = 4
+    ref = trace_reference(host(rays.o), host(rays.d), (centres[[2]], 0.5))
+
+    def run(ignore: np.ndarray):
+        hits = trace_cgt(grid, rays.o, rays.d, rays.valid, rays_per_lane=4, stats=True,
+                         ignore=dr.llvm.UInt32(ignore))  # fmt: skip
+        return hits.numpy(), hits.stats
+
+    h, stats = run(np.full(16, 1, np.uint32))
+    assert np.all(h["ids"] == 2) and np.allclose(h["t"], ref.t, rtol=1e-5, atol=0)
+    assert stats["ray_sphere_tests"] == lanes and stats["culled"] == 2 * lanes, stats
+
+    mixed = np.full(16, 1, np.uint32)
+    mixed[::4] = 2  # the first ray of each lane ignores C, not B
+    h, stats = run(mixed)
+    assert np.all(h["ids"][::4] == 1) and np.all(np.delete(h["ids"], np.s_[::4]) == 2)
+    assert stats["ray_sphere_tests"] == 2 * lanes and stats["culled"] == lanes, stats

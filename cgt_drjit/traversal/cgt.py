@@ -31,8 +31,9 @@ Per packet, in the paper's order:
    that each macrocell can be passed over by its count and attribute bounds;
 4. cull mask (``_fetch_and_cull``): a sphere whose centre lies farther than its radius
    outside one of the four frustum planes is not tested, nor one wholly behind the plane
-   of the rays' start along K (secondary rays start among spheres), nor (range culling)
-   one whose attributes miss their ranges, read only for spheres the frustum keeps;
+   of the rays' start along K (secondary rays start among spheres), nor the one every ray
+   of the lane ignores (the sphere they leave), nor (range culling) one whose attributes
+   miss their ranges, read only for spheres the frustum keeps;
 5. ray/sphere intersection (``_visit_sphere``, ``intersect.py``), nearest t wins.
 """
 
@@ -419,7 +420,8 @@ def _fetch_and_cull(
 ):  # fmt: skip
     """Sphere ``p`` of the current range, and the cull mask: keep it unless its centre
     lies farther than its radius outside one of the four frustum planes or behind the
-    plane where the lane's rays start along K (``lane.k_behind``), or (range
+    plane where the lane's rays start along K (``lane.k_behind``), or every ray of the
+    lane ignores it (``lane.ignored``: the sphere secondary rays leave), or (range
     culling) one of its attributes lies outside its valid range, or (mailbox ``box``,
     standard grid) the lane dealt with its record a moment ago (``seen``: not fetched)."""
     rec = p if refs is None else gather_index(refs, p, active, pairs)
@@ -437,6 +439,8 @@ def _fetch_and_cull(
         & ((lane.sb1 * tc - (bc - lane.o_b1)) * lane.nb1 >= -r)
         & (tc + r >= lane.k_behind)  # not wholly behind the rays' start (shadow, AO rays)
     )
+    if lane.ignored is not None:  # the sphere the lane's rays leave: they never report it
+        inside &= rec != lane.ignored
     # A sphere's attributes (the record's second half) are read only if the frustum keeps it.
     near = inside | ~culling
     wanted = in_range(records, rec, skip, active & near)

@@ -20,6 +20,7 @@ from .frustum import (
     major_axis,
     ray_box_interval,
 )
+from .hits import NO_HIT
 
 
 @dataclass
@@ -156,6 +157,7 @@ class LaneFrame:
     h: Float
     inv_h: Float
     k_behind: Float  # a sphere whose travel coordinates all lie below is behind every start
+    ignored: UInt32 | None = None  # the record every real ray of the lane ignores (or none)
 
 
 def lane_setup(rays: LaneRays, packet: PacketFrustum, g: GridParams):
@@ -219,8 +221,22 @@ def lane_setup(rays: LaneRays, packet: PacketFrustum, g: GridParams):
         j_first=j_first, j_last=j_last, step=step,
         m=Int32(g.macrocell), inv_m=dr.rcp(Float(g.macrocell)),
         enlarge=rays.enlarge, h=g.h, inv_h=g.inv_h, k_behind=k_behind,
+        ignored=_ignored_by_all(rays),
     )  # fmt: skip
     return lane, d_k, n_slices, handled
+
+
+def _ignored_by_all(rays: LaneRays) -> UInt32 | None:
+    """The record that every real ray of the lane ignores (NO_HIT where they differ), or
+    None for rays that ignore nothing: a sphere all of them ignore can be culled untested
+    (secondary rays leave one hit, so each lane's rays ignore the same sphere)."""
+    if rays.ignore[0] is None:
+        return None
+    first = rays.ignore[0]
+    same = Bool(True)
+    for iq, aq in zip(rays.ignore[1:], rays.active[1:], strict=True):
+        same &= (iq == first) | ~aq
+    return dr.select(same & rays.active[0], first, UInt32(NO_HIT))
 
 
 def _start_plane(rays: LaneRays, origins: ParallelOrigins | None, g: GridParams) -> Float:
