@@ -22,9 +22,18 @@ from atomics where they are crowded (see the constants below). An atomic increme
 returns the old count serialises on every cache miss (Dr.Jit's ``scatter_inc`` took 54 ms
 for 1M random cells on a 2-core AMD EPYC, Zen 3, a plain scatter 2.7 ms; medians of 9).
 In a round, every item still without a slot writes its key to its cell, and the item whose
-key stayed there takes the round's number as its slot; a cell's other items try again.
-Which item wins depends on the thread schedule, but only the slots' uniqueness matters:
-:func:`cell_order` sorts each cell by key afterwards.
+key stayed there takes the round's number as its slot; a cell's other items try again. Which
+item wins depends on the thread schedule, but only the slots' uniqueness matters:
+:func:`cell_order` sorts each cell by key afterwards. The items left after a round are
+compacted (``dr.compress``), so that later rounds and the atomics run over those items
+alone, unmasked (a masked store of a random third of the items branches per lane), and the
+slots are stored by position: a kernel that mixes atomic increments with Dr.Jit's streaming
+(non-temporal) stores of a whole output array ran 4x slower (815k JP8 cells in input order,
+2-core Zen 3: 25 ms against 6 ms; likely because an x86 locked add waits for the pending
+streaming stores to drain). Whole builds against the masked rounds and streamed slots
+before, alternating in one process, 10 each, the same grids: 1M uniform spheres 0.906x
+(0.850-0.943) the time, JP8 0.612x (0.557-0.666), Cylinder 0.597x (0.553-0.638), the LAMMPS
+heap 0.544x (0.530-0.619) and slab 0.895x (0.821-1.130).
 """
 
 from __future__ import annotations
@@ -105,30 +114,33 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int,
     and the number of rounds run; ``owner``: scratch of ``n_cells`` entries."""
     n = dr.width(cell)
     dr.eval(cell)  # read by every round
-    key = dr.arange(UInt32, n)
     # Opaque (arrays in memory, not constants): then every build launches the same kernels
     # whatever number of rounds ran (the first round's is every round's).
     slot = dr.opaque(UInt32, 0, n)
-    left = dr.opaque(Bool, True, n)
     if owner is None:
         owner = dr.empty(UInt32, n_cells)  # each round writes every cell it reads
     # Rounds a cell won (a cell wins each round until its items run out): a plain store,
     # one winner a cell. (A scatter-add would bake the cell count into its kernel.)
     rounds_won = dr.opaque(UInt32, 0, n_cells)
     taken = dr.opaque(UInt32, 0, n_cells)  # the items that take atomic slots after the rounds
+    # The items without a slot (their keys) and their cells; in memory from the start, so
+    # that every round and the atomics read arrays alike (one set of kernels for all).
+    left, left_cell = dr.arange(UInt32, n), cell
+    dr.eval(left)
     rounds, remaining, won_last = 0, n, 0
     while rounds < max_rounds and remaining and _more_rounds(rounds, won_last, n):
-        won = _winners(owner, key, cell, left)
+        won = _winners(owner, left, left_cell, Bool(True))
         this_round = dr.opaque(UInt32, rounds)
-        slot = dr.select(won, this_round, slot)
-        dr.scatter(rounds_won, this_round + 1, cell, won)
-        left &= ~won
-        dr.eval(rounds_won, slot, left)
-        rounds, left_before, remaining = rounds + 1, remaining, dr.count(left)[0]
-        won_last = left_before - remaining
+        dr.scatter(slot, this_round, left, won)
+        dr.scatter(rounds_won, this_round + 1, left_cell, won)
+        lost = dr.compress(~won)
+        left, left_cell = dr.gather(UInt32, left, lost), dr.gather(UInt32, left_cell, lost)
+        dr.eval(slot, rounds_won, left, left_cell)
+        rounds += 1
+        won_last, remaining = remaining - dr.width(left), dr.width(left)
     if remaining:
-        later = dr.scatter_inc(taken, cell, left)
-        slot = dr.select(left, later + dr.opaque(UInt32, rounds), slot)
+        later = dr.scatter_inc(taken, left_cell, Bool(True))
+        dr.scatter(slot, later + dr.opaque(UInt32, rounds), left)  # stored, not streamed
         dr.eval(taken, slot)  # an atomic's result may be evaluated once only: here, together
     counts = rounds_won + taken
     dr.eval(counts)
