@@ -26,14 +26,14 @@ key stayed there takes the round's number as its slot; a cell's other items try 
 item wins depends on the thread schedule, but only the slots' uniqueness matters:
 :func:`cell_order` sorts each cell by key afterwards. The items left after a round are
 compacted (``dr.compress``), so that later rounds and the atomics run over those items
-alone, unmasked (a masked store of a random third of the items branches per lane), and the
-slots are stored by position: a kernel that mixes atomic increments with Dr.Jit's streaming
-(non-temporal) stores of a whole output array ran 4x slower (815k JP8 cells in input order,
-2-core Zen 3: 25 ms against 6 ms; likely because an x86 locked add waits for the pending
-streaming stores to drain). Whole builds against the masked rounds and streamed slots
-before, alternating in one process, 10 each, the same grids: 1M uniform spheres 0.906x
-(0.850-0.943) the time, JP8 0.612x (0.557-0.666), Cylinder 0.597x (0.553-0.638), the LAMMPS
-heap 0.544x (0.530-0.619) and slab 0.895x (0.821-1.130).
+alone, with unmasked stores (a masked store of a random part of the items branches per
+lane), and the slots are stored by position: a kernel that mixes atomic increments with
+Dr.Jit's streaming (non-temporal) stores of a whole output array ran 4x slower (815k JP8
+cells in input order, 2-core Zen 3: 25 ms against 6 ms; likely because an x86 locked add
+waits for the pending streaming stores to drain). Whole builds against the masked rounds and
+streamed slots before, alternating in one process, 10 each, the same grids: 1M uniform
+spheres 0.829x (0.765-0.868) the time, JP8 0.609x (0.549-0.636), Cylinder 0.550x
+(0.542-0.665), the LAMMPS heap 0.519x (0.509-0.524) and slab 0.838x (0.807-0.884).
 """
 
 from __future__ import annotations
@@ -131,8 +131,10 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int,
     while rounds < max_rounds and remaining and _more_rounds(rounds, won_last, n):
         won = _winners(owner, left, left_cell, Bool(True))
         this_round = dr.opaque(UInt32, rounds)
-        dr.scatter(slot, this_round, left, won)
-        dr.scatter(rounds_won, this_round + 1, left_cell, won)
+        # Unmasked: a loser's slot is overwritten by a later round or the atomics, and
+        # every cell an item names this round has its winner, so all of them won it.
+        dr.scatter(slot, this_round, left)
+        dr.scatter(rounds_won, this_round + 1, left_cell)
         lost = dr.compress(~won)
         left, left_cell = dr.gather(UInt32, left, lost), dr.gather(UInt32, left_cell, lost)
         dr.eval(slot, rounds_won, left, left_cell)
