@@ -80,12 +80,12 @@ def cell_slots(cell: UInt32, n_cells: int) -> tuple[UInt32, UInt32]:
 _both_paths_compiled = False
 
 
-def _winners(owner: UInt32, key: UInt32, cell: UInt32, active: Bool) -> Bool:
-    """One round's store and read-back: the active item whose key stayed in its cell (one
-    per cell that any active item names)."""
-    dr.scatter(owner, key, cell, active)
+def _winners(owner: UInt32, key: UInt32, cell: UInt32) -> Bool:
+    """One round's store and read-back: the item whose key stayed in its cell (one per
+    cell that any item names); unmasked, every item takes part."""
+    dr.scatter(owner, key, cell)
     dr.eval(owner)  # every store lands before any item reads its cell back
-    return active & (dr.gather(UInt32, owner, cell, active) == key)
+    return dr.gather(UInt32, owner, cell) == key
 
 
 def _looks_crowded(cell: UInt32, owner: UInt32) -> bool:
@@ -94,7 +94,7 @@ def _looks_crowded(cell: UInt32, owner: UInt32) -> bool:
     n = dr.width(cell)
     m = min(n, max(n // PROBE_FRACTION, 1024))
     key = dr.arange(UInt32, m)
-    distinct = dr.count(_winners(owner, key, dr.gather(UInt32, cell, key), Bool(True)))[0]
+    distinct = dr.count(_winners(owner, key, dr.gather(UInt32, cell, key)))[0]
     return distinct * MAX_ROUND_OCCUPANCY < m
 
 
@@ -129,7 +129,7 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int,
     dr.eval(left)
     rounds, remaining, won_last = 0, n, 0
     while rounds < max_rounds and remaining and _more_rounds(rounds, won_last, n):
-        won = _winners(owner, left, left_cell, Bool(True))
+        won = _winners(owner, left, left_cell)
         this_round = dr.opaque(UInt32, rounds)
         # Unmasked: a loser's slot is overwritten by a later round or the atomics, and
         # every cell an item names this round has its winner, so all of them won it.

@@ -46,6 +46,7 @@ def main() -> None:
                 "cost_vs_unshadowed": common.ratio(ms, times[(0, 8)])}
                for (n, most), ms in times.items()]  # fmt: skip
     lanes_of_4 = common.ratio(times[(4, 4)], times[(4, 8)])  # 4x4: 4 a lane over 8 a lane
+    default_4x4 = common.ratio(times[(4, 8)], times[(0, 8)])  # the goal's frame, default lanes
 
     temperature = ps.attribute("temperature")
     lo, hi = (float(v) for v in np.quantile(temperature, [0.0, 0.40]))
@@ -79,7 +80,7 @@ def main() -> None:
                            r["lane_rays"] or "-", r["frame_ms"], r["cost_vs_unshadowed"]]
                           for r in shadows]),
           "", f"Goal: 4x4 <= {SHADOW_GOAL:g}x the unshadowed frame (paper: 3.8-9.6x): "
-          f"{_verdict(shadows[2]['cost_vs_unshadowed'], SHADOW_GOAL)}. Rays a lane: the "
+          f"{_verdict(default_4x4, SHADOW_GOAL)}. Rays a lane: the "
           "shadow rays of one hit a Dr.Jit lane traces (``Settings.shadow_lane_rays``, "
           "8 at most by default: 8 where the rays a hit are a multiple of 8, else 4); "
           f"4x4 with 4 a lane takes {float(lanes_of_4):.2f}x the time of 8 a lane "
