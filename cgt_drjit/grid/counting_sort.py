@@ -28,12 +28,13 @@ item wins depends on the thread schedule, but only the slots' uniqueness matters
 compacted (``dr.compress``), so that later rounds and the atomics run over those items
 alone, with unmasked stores (a masked store of a random part of the items branches per
 lane), and the slots are stored by position: a kernel that mixes atomic increments with
-Dr.Jit's streaming (non-temporal) stores of a whole output array ran 4x slower (815k JP8
-cells in input order, 2-core Zen 3: 25 ms against 6 ms; likely because an x86 locked add
-waits for the pending streaming stores to drain). Whole builds against the masked rounds and
-streamed slots before, alternating in one process, 10 each, the same grids: 1M uniform
-spheres 0.829x (0.765-0.868) the time, JP8 0.609x (0.549-0.636), Cylinder 0.550x
-(0.542-0.665), the LAMMPS heap 0.519x (0.509-0.524) and slab 0.838x (0.807-0.884).
+Dr.Jit's streaming (non-temporal) stores of a whole output array ran 3.2x slower (815k JP8
+cells in input order, 2-core Zen 3, the whole call, 7 each: 26.9 ms, 26.7-27.7, against 8.4
+ms, 8.2-8.5, with the slots scattered; likely because an x86 locked add waits for the
+pending streaming stores to drain). Whole builds against the masked rounds and streamed
+slots before, alternating in one process, 10 each, the same grids: 1M uniform spheres 0.829x
+(0.765-0.868) the time, JP8 0.609x (0.549-0.636), Cylinder 0.550x (0.542-0.665), the LAMMPS
+heap 0.519x (0.509-0.524) and slab 0.838x (0.807-0.884).
 """
 
 from __future__ import annotations
