@@ -40,7 +40,7 @@ heap 0.519x (0.509-0.524) and slab 0.838x (0.807-0.884).
 from __future__ import annotations
 
 import drjit as dr
-from drjit.llvm import Bool, UInt32
+from drjit.llvm import Bool, UInt32, UInt64
 
 # Slot rounds: the first always runs (its winners are the occupied cells); more follow only
 # where the occupied cells hold at most MAX_ROUND_OCCUPANCY items on average (every cell
@@ -137,6 +137,9 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int,
         dr.scatter(slot, this_round, left)
         dr.scatter(rounds_won, this_round + 1, left_cell)
         lost = dr.compress(~won)
+        # Let go of the round's read of ``owner`` before the next round's store to it: a
+        # pending read makes Dr.Jit copy the array first (n_cells entries, every round).
+        del won
         left, left_cell = dr.gather(UInt32, left, lost), dr.gather(UInt32, left_cell, lost)
         dr.eval(slot, rounds_won, left, left_cell)
         rounds += 1
@@ -160,35 +163,51 @@ def cell_order(
     per cell and ``cell_start`` their exclusive prefix sum; keys are distinct.
     """
     n = dr.width(key)
-    # The slot listing: each cell's keys at its start plus their slots.
-    listed_key = dr.empty(UInt32, n)
-    dr.scatter(listed_key, key, dr.gather(UInt32, cell_start, cell) + slot)
-    # Evaluated alone: where every cell holds one item the next scatter has the same width
+    # The slot listing: each cell's keys at its start plus their slots, each with its cell
+    # (one 8-byte store a key, so that no second pass has to find a position's cell).
+    listed = dr.empty(UInt64, n)
+    dr.scatter(listed, UInt64(key) | (UInt64(cell) << 32),
+               dr.gather(UInt32, cell_start, cell) + slot)  # fmt: skip
+    # Evaluated alone: where every cell holds one item the next kernel has the same width
     # and would fuse with this one into a kernel of its own (compiled for such data only).
-    dr.eval(listed_key)
-    # The cell of each listed position, found in cell order (no second random scatter):
-    # the k-th non-empty cell begins at its start, and a position lies in the cell of the
-    # last beginning at or before it.
-    filled = dr.compress(counts > 0)
-    begins = dr.zeros(UInt32, n)
-    dr.scatter(begins, UInt32(1), dr.gather(UInt32, cell_start, filled))
-    nth_filled = dr.prefix_sum(begins) + begins - 1  # inclusive sum, from 0
-    dr.eval(nth_filled)
+    dr.eval(listed)
+    listed_key, own_cell = UInt32(listed), UInt32(listed >> 32)
+    dr.eval(listed_key, own_cell)
+    del listed
 
     # Per listed position: its key's rank among the cell's keys, then the key at its place.
-    own_cell = dr.gather(UInt32, filled, nth_filled)
     start = dr.gather(UInt32, cell_start, own_cell)
     end = dr.gather(UInt32, cell_start, own_cell + 1)
+    rank = _rank_among(listed_key, start, end, n)
+    ordered = dr.empty(UInt32, n)
+    dr.scatter(ordered, listed_key, start + rank)
+    return ordered
+
+
+# Entries of a cell compared without a loop (most cells hold fewer): unmasked reads, where a
+# loop's reads are masked, and a masked read is a branch and a scalar load per lane on CPUs
+# that LLVM gives no hardware gather (AVX2 on AMD).
+RANK_UNROLLED = 4
+
+
+def _rank_among(listed_key: UInt32, start: UInt32, end: UInt32, n: int) -> UInt32:
+    """Per position of ``listed_key``: how many keys in its cell's range [start, end) are
+    smaller than its own."""
+    own = listed_key
+    rank = dr.zeros(UInt32, n)
+    last = dr.opaque(UInt32, n - 1)  # not a literal: every build shares the kernel
+    for j in range(RANK_UNROLLED):
+        k = start + j
+        other = dr.gather(UInt32, listed_key, dr.minimum(k, last))
+        rank += UInt32((k < end) & (other < own))
 
     def body(k: UInt32, rank: UInt32) -> tuple[UInt32, UInt32]:
-        return k + 1, rank + UInt32(dr.gather(UInt32, listed_key, k) < listed_key)
+        return k + 1, rank + UInt32(dr.gather(UInt32, listed_key, k) < own)
 
     _, rank = dr.while_loop(
-        state=(UInt32(start), dr.zeros(UInt32, n)),
+        state=(start + RANK_UNROLLED, rank),
         cond=lambda k, rank: k < end,
         body=body,
         labels=("k", "rank"),
     )
-    ordered = dr.empty(UInt32, n)
-    dr.scatter(ordered, listed_key, start + rank)
-    return ordered
+    return rank
