@@ -117,13 +117,12 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int,
     dr.eval(cell)  # read by every round
     # Opaque (arrays in memory, not constants): then every build launches the same kernels
     # whatever number of rounds ran (the first round's is every round's).
-    slot = dr.opaque(UInt32, 0, n)
+    slot = dr.empty(UInt32, n)  # every item takes a slot: in a round or from the atomics
     if owner is None:
         owner = dr.empty(UInt32, n_cells)  # each round writes every cell it reads
     # Rounds a cell won (a cell wins each round until its items run out): a plain store,
     # one winner a cell. (A scatter-add would bake the cell count into its kernel.)
     rounds_won = dr.opaque(UInt32, 0, n_cells)
-    taken = dr.opaque(UInt32, 0, n_cells)  # the items that take atomic slots after the rounds
     # The items without a slot (their keys) and their cells; in memory from the start, so
     # that every round and the atomics read arrays alike (one set of kernels for all).
     left, left_cell = dr.arange(UInt32, n), cell
@@ -144,10 +143,12 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int,
         dr.eval(slot, rounds_won, left, left_cell)
         rounds += 1
         won_last, remaining = remaining - dr.width(left), dr.width(left)
-    if remaining:
-        later = dr.scatter_inc(taken, left_cell, Bool(True))
-        dr.scatter(slot, later + dr.opaque(UInt32, rounds), left)  # stored, not streamed
-        dr.eval(taken, slot)  # an atomic's result may be evaluated once only: here, together
+    if not remaining:
+        return rounds_won, slot, rounds
+    taken = dr.opaque(UInt32, 0, n_cells)  # the items that take atomic slots after the rounds
+    later = dr.scatter_inc(taken, left_cell, Bool(True))
+    dr.scatter(slot, later + dr.opaque(UInt32, rounds), left)  # stored, not streamed
+    dr.eval(taken, slot)  # an atomic's result may be evaluated once only: here, together
     counts = rounds_won + taken
     dr.eval(counts)
     return counts, slot, rounds
@@ -155,12 +156,13 @@ def _slots(cell: UInt32, n_cells: int, max_rounds: int,
 
 def cell_order(
     key: UInt32, cell: UInt32, slot: UInt32, counts: UInt32, cell_start: UInt32
-) -> UInt32:
-    """The keys in cell order, each cell's keys ascending (so: the grid's ``ids``).
+) -> tuple[UInt32, UInt32]:
+    """The keys in cell order, each cell's keys ascending (so: the grid's ``ids``), and
+    each key's place in that order (indexed by key; keys are 0 .. n-1).
 
     ``slot`` is each item's slot in ``cell`` (:func:`cell_slots`: unique per cell, in an
     order that follows the thread schedule), ``counts`` the items
-    per cell and ``cell_start`` their exclusive prefix sum; keys are distinct.
+    per cell and ``cell_start`` their exclusive prefix sum.
     """
     n = dr.width(key)
     # The slot listing: each cell's keys at its start plus their slots, each with its cell
@@ -179,9 +181,11 @@ def cell_order(
     start = dr.gather(UInt32, cell_start, own_cell)
     end = dr.gather(UInt32, cell_start, own_cell + 1)
     rank = _rank_among(listed_key, start, end, n)
-    ordered = dr.empty(UInt32, n)
+    ordered, place = dr.empty(UInt32, n), dr.empty(UInt32, n)
     dr.scatter(ordered, listed_key, start + rank)
-    return ordered
+    dr.scatter(place, start + rank, listed_key)
+    dr.eval(ordered, place)
+    return ordered, place
 
 
 # Entries of a cell compared without a loop (most cells hold fewer): unmasked reads, where a

@@ -54,10 +54,7 @@ class SphereCenterGrid(GridBase):
         # in input order and stored there, not gathered by id: 1M uniform spheres, 2-core
         # AMD EPYC, 10.2 ms against 18.2, stores not waiting on their cache misses as loads do.)
         cell_start = dr.prefix_sum(counts)
-        ids = cell_order(index, cell, slot, counts, cell_start)
-        place = dr.empty(UInt32, n)
-        dr.scatter(place, index, ids)
-        dr.eval(place)
+        ids, place = cell_order(index, cell, slot, counts, cell_start)
         sorted_records = dr.empty(Float, RECORD_FLOATS * n)
         dr.scatter(sorted_records, record, place)
         timer.stop("merge", cell_start, sorted_records, ids)
