@@ -188,7 +188,8 @@ def trace_unoccluded(
     found = cgt(grid, rays.point, direction, active, rays_per_lane=rays.lane_rays,
                 culling=culling, ranges=ranges, range_macrocells=range_macrocells,
                 t_max=reach, ignore=rays.record, any_hit=True)  # fmt: skip
-    return active & (found.ids == NO_HIT)
+    # By record, not by id: an id is a masked gather a ray (a branch a lane on AVX2).
+    return active & (found.record == NO_HIT)
 
 
 def sum_per_hit(values: tuple[Float, ...], rays: HitRays) -> tuple[Float, ...]:
