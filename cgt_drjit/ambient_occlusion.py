@@ -61,6 +61,9 @@ from .hit_rays import (
 )
 from .int_division import Divisor
 from .traversal import Hits
+from .traversal.kernel_grid import kernel_grid
+from .traversal.macrocell_skip import skip_test
+from .traversal.near_spheres import Origins, near_lists, trace_near
 
 if TYPE_CHECKING:
     from .camera import Camera
@@ -73,8 +76,15 @@ MAX_AO_SAMPLES = 64  # n x n rays per set, at most 64 x 64
 # sign on the major axis are traced again one ray a lane; on JP8 at 1024^2, 4 x 4 AO rays
 # took about half the time with one ray a lane (experiments/bench/bench_ambient_occlusion.py).
 AO_RAYS_PER_LANE = 1
+# How AO rays are traced (``trace_ao_rays``): "lists", in two phases (each hit's nearby
+# spheres listed once, then its rays tested against that list: traversal/near_spheres.py),
+# or "cgt", each ray traversing the grid as a packet of its own. The same booleans either
+# way; "lists" needs the sphere-center grid (the standard grid's AO rays take CGT).
+AO_METHODS = ("lists", "cgt")
+AO_METHOD = "lists"
+AO_LIST_RAYS_PER_LANE = 4  # rays a lane tests against its hit's list (each sphere read once)
 _SAMPLING_OPTIONS = ("sets", "first_set", "seed", "rays_per_lane", "key")  # ao_rays' keywords
-_TRAVERSAL_OPTIONS = ("culling", "ranges", "range_macrocells", "frozen")  # trace_ao_rays'
+_TRAVERSAL_OPTIONS = ("culling", "ranges", "range_macrocells", "frozen", "method")
 
 
 @dataclass
@@ -85,6 +95,7 @@ class AORays:
     direction: Array3f
     reach: Float
     active: Bool
+    distance: float  # the reach D, on the host
 
 
 _mean_radii: dict[int, float] = {}
@@ -167,7 +178,7 @@ def ao_rays(
     rays = hit_rays(hits, o, d, sets * per_set, rays_per_lane)
     if rays.hit_count == 0:
         return AORays(rays=rays, direction=rays.point, reach=Float(float(distance)),
-                      active=rays.real)  # fmt: skip
+                      active=rays.real, distance=float(distance))  # fmt: skip
     _, cell = Divisor(per_set).divmod(rays.sample)
     global_sample = dr.opaque(UInt32, first_set * per_set) + rays.sample
     cu, cv = stratum(cell, n)
@@ -179,17 +190,44 @@ def ao_rays(
     v = (Float(cv) + hash01(mixed, salt ^ 0x5BD1E995)) / side
     direction = cosine_hemisphere(u, v, rays.normal)
     reach = dr.opaque(Float, float(distance))
-    return AORays(rays=rays, direction=direction, reach=reach, active=rays.real & rays.hit)
+    return AORays(rays=rays, direction=direction, reach=reach, active=rays.real & rays.hit,
+                  distance=float(distance))  # fmt: skip
 
 
 def trace_ao_rays(grid: SphereCenterGrid | StandardGrid, ao: AORays, **traversal: Any) -> Bool:
     """Per AO ray: True where it hits no sphere within D (False on inactive rays).
 
-    ``traversal``: :func:`trace_unoccluded`'s ``culling``, ``ranges``, ``range_macrocells``
-    and ``frozen`` (here by default :data:`FREEZE_SECONDARY`).
+    ``traversal``: ``method`` (:data:`AO_METHODS`, default :data:`AO_METHOD`), ``ranges``,
+    and for CGT :func:`trace_unoccluded`'s ``culling``, ``range_macrocells`` and ``frozen``
+    (here by default :data:`FREEZE_SECONDARY`); the lists have no frustum to cull by and
+    are always traced.
     """
+    method = traversal.pop("method", AO_METHOD)
+    if method not in AO_METHODS:
+        raise ValueError(f"ambient occlusion: method {method!r}; expected one of {AO_METHODS}")
+    if method == "lists" and isinstance(grid, SphereCenterGrid):
+        return _trace_ao_lists(grid, ao, traversal.get("ranges"))
     traversal.setdefault("frozen", FREEZE_SECONDARY)
     return trace_unoccluded(grid, ao.rays, ao.direction, ao.reach, ao.active, **traversal)
+
+
+def _trace_ao_lists(
+    grid: SphereCenterGrid, ao: AORays, ranges: dict[int, tuple[float, float]] | None
+) -> Bool:
+    """AO rays in two phases: each hit's candidate spheres, then its rays against them."""
+    rays = ao.rays
+    view = kernel_grid(grid)
+    triples = tuple((k, float(a), float(b)) for k, (a, b) in sorted((ranges or {}).items()))
+    origins = Origins(point=rays.slot_point, normal=rays.slot_normal, leaves=rays.slot_record)
+    cache = grid.__dict__.setdefault("_near_capacity", {})
+    lists = near_lists(view, origins, ao.distance, skip_test(view, triples), cache)
+    lane_rays = rays.lane_rays
+    if lane_rays > 1:  # read as packets: in memory first, in one kernel
+        dr.eval(ao.direction, ao.active)
+    lane = dr.arange(UInt32, rays.rays // lane_rays)
+    origin_of_lane = Divisor(rays.rays // rays.slots).quotient(lane * lane_rays)
+    return trace_near(view, lists, origin_of_lane, origins.point, ao.direction, ao.reach,
+                      ao.active, lane_rays)  # fmt: skip
 
 
 def ambient_occlusion(
@@ -209,6 +247,8 @@ def ambient_occlusion(
     ``frozen`` (the traversal replayed, ``traversal/frozen.py``).
     """
     sampling = {k: options.pop(k) for k in _SAMPLING_OPTIONS if k in options}
+    if options.get("method", AO_METHOD) == "lists" and isinstance(grid, SphereCenterGrid):
+        sampling.setdefault("rays_per_lane", AO_LIST_RAYS_PER_LANE)
     unknown = sorted(set(options) - set(_TRAVERSAL_OPTIONS))
     if unknown:
         raise TypeError(f"ambient_occlusion() got an unexpected keyword argument {unknown[0]!r}")

@@ -64,6 +64,10 @@ class HitRays:
     point: Array3f
     normal: Array3f
     record: UInt32
+    # Per hit slot (``slots`` wide): its hit point, eye-side normal and record, once each.
+    slot_point: Array3f
+    slot_normal: Array3f
+    slot_record: UInt32
 
 
 # Secondary traversals are traced, not frozen: their ray count follows the hit count, which
@@ -116,7 +120,8 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
         return HitRays(count=count, hit_count=0, slots=0, source=none, filled=no, rays=0,
                        lane_rays=lane_rays, per_hit=per_hit, stride=stride, hit_index=none,
                        sample=none, real=no, hit=no, point=nowhere,
-                       normal=nowhere, record=none)  # fmt: skip
+                       normal=nowhere, record=none, slot_point=nowhere, slot_normal=nowhere,
+                       slot_record=none)  # fmt: skip
     # Hit slots: the compacted hits, then copies of the last one (inactive) up to a size
     # that later frames are likely to share.
     slots = padded_hits(hit_count)
@@ -140,6 +145,7 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
                           normal.x, normal.y, normal.z, dr.reinterpret_array(Float, i))  # fmt: skip
     dr.scatter(packed, slot_values, slot_of_hit)
     dr.eval(packed)
+    per_slot = dr.gather(ArrayXf, packed, slot_of_hit, shape=(_SLOT_FLOATS, slots))
     # Per secondary ray: its slot's packet, its sample, whether it is real.
     ray = dr.arange(UInt32, slots * stride_n)
     h, slot = Divisor(stride_n).divmod(ray)
@@ -153,7 +159,10 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
     return HitRays(count=count, hit_count=hit_count, slots=slots, source=source,
                    filled=filled, rays=slots * stride_n, lane_rays=lane_rays,
                    per_hit=per_hit, stride=stride, hit_index=i, sample=q, real=real, hit=hit,
-                   point=p, normal=normal, record=record)  # fmt: skip
+                   point=p, normal=normal, record=record,
+                   slot_point=Array3f(per_slot[0], per_slot[1], per_slot[2]),
+                   slot_normal=Array3f(per_slot[4], per_slot[5], per_slot[6]),
+                   slot_record=dr.reinterpret_array(UInt32, per_slot[3]))  # fmt: skip
 
 
 def trace_unoccluded(

@@ -72,6 +72,10 @@ ao_distance        float   None      reach D of the AO rays (None: 4 mean radii)
 ao_sets            int     1         AO sample sets traced per frame (n x n rays each)
 ao_set             int     0         index of the frame's first AO sample set (progressive
                                      frames use 0, 1, 2, ...: AOAccumulator)
+ao_method          str     "lists"   how AO rays are traced: "lists" (each hit's nearby
+                                     spheres listed once, then its rays against them;
+                                     sphere-center grid) or "cgt" (a CGT packet a ray);
+                                     the same AO either way
 ambient            float   0.15      ambient term
 background         RGB     white     colour of pixels that hit nothing
 =================  ======  ========  ===================================================
@@ -92,7 +96,13 @@ import drjit as dr
 import numpy as np
 from drjit.llvm import Array3f, Float, Int32, UInt32
 
-from .ambient_occlusion import ambient_occlusion, check_ao, default_ao_distance
+from .ambient_occlusion import (
+    AO_METHOD,
+    AO_METHODS,
+    ambient_occlusion,
+    check_ao,
+    default_ao_distance,
+)
 from .camera import Camera
 from .colormaps import apply_colormap, colormap, colormap_names, lut_to_drjit
 from .grid import SphereCenterGrid, StandardGrid
@@ -138,6 +148,7 @@ class Settings:
     ao_distance: float | None = None
     ao_sets: int = 1
     ao_set: int = 0
+    ao_method: str = AO_METHOD
     ambient: float = 0.15
     background: tuple[float, float, float] = (1.0, 1.0, 1.0)
     splat_mode: str = DEFAULT_MODE
@@ -187,6 +198,10 @@ class Settings:
             check_ao(self.ao, self.ao_distance, self.ao_sets, self.ao_set)
         except ValueError as exc:
             raise ValueError(f"settings: {exc}") from None
+        if self.ao_method not in AO_METHODS:
+            raise ValueError(
+                f"settings: ao_method is {self.ao_method!r}; expected one of {AO_METHODS}"
+            )
 
     @property
     def ray_tile(self) -> int:
@@ -354,7 +369,8 @@ def hit_ambient_occlusion(
     return ambient_occlusion(grid, hits, o, d, settings.ao, distance, sets=settings.ao_sets,
                              first_set=settings.ao_set, culling=settings.culling,
                              ranges=attribute_ranges(grid, settings.cull),
-                             range_macrocells=settings.range_macrocells, key=pixel)  # fmt: skip
+                             range_macrocells=settings.range_macrocells, key=pixel,
+                             method=settings.ao_method)  # fmt: skip
 
 
 def shade_hits(

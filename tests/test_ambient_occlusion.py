@@ -37,7 +37,7 @@ from cgt_drjit.ambient_occlusion import (
     trace_ao_rays,
 )
 from cgt_drjit.camera import Camera
-from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.mitsuba_scene import build_scene, ensure_variant
 from cgt_drjit.reference import trace_reference
 from cgt_drjit.render import Settings, render, trace
@@ -341,3 +341,80 @@ def test_ao_is_the_same_frozen_or_traced_and_in_any_packet_order(grid):
     first = render(grid, CAMERA, by_work)
     ordered = render(grid, CAMERA, by_work, previous=first)
     assert np.array_equal(ordered.ao, tile.ao) and np.array_equal(ordered.rgb, tile.rgb)
+
+
+def _ao_rays_of(grid, particles_camera, n, distance, lane_rays, **sampling):
+    settings = Settings(method="standard" if isinstance(grid, StandardGrid) else "cgt")
+    rays = particles_camera.generate_rays("tile", settings.ray_tile, settings.unroll)
+    hits = trace(grid, rays.o, rays.d, rays.valid, settings)
+    return ao_rays(hits, rays.o, rays.d, n, distance, rays_per_lane=lane_rays, **sampling)
+
+
+@pytest.mark.parametrize("n, distance, lane_rays", [(1, D, 1), (2, D, 4), (3, 0.7, 4),
+                                                    (4, D, 1), (4, 3.0, 4), (5, D, 4)])  # fmt: skip
+def test_ao_lists_equal_cgt_ray_for_ray(grid, n, distance, lane_rays):
+    """The two-phase AO (each hit's candidate spheres, then its rays against them) gives
+    every ray CGT's any-hit answer, bit for bit, one or four rays a lane (n = 3, 5: lanes of
+    four padded with idle rays)."""
+    ao = _ao_rays_of(grid, CAMERA, n, distance, lane_rays)
+    lists = trace_ao_rays(grid, ao, method="lists").numpy()
+    cgt = trace_ao_rays(grid, ao, method="cgt").numpy()
+    real = ao.active.numpy()
+    assert 0.1 < np.mean(cgt[real]) < 0.9
+    assert np.array_equal(lists, cgt)
+
+
+@pytest.mark.parametrize("capacity, budget", [(1, None), (32, 0)])
+def test_ao_lists_that_overflow_their_capacity_are_laid_end_to_end(particles, monkeypatch,
+                                                                   capacity, budget):  # fmt: skip
+    """A list longer than the capacity makes a second, exact pass (and raises the next
+    frame's capacity); over the memory budget the lists are counted first. Either way the
+    answers are CGT's."""
+    from cgt_drjit.traversal import near_spheres
+
+    monkeypatch.setattr(near_spheres, "FIRST_CAPACITY", capacity)
+    if budget is not None:
+        monkeypatch.setattr(near_spheres, "LIST_BUDGET_BYTES", budget)
+    fresh = SphereCenterGrid.build(particles)  # no capacity remembered yet
+    ao = _ao_rays_of(fresh, CAMERA, 4, D, 4)
+    cgt = trace_ao_rays(fresh, ao, method="cgt").numpy()
+    for _ in range(2):  # the second frame starts with the capacity the first one found
+        assert np.array_equal(trace_ao_rays(fresh, ao, method="lists").numpy(), cgt)
+    remembered = fresh.__dict__["_near_capacity"].get(D)
+    assert remembered > capacity if budget is None else remembered is None
+
+
+def test_ao_lists_equal_cgt_under_range_culling_far_from_the_origin_and_on_jp8():
+    """Attribute ranges drop the spheres they exclude from the lists as CGT drops them;
+    data 1e5 units from the origin and the dense JP8 analog give CGT's answers too."""
+    from cgt_drjit.datasets import make_dataset
+
+    base = scene()
+    rng = np.random.default_rng(3)
+    tagged = ParticleSet(base.positions, base.radii, {"tag": rng.random(base.n)})
+    far = ParticleSet(base.positions + 1e5, base.radii)
+    far_camera = Camera(origin=tuple(np.add(CAMERA.origin, 1e5)),
+                        target=tuple(np.add(CAMERA.target, 1e5)), up=(0, 0, 1), fov=45,
+                        width=48, height=40)  # fmt: skip
+    jp8 = make_dataset("jp8", scale=0.02)
+    cases = [(tagged, CAMERA, {0: (0.0, 0.6)}), (far, far_camera, None),
+             (jp8, Camera.auto_frame(*jp8.bounds, 64, 64), None)]  # fmt: skip
+    for ps, camera, ranges in cases:
+        g = SphereCenterGrid.build(ps)
+        ao = _ao_rays_of(g, camera, 4, 4 * float(np.mean(ps.radii)), 4)
+        lists = trace_ao_rays(g, ao, method="lists", ranges=ranges).numpy()
+        cgt = trace_ao_rays(g, ao, method="cgt", ranges=ranges).numpy()
+        real = ao.active.numpy()
+        assert 0.05 < np.mean(cgt[real]) < 0.95
+        assert np.array_equal(lists, cgt)
+        if ranges:  # the ranges open rays that the whole data blocks
+            assert np.mean(lists != trace_ao_rays(g, ao, method="lists").numpy()) > 0.02
+
+
+def test_ao_method_lists_on_the_standard_grid_traces_cgt(particles):
+    standard = StandardGrid.build(particles)
+    ao = _ao_rays_of(standard, CAMERA, 3, D, 4)
+    assert np.array_equal(trace_ao_rays(standard, ao, method="lists").numpy(),
+                          trace_ao_rays(standard, ao, method="cgt").numpy())  # fmt: skip
+    with pytest.raises(ValueError, match="ao_method is 'splat'"):
+        Settings(ao=2, ao_method="splat")

@@ -277,14 +277,14 @@ def travel_speeds(ds: tuple, actives: tuple, k: UInt32, sgn: Float) -> tuple:
 _PACKETS = {Float: Array4f, UInt32: Array4u, Bool: Array4b}
 
 
-def _rays_of(values, lane: UInt32, rays_per_lane: int) -> tuple:
+def rays_of_lane(values, lane: UInt32, rays_per_lane: int) -> tuple:
     """Each of a lane's ray's entry of a per-ray array (Float, UInt32, Bool or Array3f):
     one lane a ray reads its own; 4 or 8 rays a lane read their consecutive entries as
     one or two packets (vector loads, not a gather a ray); other counts gather ray by ray."""
     if rays_per_lane == 1:
         return (values,)
     if isinstance(values, Array3f):
-        parts = [_rays_of(values[c], lane, rays_per_lane) for c in range(3)]
+        parts = [rays_of_lane(values[c], lane, rays_per_lane) for c in range(3)]
         return tuple(Array3f(x, y, z) for x, y, z in zip(*parts, strict=True))
     if rays_per_lane % 4 == 0:
         k = rays_per_lane // 4
@@ -310,8 +310,8 @@ def gather_lane_rays(
     first_ray = lane * dr.opaque(UInt32, rays_per_lane)
     origins = None
     if parallel:
-        origins = _rays_of(o, lane, rays_per_lane)
-        lane_enlarge = _rays_of(enlarge, lane, rays_per_lane)
+        origins = rays_of_lane(o, lane, rays_per_lane)
+        lane_enlarge = rays_of_lane(enlarge, lane, rays_per_lane)
         shift = lane_enlarge[0]
         for e in lane_enlarge[1:]:
             shift = dr.maximum(shift, e)
@@ -321,12 +321,12 @@ def gather_lane_rays(
         # the rays of a lane share an origin (parallel rays: the first one's)
         o=origins[0] if origins else (o if rays_per_lane == 1 else
                                       dr.gather(Array3f, o, first_ray)),
-        d=_rays_of(d, lane, rays_per_lane),
-        active=_rays_of(active, lane, rays_per_lane),
+        d=rays_of_lane(d, lane, rays_per_lane),
+        active=rays_of_lane(active, lane, rays_per_lane),
         t_max=(Float(dr.inf),) * rays_per_lane if t_max is None
-        else _rays_of(t_max, lane, rays_per_lane),
+        else rays_of_lane(t_max, lane, rays_per_lane),
         ignore=(None,) * rays_per_lane if ignore is None
-        else _rays_of(ignore, lane, rays_per_lane),
+        else rays_of_lane(ignore, lane, rays_per_lane),
         enlarge=shift,
         origins=origins,
     )  # fmt: skip

@@ -1,0 +1,223 @@
+"""Short any-hit rays from shared origins, in two phases: each origin's nearby spheres, then
+its rays against that list (the issue's "two phases" hypothesis, for AO rays).
+
+An AO ray is short (its reach D is a few radii) and a hit point sends n x n of them over its
+hemisphere. Traced by CGT, each ray (one a lane: a lane of several has a frustum as wide as
+the hemisphere) fetches and culls the spheres around its start on its own, n^2 times over
+for one hit point. Here:
+
+1. **lists** (:func:`near_lists`), one lane an origin: the spheres any of its rays could
+   meet: centre within ``reach + r`` of the origin, not wholly behind its tangent plane
+   (the rays leave into the normal's hemisphere), not the sphere it leaves, and (range
+   culling) attributes in their ranges. The cells of the box ``origin +- (reach + r_max)``
+   are walked row by row (a row of cells is one contiguous range of records);
+2. **rays** (:func:`trace_near`), a lane per ``lane_rays`` rays of one origin: each listed
+   sphere is fetched once for the lane's rays and intersected with each (the same float32
+   test as every traversal), until every ray of the lane has a hit.
+
+The lists are conservative (float32 slack on the reach and the plane), so a ray is open
+exactly where CGT's any-hit finds nothing: the same booleans, bit for bit
+(``tests/test_ambient_occlusion.py``). Only the sphere-center grid is supported (the
+standard grid lists a sphere in every cell it touches; its AO rays go through CGT).
+
+A list's entries lie at ``base[h] .. base[h] + count[h]``. With a capacity C, origin h's
+list starts at h C (one pass); a pass that finds a longer list keeps its counts and runs
+again into lists laid end to end (exact prefix sums), and the next frame on the same grid
+and reach starts with the longest list seen as its capacity, up to LIST_BUDGET_BYTES.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import drjit as dr
+from drjit.llvm import Array3f, Array4b, Bool, Float, UInt32
+
+from ..grid.layout import cell_coords
+from ..grid.particle_data import fetch_sphere
+from .intersect import intersect_sphere
+from .kernel_grid import KernelGrid
+from .lane_frame import rays_of_lane
+from .macrocell_skip import MacrocellSkip, in_range
+
+FIRST_CAPACITY = 32  # list entries an origin, before a pass has seen the longest list
+LIST_BUDGET_BYTES = 256 << 20  # fixed-capacity lists above this are laid end to end instead
+# Slack of the reach and of the tangent plane, relative to reach + r_max: far above the
+# float32 rounding of a ray's points (about 1e-7 of the reach), so no hit is ever unlisted.
+RELATIVE_SLACK = 1e-4
+
+
+@dataclass
+class NearLists:
+    """Per origin, its candidate spheres: records ``entries[base[h] : base[h] + count[h]]``."""
+
+    base: UInt32
+    count: UInt32
+    entries: UInt32
+
+
+@dataclass(frozen=True)
+class Origins:
+    """Where a group of rays starts: per origin its point, its unit normal (the rays leave
+    into its hemisphere) and the record of the sphere it lies on (never listed)."""
+
+    point: Array3f
+    normal: Array3f
+    leaves: UInt32
+
+
+def near_lists(
+    view: KernelGrid, origins: Origins, reach: float, skip: MacrocellSkip, cache: dict | None
+) -> NearLists:
+    """Each origin's candidate spheres within ``reach`` (see the module docstring).
+
+    ``cache`` (a dict kept with the grid, or None) remembers the longest list per reach, the
+    next call's capacity.
+    """
+    if view.standard:
+        raise ValueError("near_lists: the standard grid lists spheres once per cell; use CGT")
+    n = dr.width(origins.leaves)
+    capacity = (cache or {}).get(reach, FIRST_CAPACITY)
+    reach_f = dr.opaque(Float, reach)
+    count = None
+    if 4 * n * capacity <= LIST_BUDGET_BYTES:
+        base = dr.arange(UInt32, n) * dr.opaque(UInt32, capacity)
+        entries = dr.empty(UInt32, max(n * capacity, 1))
+        count = _list_pass(view, origins, reach_f, skip, base, dr.opaque(UInt32, capacity),
+                           entries)  # fmt: skip
+        dr.eval(base, count, entries)
+        longest = int(dr.max(count)[0]) if n else 0
+        if cache is not None:
+            cache[reach] = max(longest, FIRST_CAPACITY)
+        if longest <= capacity:
+            return NearLists(base=base, count=count, entries=entries)
+    if count is None:  # counted alone: no entry is written (capacity 0)
+        count = _list_pass(view, origins, reach_f, skip, dr.zeros(UInt32, n),
+                           dr.opaque(UInt32, 0), dr.empty(UInt32, 1))  # fmt: skip
+        dr.eval(count)
+    base = dr.prefix_sum(count)
+    dr.eval(base)
+    total = int(base[n - 1] + count[n - 1]) if n else 0
+    entries = dr.empty(UInt32, max(total, 1))
+    recount = _list_pass(view, origins, reach_f, skip, base, dr.opaque(UInt32, 0xFFFFFFFF),
+                         entries)  # fmt: skip
+    dr.eval(recount, entries)
+    return NearLists(base=base, count=count, entries=entries)
+
+
+def _list_pass(
+    view: KernelGrid,
+    origins: Origins,
+    reach: Float,
+    skip: MacrocellSkip,
+    base: UInt32,
+    capacity: UInt32,
+    entries: UInt32,
+) -> UInt32:
+    """One pass of phase 1: per origin, the count of its candidates, the first ``capacity``
+    of them stored at ``base`` onwards (one kernel for every layout: all inputs opaque)."""
+    g, records, cell_start = view.params, view.records, view.cell_start
+    p, normal, leaves = origins.point, origins.normal, origins.leaves
+    r_max = view.ray_reach  # r_max plus the grid's float32 slack
+    slack = RELATIVE_SLACK * (reach + r_max)
+    box = reach + r_max + slack
+    lo, hi = cell_coords(p - box, g), cell_coords(p + box, g)
+    row_cells = hi.x - lo.x + 1
+    n = dr.width(leaves)
+
+    def body(y: UInt32, z: UInt32, rec: UInt32, run_end: UInt32, count: UInt32):
+        # A sphere of the current run of cells, or (the run done) the next row's run.
+        in_run = rec < run_end
+        sphere = fetch_sphere(records, rec, in_run)
+        offset = Array3f(sphere.x, sphere.y, sphere.z) - p
+        near = reach + sphere.w + slack
+        keep = (
+            in_run
+            & (rec != leaves)
+            & (dr.squared_norm(offset) <= near * near)
+            & (dr.dot(offset, normal) >= -(sphere.w + slack))
+        )
+        keep &= in_range(records, rec, skip, keep)
+        dr.scatter(entries, rec, base + count, keep & (count < capacity))
+        count += UInt32(keep)
+        next_row = ~in_run
+        row = lo.x + g.dims.x * (y + g.dims.y * z)
+        first = dr.gather(UInt32, cell_start, row, next_row)
+        last = dr.gather(UInt32, cell_start, row + row_cells, next_row)
+        rec = dr.select(next_row, first, rec + 1)
+        run_end = dr.select(next_row, last, run_end)
+        wrap = next_row & (y >= hi.y)
+        y = dr.select(next_row, dr.select(wrap, lo.y, y + 1), y)
+        z = dr.select(wrap, z + 1, z)
+        return y, z, rec, run_end, count
+
+    none = dr.zeros(UInt32, n)
+    *_, count = dr.while_loop(
+        state=(UInt32(lo.y), UInt32(lo.z), none, UInt32(none), UInt32(none)),
+        cond=lambda y, z, rec, run_end, count: (rec < run_end) | (z <= hi.z),
+        body=body,
+        labels=("y", "z", "rec", "run_end", "count"),
+    )
+    return count
+
+
+def trace_near(
+    view: KernelGrid,
+    lists: NearLists,
+    origin_of_lane: UInt32,
+    point: Array3f,
+    direction: Array3f,
+    reach: Float,
+    active: Bool,
+    lane_rays: int,
+) -> Bool:
+    """Per ray: True where none of its origin's listed spheres is hit within ``reach``
+    (False on inactive rays). Rays are lane-major, ``lane_rays`` consecutive rays a lane,
+    all from origin ``origin_of_lane`` (whose point is ``point``, one entry per origin);
+    ``direction`` must be unit length; ``reach`` is one value for all rays."""
+    n_rays = dr.width(active)
+    lane = dr.arange(UInt32, n_rays // lane_rays)
+    o = dr.gather(Array3f, point, origin_of_lane)
+    first = dr.gather(UInt32, lists.base, origin_of_lane)
+    end = first + dr.gather(UInt32, lists.count, origin_of_lane)
+    d = rays_of_lane(direction, lane, lane_rays)
+    records = view.records
+
+    def body(j: UInt32, *open_: Bool) -> tuple:
+        sphere = fetch_sphere(records, dr.gather(UInt32, lists.entries, j))
+        center = Array3f(sphere.x, sphere.y, sphere.z)
+        still = []
+        for d_k, open_k in zip(d, open_, strict=True):
+            hit, t = intersect_sphere(o, d_k, center, sphere.w)
+            still.append(open_k & ~(hit & (t < reach)))
+        return (j + 1, *still)
+
+    def more(j: UInt32, *open_: Bool) -> Bool:
+        any_open = open_[0]
+        for open_k in open_[1:]:
+            any_open = any_open | open_k  # not |=: that would change open_[0] in place
+        return any_open & (j < end)
+
+    _, *open_ = dr.while_loop(
+        state=(first, *rays_of_lane(active, lane, lane_rays)),
+        cond=more,
+        body=body,
+        labels=("j", *(f"open{k}" for k in range(lane_rays))),
+    )
+    return _per_ray(tuple(open_), lane, n_rays)
+
+
+def _per_ray(open_: tuple, lane: UInt32, n_rays: int) -> Bool:
+    """A lane's per-ray results back in ray order (4 a packet store where they come in 4s)."""
+    lane_rays = len(open_)
+    if lane_rays == 1:
+        return open_[0]
+    dr.eval(*open_)  # the loop once, its outputs together (not a loop per scatter)
+    out = dr.empty(Bool, n_rays)
+    if lane_rays % 4 == 0:
+        for j in range(lane_rays // 4):
+            dr.scatter(out, Array4b(*open_[4 * j : 4 * j + 4]), lane * (lane_rays // 4) + j)
+    else:
+        for k, open_k in enumerate(open_):
+            dr.scatter(out, open_k, lane * lane_rays + k)
+    return out
