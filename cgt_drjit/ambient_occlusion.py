@@ -79,9 +79,15 @@ AO_RAYS_PER_LANE = 1
 # How AO rays are traced (``trace_ao_rays``): "lists", in two phases (each hit's nearby
 # spheres listed once, then its rays tested against that list: traversal/near_spheres.py),
 # or "cgt", each ray traversing the grid as a packet of its own. The same booleans either
-# way; "lists" needs the sphere-center grid (the standard grid's AO rays take CGT).
-AO_METHODS = ("lists", "cgt")
-AO_METHOD = "lists"
+# way; "lists" needs the sphere-center grid (the standard grid's AO rays take CGT). "auto"
+# (the default) takes the lists where they were measured faster: JP8 at 1024^2, 2-core Zen 3
+# (paper_tables/ambient_occlusion.md): 0.45x CGT's AO pass at 4x4 rays and 0.29x at 8x8
+# (default D), but slower for 1x1 and 2x2 (one list serves too few rays) and at D = 8 mean
+# radii (the listed ball grows as D^3, a ray's cells as D).
+AO_METHODS = ("auto", "lists", "cgt")
+AO_METHOD = "auto"
+LISTS_MIN_RAYS = 16  # auto: lists from this many rays a hit on ...
+LISTS_MAX_DISTANCE_RADII = 4.0  # ... up to this reach, in mean radii
 AO_LIST_RAYS_PER_LANE = 4  # rays a lane tests against its hit's list (each sphere read once)
 _SAMPLING_OPTIONS = ("sets", "first_set", "seed", "rays_per_lane", "key")  # ao_rays' keywords
 _TRAVERSAL_OPTIONS = ("culling", "ranges", "range_macrocells", "frozen", "method")
@@ -202,13 +208,28 @@ def trace_ao_rays(grid: SphereCenterGrid | StandardGrid, ao: AORays, **traversal
     (here by default :data:`FREEZE_SECONDARY`); the lists have no frustum to cull by and
     are always traced.
     """
-    method = traversal.pop("method", AO_METHOD)
-    if method not in AO_METHODS:
-        raise ValueError(f"ambient occlusion: method {method!r}; expected one of {AO_METHODS}")
-    if method == "lists" and isinstance(grid, SphereCenterGrid):
+    stride = ao.rays.rays // max(ao.rays.slots, 1)  # rays a hit, with its layout's padding
+    method = resolve_ao_method(traversal.pop("method", AO_METHOD), grid, stride, ao.distance)
+    if method == "lists":
         return _trace_ao_lists(grid, ao, traversal.get("ranges"))
     traversal.setdefault("frozen", FREEZE_SECONDARY)
     return trace_unoccluded(grid, ao.rays, ao.direction, ao.reach, ao.active, **traversal)
+
+
+def resolve_ao_method(
+    method: str, grid: SphereCenterGrid | StandardGrid, rays_per_hit: int, distance: float
+) -> str:
+    """"lists" or "cgt" for ``method`` (see :data:`AO_METHODS`): the standard grid always
+    takes CGT; "auto" takes the lists from LISTS_MIN_RAYS rays a hit (the slots of its
+    layout) up to a reach of LISTS_MAX_DISTANCE_RADII mean radii."""
+    if method not in AO_METHODS:
+        raise ValueError(f"ambient occlusion: method {method!r}; expected one of {AO_METHODS}")
+    if not isinstance(grid, SphereCenterGrid):
+        return "cgt"
+    if method == "auto":
+        near = distance <= LISTS_MAX_DISTANCE_RADII * mean_radius(grid) * (1 + 1e-6)
+        return "lists" if rays_per_hit >= LISTS_MIN_RAYS and near else "cgt"
+    return method
 
 
 def _trace_ao_lists(
@@ -247,7 +268,9 @@ def ambient_occlusion(
     ``frozen`` (the traversal replayed, ``traversal/frozen.py``).
     """
     sampling = {k: options.pop(k) for k in _SAMPLING_OPTIONS if k in options}
-    if options.get("method", AO_METHOD) == "lists" and isinstance(grid, SphereCenterGrid):
+    method = resolve_ao_method(options.get("method", AO_METHOD), grid,
+                               sampling.get("sets", 1) * n * n, distance)  # fmt: skip
+    if method == "lists":
         sampling.setdefault("rays_per_lane", AO_LIST_RAYS_PER_LANE)
     unknown = sorted(set(options) - set(_TRAVERSAL_OPTIONS))
     if unknown:

@@ -72,10 +72,11 @@ ao_distance        float   None      reach D of the AO rays (None: 4 mean radii)
 ao_sets            int     1         AO sample sets traced per frame (n x n rays each)
 ao_set             int     0         index of the frame's first AO sample set (progressive
                                      frames use 0, 1, 2, ...: AOAccumulator)
-ao_method          str     "lists"   how AO rays are traced: "lists" (each hit's nearby
+ao_method          str     "auto"    how AO rays are traced: "lists" (each hit's nearby
                                      spheres listed once, then its rays against them;
-                                     sphere-center grid) or "cgt" (a CGT packet a ray);
-                                     the same AO either way
+                                     sphere-center grid), "cgt" (a CGT packet a ray) or
+                                     "auto" (lists from 4x4 rays a hit up to D = 4 mean
+                                     radii, where they were faster); the same AO each way
 ambient            float   0.15      ambient term
 background         RGB     white     colour of pixels that hit nothing
 =================  ======  ========  ===================================================

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import drjit as dr
 from drjit.llvm import Array3f, Array4b, Bool, Float, UInt32
 
-from ..grid.layout import cell_coords
+from ..grid.layout import GridParams, cell_coords
 from ..grid.particle_data import fetch_sphere
 from .intersect import intersect_sphere
 from .kernel_grid import KernelGrid
@@ -122,43 +122,70 @@ def _list_pass(
     slack = RELATIVE_SLACK * (reach + r_max)
     box = reach + r_max + slack
     lo, hi = cell_coords(p - box, g), cell_coords(p + box, g)
-    row_cells = hi.x - lo.x + 1
+    behind = r_max + slack  # a centre farther behind the tangent plane is never listed
     n = dr.width(leaves)
 
-    def body(y: UInt32, z: UInt32, rec: UInt32, run_end: UInt32, count: UInt32):
-        # A sphere of the current run of cells, or (the run done) the next row's run.
-        in_run = rec < run_end
-        sphere = fetch_sphere(records, rec, in_run)
+    def visit(rec: UInt32, run_end: UInt32, count: UInt32):
+        sphere = fetch_sphere(records, rec)
         offset = Array3f(sphere.x, sphere.y, sphere.z) - p
         near = reach + sphere.w + slack
         keep = (
-            in_run
-            & (rec != leaves)
+            (rec != leaves)
             & (dr.squared_norm(offset) <= near * near)
             & (dr.dot(offset, normal) >= -(sphere.w + slack))
         )
         keep &= in_range(records, rec, skip, keep)
         dr.scatter(entries, rec, base + count, keep & (count < capacity))
-        count += UInt32(keep)
-        next_row = ~in_run
-        row = lo.x + g.dims.x * (y + g.dims.y * z)
-        first = dr.gather(UInt32, cell_start, row, next_row)
-        last = dr.gather(UInt32, cell_start, row + row_cells, next_row)
-        rec = dr.select(next_row, first, rec + 1)
-        run_end = dr.select(next_row, last, run_end)
-        wrap = next_row & (y >= hi.y)
-        y = dr.select(next_row, dr.select(wrap, lo.y, y + 1), y)
-        z = dr.select(wrap, z + 1, z)
-        return y, z, rec, run_end, count
+        return rec + 1, run_end, count + UInt32(keep)
 
-    none = dr.zeros(UInt32, n)
-    *_, count = dr.while_loop(
-        state=(UInt32(lo.y), UInt32(lo.z), none, UInt32(none), UInt32(none)),
-        cond=lambda y, z, rec, run_end, count: (rec < run_end) | (z <= hi.z),
-        body=body,
-        labels=("y", "z", "rec", "run_end", "count"),
+    def row(y: UInt32, z: UInt32, count: UInt32):
+        # The row's run of cells (clipped to the ball and the hemisphere), then its spheres.
+        x0, cells = _row_run(p, normal, box, behind, y, z, lo.x, hi.x, g)
+        first_cell = x0 + g.dims.x * (y + g.dims.y * z)
+        rec = dr.gather(UInt32, cell_start, first_cell)
+        run_end = dr.gather(UInt32, cell_start, first_cell + cells)
+        _, _, count = dr.while_loop(
+            state=(rec, run_end, count),
+            cond=lambda rec, run_end, count: rec < run_end,
+            body=visit,
+            labels=("rec", "run_end", "count"),
+        )
+        wrap = y >= hi.y
+        return dr.select(wrap, lo.y, y + 1), dr.select(wrap, z + 1, z), count
+
+    _, _, count = dr.while_loop(
+        state=(UInt32(lo.y), UInt32(lo.z), dr.zeros(UInt32, n)),
+        cond=lambda y, z, count: z <= hi.z,
+        body=row,
+        labels=("y", "z", "count"),
     )
     return count
+
+
+def _row_run(
+    p: Array3f, normal: Array3f, box: Float, behind: Float, y: UInt32, z: UInt32,
+    lo_x: UInt32, hi_x: UInt32, g: GridParams,
+) -> tuple[UInt32, UInt32]:  # fmt: skip
+    """The cells of row (y, z), from x0 on, that may hold a centre within ``box`` of ``p``
+    and no farther than ``behind`` behind its tangent plane: the row clipped to the ball
+    (none where the row misses it) and dropped where its cells lie wholly behind."""
+    y0, z0 = dr.fma(Float(y), g.h, g.lo.y), dr.fma(Float(z), g.h, g.lo.z)
+    dy = dr.maximum(dr.maximum(y0 - p.y, p.y - (y0 + g.h)), 0.0)
+    dz = dr.maximum(dr.maximum(z0 - p.z, p.z - (z0 + g.h)), 0.0)
+    left = box * box - dy * dy - dz * dz
+    half = dr.sqrt(dr.maximum(left, 0.0))
+    upper = Float(g.dims.x - 1)
+    xa = UInt32(dr.clip(dr.floor((p.x - half - g.lo.x) * g.inv_h), 0.0, upper))
+    xb = UInt32(dr.clip(dr.floor((p.x + half - g.lo.x) * g.inv_h), 0.0, upper))
+    xa, xb = dr.maximum(xa, lo_x), dr.minimum(xb, hi_x)
+    # The run's box seen along the normal: its highest point above the tangent plane.
+    x0 = dr.fma(Float(xa), g.h, g.lo.x)
+    x1 = dr.fma(Float(xb + 1), g.h, g.lo.x)
+    top = (dr.maximum(normal.x * (x0 - p.x), normal.x * (x1 - p.x))
+           + dr.maximum(normal.y * (y0 - p.y), normal.y * (y0 + g.h - p.y))
+           + dr.maximum(normal.z * (z0 - p.z), normal.z * (z0 + g.h - p.z)))  # fmt: skip
+    keep = (left >= 0) & (top >= -behind) & (xa <= xb)
+    return xa, dr.select(keep, xb - xa + 1, 0)
 
 
 def trace_near(

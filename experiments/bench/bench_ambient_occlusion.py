@@ -5,8 +5,10 @@
 * the AO pass alone (the AO rays of the frame's hits, traced and summed) for N x N =
   1, 2x2, 4x4, 8x8 at the default D, and for D = 1, 2, 4, 8 mean radii at 4 x 4, against
   the primary traversal alone on the same frame; cost per ray = pass time / rays traced;
-* the mapping: one AO ray a Dr.Jit lane (the default) against four a lane (the shadow
-  rays' mapping), 4 x 4 at the default D.
+* the method and mapping, 4 x 4 at the default D: the two-phase lists (each hit's nearby
+  spheres, then its rays against them; the default, four rays a lane) against one ray a
+  lane, and CGT (each ray its own packet) one and four rays a lane; the frame with CGT's
+  AO rays is timed beside the default's.
 Each section's runs are interleaved in one loop, all cores; median (min-max) of
 ``--repeats`` runs after 2 untimed ones; JIT compile time apart, and a check that a
 later run compiled nothing. Writes paper_tables/ambient_occlusion.{md,json}.
@@ -44,7 +46,8 @@ def main() -> None:
     d_default = AO_DISTANCE_RADII * r_mean
 
     # Frames: no AO against 4 x 4 AO.
-    frame_settings = {"no AO": Settings(), "AO 4x4": Settings(ao=4)}
+    frame_settings = {"no AO": Settings(), "AO 4x4": Settings(ao=4),
+                      "AO 4x4, CGT": Settings(ao=4, ao_method="cgt")}  # fmt: skip
     times, last = frames_ms({k: (grid, cam, s) for k, s in frame_settings.items()}, args.repeats)
     frame_recompiles = {k: compiled_after_warmup(lambda s=s: render(grid, cam, s).rgb)
                         for k, s in frame_settings.items()}  # fmt: skip
@@ -52,6 +55,9 @@ def main() -> None:
     ao_values = last["AO 4x4"].ao[last["AO 4x4"].hit]
     frames = {"no_ao_ms": times["no AO"], "ao_4x4_ms": times["AO 4x4"],
               "ao_cost_vs_no_ao": common.ratio(times["AO 4x4"], times["no AO"]),
+              "ao_cgt_4x4_ms": times["AO 4x4, CGT"],
+              "ao_cgt_cost_vs_no_ao": common.ratio(times["AO 4x4, CGT"], times["no AO"]),
+              "lists_over_cgt": common.ratio(times["AO 4x4"], times["AO 4x4, CGT"]),
               "compile_ms": {k: v.compile_ms for k, v in times.items()},
               "kernels_compiled_after_warmup": frame_recompiles,
               "mean_ao_of_hits": float(ao_values.mean())}  # fmt: skip
@@ -69,8 +75,11 @@ def main() -> None:
         h = trace(grid, rays.o, rays.d, rays.valid, settings)
         return h.t, h.ids, h.normal
 
-    def ao_pass(n: int, reach: float, per_lane: int | None = None) -> Callable[[], object]:
+    def ao_pass(n: int, reach: float, per_lane: int | None = None,
+                method: str | None = None) -> Callable[[], object]:  # fmt: skip
         extra = {} if per_lane is None else {"rays_per_lane": per_lane}
+        if method is not None:
+            extra["method"] = method
         return lambda: ambient_occlusion(grid, hits, rays.o, rays.d, n, reach, **extra)
 
     def sweep(runs: dict[str, Callable[[], object]]) -> dict:
@@ -109,12 +118,18 @@ def main() -> None:
                            "kernels_compiled_after_warmup": recompiles_d[key]})  # fmt: skip
         print(f"{key}: {ms:.0f} ms", flush=True)
 
-    spreads_m, recompiles_m = sweep({"1 a lane": ao_pass(4, d_default, 1),
-                                     "4 a lane": ao_pass(4, d_default, 4)})  # fmt: skip
-    mapping = {"one_a_lane_ms": spreads_m["1 a lane"], "four_a_lane_ms": spreads_m["4 a lane"],
-               "four_over_one": common.ratio(spreads_m["4 a lane"], spreads_m["1 a lane"]),
-               "kernels_compiled_after_warmup": recompiles_m}  # fmt: skip
-    print(f"mapping: 4 a lane / 1 a lane = {mapping['four_over_one']:.2f}", flush=True)
+    variants = {(m, k): ao_pass(4, d_default, k, m) for m in ("lists", "cgt") for k in (4, 1)}
+    spreads_m, recompiles_m = sweep({f"{m}, {k} a lane": f for (m, k), f in variants.items()})
+    base = spreads_m["lists, 4 a lane"]
+    mapping = {"rows": [{"method": m, "rays_per_lane": k, "pass_ms": spreads_m[f"{m}, {k} a lane"],
+                         "vs_default": common.ratio(spreads_m[f"{m}, {k} a lane"], base),
+                         "kernels_compiled_after_warmup": recompiles_m[f"{m}, {k} a lane"]}
+                        for m, k in variants],
+               "cgt_four_over_one": common.ratio(spreads_m["cgt, 4 a lane"],
+                                                 spreads_m["cgt, 1 a lane"])}  # fmt: skip
+    for row in mapping["rows"]:
+        print(f"{row['method']}, {row['rays_per_lane']} a lane: {row['pass_ms']:.0f} ms, "
+              f"{row['vs_default']:.2f}x the default", flush=True)  # fmt: skip
 
     info = common.machine_info()
     payload = {"machine": info, "particles": ps.n, "size": size,
@@ -141,12 +156,19 @@ def write_markdown(p: dict, repeats: int, quick: bool) -> None:
           f"{p['hit_pixels']:,} of them hit; default traversal (2x2 packets, unrolled), "
           f"headlight. D defaults to {AO_DISTANCE_RADII:g} mean radii = "
           f"{p['default_distance']:.3f} (mean radius {p['mean_radius']:.3f}). AO rays: N x N "
-          "stratified cosine-weighted per hit, any hit within D, one ray a Dr.Jit lane.", "",
+          "stratified cosine-weighted per hit, any hit within D, traced in two phases (each "
+          "hit's spheres within D + r in its hemisphere listed once, then its rays tested "
+          "against the list, four a Dr.Jit lane) unless a row says CGT.", "",
           common.timing_note(repeats), "",
           "## Frame cost", "",
           common.markdown_table(["frame", "ms", "x no AO"],
                          [["no AO", f["no_ao_ms"], 1.0],
-                          ["AO 4x4", f["ao_4x4_ms"], cost]]), "",
+                          ["AO 4x4", f["ao_4x4_ms"], cost],
+                          ["AO 4x4, CGT AO rays (one a lane)", f["ao_cgt_4x4_ms"],
+                           f["ao_cgt_cost_vs_no_ao"]]]), "",
+          f"The AO frame with lists takes {f['lists_over_cgt']:.2f}x the time of the one "
+          "with CGT's AO rays (paired per round; the same AO: the lists' answers are CGT's, "
+          "ray for ray).", "",
           f"Goal: AO 4x4 <= 8x the unshadowed frame: {cost:.2f}x "
           f"({'met' if cost <= 8 else 'not met'}). Mean AO of the hit pixels: "
           f"{f['mean_ao_of_hits']:.3f}. JIT compile of the first frames (apart): "
@@ -176,11 +198,16 @@ def write_markdown(p: dict, repeats: int, quick: bool) -> None:
                           "compiled later"],
                          [[r["distance_radii"], r["distance"], r["pass_ms"], r["ns_per_ray"],
                            r["kernels_compiled_after_warmup"]] for r in p["by_distance"]]), "",
-          "## Mapping (4x4, default D)", "",
-          common.markdown_table(["AO rays a lane", "AO pass ms"],
-                         [[1, p["mapping"]["one_a_lane_ms"]],
-                          [4, p["mapping"]["four_a_lane_ms"]]]), "",
-          f"Four a lane / one a lane: {p['mapping']['four_over_one']:.2f}x."]  # fmt: skip
+          "## Method and mapping (4x4, default D)", "",
+          common.markdown_table(["method", "AO rays a lane", "AO pass ms", "x default",
+                                 "compiled later"],
+                         [[r["method"], r["rays_per_lane"], r["pass_ms"], r["vs_default"],
+                           r["kernels_compiled_after_warmup"]]
+                          for r in p["mapping"]["rows"]]), "",
+          "CGT with four rays a lane: "
+          f"{p['mapping']['cgt_four_over_one']:.2f}x its time with one (a lane's frustum "
+          "spans the hemisphere). The lists fetch each candidate once for the lane's rays "
+          "and have no frustum to widen."]  # fmt: skip
     (common.TABLES / "ambient_occlusion.md").write_text("\n".join(md) + "\n")
     print("wrote paper_tables/ambient_occlusion.md")
 
