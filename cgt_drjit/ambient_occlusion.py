@@ -1,4 +1,4 @@
-"""Ambient occlusion: N x N cosine-weighted rays per primary hit, traced as CGT packets.
+"""Ambient occlusion: N x N cosine-weighted rays per primary hit, any hit within a reach D.
 
 Definition (also the EXR ``AO`` channel): AO at a hit point is the fraction of its
 cosine-weighted directions on the hemisphere about the normal (turned towards the eye)
@@ -9,9 +9,13 @@ Sampling: the unit square is cut into n x n strata (for even n in 2 x 2 blocks, 
 four rays a Dr.Jit lane traces aim into one quadrant), each jittered by a hash of the
 primary ray and the sample, mapped to the disk by Shirley and Chiu's concentric map (it
 keeps the strata compact) and lifted to the hemisphere (Malley's method: cosine-weighted).
-The rays are any-hit rays limited to D, traced by the same CGT kernel and lane layout as
-the shadow rays (``cgt_drjit.hit_rays``), one ray a Dr.Jit lane by default
-(``AO_RAYS_PER_LANE``; 4 a lane is the other mapping, measured in the benchmark).
+The rays are any-hit rays limited to D, laid out as the shadow rays are
+(``cgt_drjit.hit_rays``) and traced one of two ways (:data:`AO_METHODS`, the same answer
+for every ray): in two phases (``traversal/near_spheres.py``: each hit's spheres within
+D + r in its hemisphere are listed once, then its rays are tested against that list, four
+a Dr.Jit lane), or by the shadow rays' CGT kernel, one ray a lane (``AO_RAYS_PER_LANE``;
+four a lane make a frustum as wide as the hemisphere). ``auto``, the default, takes the
+lists where they were measured faster (from 4 rays a hit, D up to 6 mean radii).
 
 Sample sets: a frame traces ``sets`` sets of n x n samples, starting at set ``first_set``;
 set k's offsets depend only on k, so K frames of one set each (``first_set`` 0..K-1) see
@@ -80,14 +84,15 @@ AO_RAYS_PER_LANE = 1
 # spheres listed once, then its rays tested against that list: traversal/near_spheres.py),
 # or "cgt", each ray traversing the grid as a packet of its own. The same booleans either
 # way; "lists" needs the sphere-center grid (the standard grid's AO rays take CGT). "auto"
-# (the default) takes the lists where they were measured faster: JP8 at 1024^2, 2-core Zen 3
-# (paper_tables/ambient_occlusion.md): 0.45x CGT's AO pass at 4x4 rays and 0.29x at 8x8
-# (default D), but slower for 1x1 and 2x2 (one list serves too few rays) and at D = 8 mean
-# radii (the listed ball grows as D^3, a ray's cells as D).
+# (the default) takes the lists where they were measured faster. JP8 at 1024^2, 2-core Zen
+# 3, lists over CGT (the whole AO pass, 7 interleaved rounds, the same AO): 1x1 rays 2.12x
+# (one list serves one ray), 2x2 0.94x, 3x3 0.60x, 4x4 0.39x, 8x8 0.26x at the default D;
+# at 4x4, D = 2 mean radii 0.23x, 6 radii 0.70x, 8 radii 1.03x (the listed ball grows as
+# D^3, a ray's cells as D).
 AO_METHODS = ("auto", "lists", "cgt")
 AO_METHOD = "auto"
-LISTS_MIN_RAYS = 16  # auto: lists from this many rays a hit on ...
-LISTS_MAX_DISTANCE_RADII = 4.0  # ... up to this reach, in mean radii
+LISTS_MIN_RAYS = 4  # auto: lists from this many rays a hit on ...
+LISTS_MAX_DISTANCE_RADII = 6.0  # ... up to this reach, in mean radii
 AO_LIST_RAYS_PER_LANE = 4  # rays a lane tests against its hit's list (each sphere read once)
 _SAMPLING_OPTIONS = ("sets", "first_set", "seed", "rays_per_lane", "key")  # ao_rays' keywords
 _TRAVERSAL_OPTIONS = ("culling", "ranges", "range_macrocells", "frozen", "method")
@@ -219,7 +224,7 @@ def trace_ao_rays(grid: SphereCenterGrid | StandardGrid, ao: AORays, **traversal
 def resolve_ao_method(
     method: str, grid: SphereCenterGrid | StandardGrid, rays_per_hit: int, distance: float
 ) -> str:
-    """"lists" or "cgt" for ``method`` (see :data:`AO_METHODS`): the standard grid always
+    """ "lists" or "cgt" for ``method`` (see :data:`AO_METHODS`): the standard grid always
     takes CGT; "auto" takes the lists from LISTS_MIN_RAYS rays a hit (the slots of its
     layout) up to a reach of LISTS_MAX_DISTANCE_RADII mean radii."""
     if method not in AO_METHODS:

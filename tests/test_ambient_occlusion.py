@@ -258,22 +258,23 @@ def test_accumulation_starts_over_when_the_camera_moves(grid):
 
 def test_new_sample_offsets_distance_or_count_compile_nothing(grid):
     """Offsets (ao_set), D, the set count and n of the same parity are opaque, for either
-    AO method (the default picks CGT below 4 x 4 rays a hit or beyond 4 mean radii, 1.08
-    here, and the lists otherwise; odd and even n sample their strata differently, and the
+    AO method (the default takes CGT for one ray a hit or beyond 6 mean radii, 1.08 here,
+    and the lists otherwise; odd and even n sample their strata differently, and the
     lists read their rays from memory, so the warm-up meets both parities on both)."""
 
     def first():
-        for n in (2, 3):  # CGT
+        render(grid, CAMERA, Settings(ao=1, ao_distance=1.0))  # CGT: one ray a hit
+        render(grid, CAMERA, Settings(ao=2, ao_distance=1.0, ao_method="cgt"))
+        for n in (2, 3):  # lists
             render(grid, CAMERA, Settings(ao=n, ao_distance=1.0))
         render(grid, CAMERA, Settings(ao=6))  # lists, the default distance
-        render(grid, CAMERA, Settings(ao=5, ao_distance=1.0))  # lists
 
     def later():
-        render(grid, CAMERA, Settings(ao=4, ao_distance=2.5, ao_set=3))  # CGT: D > 4 radii
+        render(grid, CAMERA, Settings(ao=4, ao_distance=7.5, ao_set=3))  # CGT: D > 6 radii
         render(grid, CAMERA, Settings(ao=2, ao_distance=0.7, ao_set=1, ao_sets=3))
         render(grid, CAMERA, Settings(ao=7, ao_distance=1.2, ao_set=9))
+        render(grid, CAMERA, Settings(ao=5, ao_distance=1.0, ao_method="cgt"))
         render(grid, CAMERA, Settings(ao=6, ao_set=4))
-        render(grid, CAMERA, Settings(ao=4, ao_distance=0.9, ao_method="cgt"))
 
     history, fresh = compiled_kernels(first, later)
     assert history and not fresh
