@@ -216,7 +216,9 @@ def trace_ao_rays(grid: SphereCenterGrid | StandardGrid, ao: AORays, **traversal
     stride = ao.rays.rays // max(ao.rays.slots, 1)  # rays a hit, with its layout's padding
     method = resolve_ao_method(traversal.pop("method", AO_METHOD), grid, stride, ao.distance)
     if method == "lists":
-        return _trace_ao_lists(grid, ao, traversal.get("ranges"))
+        open_ = _trace_ao_lists(grid, ao, traversal.get("ranges"))
+        if open_ is not None:
+            return open_  # else a reach that takes in much of the data: CGT below
     traversal.setdefault("frozen", FREEZE_SECONDARY)
     return trace_unoccluded(grid, ao.rays, ao.direction, ao.reach, ao.active, **traversal)
 
@@ -239,14 +241,17 @@ def resolve_ao_method(
 
 def _trace_ao_lists(
     grid: SphereCenterGrid, ao: AORays, ranges: dict[int, tuple[float, float]] | None
-) -> Bool:
-    """AO rays in two phases: each hit's candidate spheres, then its rays against them."""
+) -> Bool | None:
+    """AO rays in two phases: each hit's candidate spheres, then its rays against them
+    (None where the lists would not fit their memory budget: ``near_lists``)."""
     rays = ao.rays
     view = kernel_grid(grid)
     triples = tuple((k, float(a), float(b)) for k, (a, b) in sorted((ranges or {}).items()))
     origins = Origins(point=rays.slot_point, normal=rays.slot_normal, leaves=rays.slot_record)
     cache = grid.__dict__.setdefault("_near_capacity", {})
     lists = near_lists(view, origins, ao.distance, skip_test(view, triples), cache)
+    if lists is None:
+        return None
     lane_rays = rays.lane_rays
     if lane_rays > 1:  # read as packets: in memory first, in one kernel
         dr.eval(ao.direction, ao.active)

@@ -421,3 +421,20 @@ def test_ao_method_lists_on_the_standard_grid_traces_cgt(particles):
                           trace_ao_rays(standard, ao, method="cgt").numpy())  # fmt: skip
     with pytest.raises(ValueError, match="ao_method is 'splat'"):
         Settings(ao=2, ao_method="splat")
+
+
+def test_ao_lists_beyond_their_memory_budget_fall_back_to_cgt(particles, monkeypatch):
+    """Lists that even laid end to end would pass the budget (a reach that takes in much
+    of the data) are not made: those rays go through CGT, with the same answers."""
+    from cgt_drjit.traversal import near_spheres
+    from cgt_drjit.traversal.kernel_grid import kernel_grid
+    from cgt_drjit.traversal.macrocell_skip import skip_test
+
+    monkeypatch.setattr(near_spheres, "LIST_BUDGET_BYTES", 64)
+    fresh = SphereCenterGrid.build(particles)
+    ao = _ao_rays_of(fresh, CAMERA, 4, D, 4)
+    rays, view = ao.rays, kernel_grid(fresh)
+    origins = near_spheres.Origins(rays.slot_point, rays.slot_normal, rays.slot_record)
+    assert near_spheres.near_lists(view, origins, D, skip_test(view, ()), None) is None
+    assert np.array_equal(trace_ao_rays(fresh, ao, method="lists").numpy(),
+                          trace_ao_rays(fresh, ao, method="cgt").numpy())  # fmt: skip

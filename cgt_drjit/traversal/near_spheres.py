@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import drjit as dr
+import numpy as np
 from drjit.llvm import Array3f, Array4b, Bool, Float, UInt32
 
 from ..grid.layout import GridParams, cell_coords
@@ -68,8 +69,10 @@ class Origins:
 
 def near_lists(
     view: KernelGrid, origins: Origins, reach: float, skip: MacrocellSkip, cache: dict | None
-) -> NearLists:
-    """Each origin's candidate spheres within ``reach`` (see the module docstring).
+) -> NearLists | None:
+    """Each origin's candidate spheres within ``reach`` (see the module docstring), or None
+    where even lists laid end to end would exceed LIST_BUDGET_BYTES (a reach that takes in
+    much of the data: the caller traces its rays another way).
 
     ``cache`` (a dict kept with the grid, or None) remembers the longest list per reach, the
     next call's capacity.
@@ -92,12 +95,14 @@ def near_lists(
         if longest <= capacity:
             return NearLists(base=base, count=count, entries=entries)
     if count is None:  # counted alone: no entry is written (capacity 0)
-        count = _list_pass(view, origins, reach_f, skip, dr.zeros(UInt32, n),
+        count = _list_pass(view, origins, reach_f, skip, dr.opaque(UInt32, 0, n),
                            dr.opaque(UInt32, 0), dr.empty(UInt32, 1))  # fmt: skip
         dr.eval(count)
+    total = int(np.sum(count.numpy(), dtype=np.int64))  # may pass 2^32 (UInt32 sums would wrap)
+    if 4 * total > LIST_BUDGET_BYTES:
+        return None
     base = dr.prefix_sum(count)
     dr.eval(base)
-    total = int(base[n - 1] + count[n - 1]) if n else 0
     entries = dr.empty(UInt32, max(total, 1))
     recount = _list_pass(view, origins, reach_f, skip, base, dr.opaque(UInt32, 0xFFFFFFFF),
                          entries)  # fmt: skip
