@@ -20,10 +20,11 @@ exactly where CGT's any-hit finds nothing: the same booleans, bit for bit
 (``tests/test_ambient_occlusion.py``). Only the sphere-center grid is supported (the
 standard grid lists a sphere in every cell it touches; its AO rays go through CGT).
 
-A list's entries lie at ``base[h] .. base[h] + count[h]``. With a capacity C, origin h's
-list starts at h C (one pass); a pass that finds a longer list keeps its counts and runs
-again into lists laid end to end (exact prefix sums), and the next frame on the same grid
-and reach starts with the longest list seen as its capacity, up to LIST_BUDGET_BYTES.
+A list's entries lie at ``base[h] .. base[h] + count[h]``, followed by a spare slot. With a
+capacity C, origin h's list starts at h (C + 1) (one pass); a pass that finds a longer list
+keeps its counts and runs again into lists laid end to end (exact prefix sums), and the
+next frame on the same grid and reach starts with the longest list seen as its capacity,
+up to LIST_BUDGET_BYTES.
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ LIST_BUDGET_BYTES = 256 << 20  # fixed-capacity lists above this are laid end to
 # Slack of the reach and of the tangent plane, relative to reach + r_max: far above the
 # float32 rounding of a ray's points (about 1e-7 of the reach), so no hit is ever unlisted.
 RELATIVE_SLACK = 1e-4
+# A row is clipped to the tangent plane's half-space only where the normal's x component
+# is at least this (a flatter normal would put the cut far away, with little precision).
+CLIP_MIN_SLOPE = 0.05
 
 
 @dataclass
@@ -83,9 +87,9 @@ def near_lists(
     capacity = (cache or {}).get(reach, FIRST_CAPACITY)
     reach_f = dr.opaque(Float, reach)
     count = None
-    if 4 * n * capacity <= LIST_BUDGET_BYTES:
-        base = dr.arange(UInt32, n) * dr.opaque(UInt32, capacity)
-        entries = dr.empty(UInt32, max(n * capacity, 1))
+    if 4 * n * (capacity + 1) <= LIST_BUDGET_BYTES:
+        base = dr.arange(UInt32, n) * dr.opaque(UInt32, capacity + 1)
+        entries = dr.empty(UInt32, max(n * (capacity + 1), 1))
         count = _list_pass(view, origins, reach_f, skip, base, dr.opaque(UInt32, capacity),
                            entries)  # fmt: skip
         dr.eval(base, count, entries)
@@ -94,14 +98,15 @@ def near_lists(
             cache[reach] = max(longest, FIRST_CAPACITY)
         if longest <= capacity:
             return NearLists(base=base, count=count, entries=entries)
-    if count is None:  # counted alone: no entry is written (capacity 0)
-        count = _list_pass(view, origins, reach_f, skip, dr.opaque(UInt32, 0, n),
-                           dr.opaque(UInt32, 0), dr.empty(UInt32, 1))  # fmt: skip
+    if count is None:  # counted alone (capacity 0: each origin writes only its spare slot)
+        count = _list_pass(view, origins, reach_f, skip, dr.arange(UInt32, n),
+                           dr.opaque(UInt32, 0), dr.empty(UInt32, max(n, 1)))  # fmt: skip
         dr.eval(count)
-    total = int(np.sum(count.numpy(), dtype=np.int64))  # may pass 2^32 (UInt32 sums would wrap)
+    # Entries and a spare slot each; summed in int64 (UInt32 sums could wrap).
+    total = int(np.sum(count.numpy(), dtype=np.int64)) + n
     if 4 * total > LIST_BUDGET_BYTES:
         return None
-    base = dr.prefix_sum(count)
+    base = dr.prefix_sum(count + 1)
     dr.eval(base)
     entries = dr.empty(UInt32, max(total, 1))
     recount = _list_pass(view, origins, reach_f, skip, base, dr.opaque(UInt32, 0xFFFFFFFF),
@@ -120,7 +125,8 @@ def _list_pass(
     entries: UInt32,
 ) -> UInt32:
     """One pass of phase 1: per origin, the count of its candidates, the first ``capacity``
-    of them stored at ``base`` onwards (one kernel for every layout: all inputs opaque)."""
+    of them stored at ``base`` onwards, which must leave room for ``capacity + 1`` (one
+    kernel for every layout: all inputs opaque)."""
     g, records, cell_start = view.params, view.records, view.cell_start
     p, normal, leaves = origins.point, origins.normal, origins.leaves
     r_max = view.ray_reach  # r_max plus the grid's float32 slack
@@ -140,7 +146,10 @@ def _list_pass(
             & (dr.dot(offset, normal) >= -(sphere.w + slack))
         )
         keep &= in_range(records, rec, skip, keep)
-        dr.scatter(entries, rec, base + count, keep & (count < capacity))
+        # Every sphere is stored at the next free slot and only a kept one takes it (the
+        # last store lands in the list's spare slot): unmasked by the test, whose outcome
+        # is random, so the store does not branch on it.
+        dr.scatter(entries, rec, base + dr.minimum(count, capacity))
         return rec + 1, run_end, count + UInt32(keep)
 
     def row(y: UInt32, z: UInt32, count: UInt32):
@@ -173,23 +182,31 @@ def _row_run(
 ) -> tuple[UInt32, UInt32]:  # fmt: skip
     """The cells of row (y, z), from x0 on, that may hold a centre within ``box`` of ``p``
     and no farther than ``behind`` behind its tangent plane: the row clipped to the ball
-    (none where the row misses it) and dropped where its cells lie wholly behind."""
+    (none where the row misses it) and to the half-space in front of that plane."""
     y0, z0 = dr.fma(Float(y), g.h, g.lo.y), dr.fma(Float(z), g.h, g.lo.z)
     dy = dr.maximum(dr.maximum(y0 - p.y, p.y - (y0 + g.h)), 0.0)
     dz = dr.maximum(dr.maximum(z0 - p.z, p.z - (z0 + g.h)), 0.0)
     left = box * box - dy * dy - dz * dz
     half = dr.sqrt(dr.maximum(left, 0.0))
+    x_lo, x_hi = p.x - half, p.x + half
+    # In front of the plane: n.x (c.x - p.x) >= -(behind + the row's highest y z part),
+    # a bound on c.x where the normal leans along x (widened by float32 slack).
+    top_yz = (dr.maximum(normal.y * (y0 - p.y), normal.y * (y0 + g.h - p.y))
+              + dr.maximum(normal.z * (z0 - p.z), normal.z * (z0 + g.h - p.z)))  # fmt: skip
+    steep = dr.abs(normal.x) >= CLIP_MIN_SLOPE
+    cut = p.x - (behind + top_yz) / dr.select(steep, normal.x, 1.0)
+    margin = 1e-5 * (dr.abs(p.x) + dr.abs(cut - p.x) + box)
+    x_lo = dr.select(steep & (normal.x > 0), dr.maximum(x_lo, cut - margin), x_lo)
+    x_hi = dr.select(steep & (normal.x < 0), dr.minimum(x_hi, cut + margin), x_hi)
     upper = Float(g.dims.x - 1)
-    xa = UInt32(dr.clip(dr.floor((p.x - half - g.lo.x) * g.inv_h), 0.0, upper))
-    xb = UInt32(dr.clip(dr.floor((p.x + half - g.lo.x) * g.inv_h), 0.0, upper))
+    xa = UInt32(dr.clip(dr.floor((x_lo - g.lo.x) * g.inv_h), 0.0, upper))
+    xb = UInt32(dr.clip(dr.floor((x_hi - g.lo.x) * g.inv_h), 0.0, upper))
     xa, xb = dr.maximum(xa, lo_x), dr.minimum(xb, hi_x)
     # The run's box seen along the normal: its highest point above the tangent plane.
     x0 = dr.fma(Float(xa), g.h, g.lo.x)
     x1 = dr.fma(Float(xb + 1), g.h, g.lo.x)
-    top = (dr.maximum(normal.x * (x0 - p.x), normal.x * (x1 - p.x))
-           + dr.maximum(normal.y * (y0 - p.y), normal.y * (y0 + g.h - p.y))
-           + dr.maximum(normal.z * (z0 - p.z), normal.z * (z0 + g.h - p.z)))  # fmt: skip
-    keep = (left >= 0) & (top >= -behind) & (xa <= xb)
+    top = dr.maximum(normal.x * (x0 - p.x), normal.x * (x1 - p.x)) + top_yz
+    keep = (left >= 0) & (top >= -behind) & (xa <= xb) & (x_lo <= x_hi)
     return xa, dr.select(keep, xb - xa + 1, 0)
 
 
