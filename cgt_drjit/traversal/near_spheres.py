@@ -47,9 +47,6 @@ LIST_BUDGET_BYTES = 256 << 20  # fixed-capacity lists above this are laid end to
 # Slack of the reach and of the tangent plane, relative to reach + r_max: far above the
 # float32 rounding of a ray's points (about 1e-7 of the reach), so no hit is ever unlisted.
 RELATIVE_SLACK = 1e-4
-# A row is clipped to the tangent plane's half-space only where the normal's x component
-# is at least this (a flatter normal would put the cut far away, with little precision).
-CLIP_MIN_SLOPE = 0.05
 
 
 @dataclass
@@ -182,31 +179,25 @@ def _row_run(
 ) -> tuple[UInt32, UInt32]:  # fmt: skip
     """The cells of row (y, z), from x0 on, that may hold a centre within ``box`` of ``p``
     and no farther than ``behind`` behind its tangent plane: the row clipped to the ball
-    (none where the row misses it) and to the half-space in front of that plane."""
+    (none where the row misses it) and dropped where its cells lie wholly behind. (Clipping
+    each row to the plane's half-space as well visited 20 % fewer spheres on JP8, 74.9
+    against 93.5 a hit, for 0.993x the AO pass, 0.935-1.049: not kept.)"""
     y0, z0 = dr.fma(Float(y), g.h, g.lo.y), dr.fma(Float(z), g.h, g.lo.z)
     dy = dr.maximum(dr.maximum(y0 - p.y, p.y - (y0 + g.h)), 0.0)
     dz = dr.maximum(dr.maximum(z0 - p.z, p.z - (z0 + g.h)), 0.0)
     left = box * box - dy * dy - dz * dz
     half = dr.sqrt(dr.maximum(left, 0.0))
-    x_lo, x_hi = p.x - half, p.x + half
-    # In front of the plane: n.x (c.x - p.x) >= -(behind + the row's highest y z part),
-    # a bound on c.x where the normal leans along x (widened by float32 slack).
-    top_yz = (dr.maximum(normal.y * (y0 - p.y), normal.y * (y0 + g.h - p.y))
-              + dr.maximum(normal.z * (z0 - p.z), normal.z * (z0 + g.h - p.z)))  # fmt: skip
-    steep = dr.abs(normal.x) >= CLIP_MIN_SLOPE
-    cut = p.x - (behind + top_yz) / dr.select(steep, normal.x, 1.0)
-    margin = 1e-5 * (dr.abs(p.x) + dr.abs(cut - p.x) + box)
-    x_lo = dr.select(steep & (normal.x > 0), dr.maximum(x_lo, cut - margin), x_lo)
-    x_hi = dr.select(steep & (normal.x < 0), dr.minimum(x_hi, cut + margin), x_hi)
     upper = Float(g.dims.x - 1)
-    xa = UInt32(dr.clip(dr.floor((x_lo - g.lo.x) * g.inv_h), 0.0, upper))
-    xb = UInt32(dr.clip(dr.floor((x_hi - g.lo.x) * g.inv_h), 0.0, upper))
+    xa = UInt32(dr.clip(dr.floor((p.x - half - g.lo.x) * g.inv_h), 0.0, upper))
+    xb = UInt32(dr.clip(dr.floor((p.x + half - g.lo.x) * g.inv_h), 0.0, upper))
     xa, xb = dr.maximum(xa, lo_x), dr.minimum(xb, hi_x)
     # The run's box seen along the normal: its highest point above the tangent plane.
     x0 = dr.fma(Float(xa), g.h, g.lo.x)
     x1 = dr.fma(Float(xb + 1), g.h, g.lo.x)
-    top = dr.maximum(normal.x * (x0 - p.x), normal.x * (x1 - p.x)) + top_yz
-    keep = (left >= 0) & (top >= -behind) & (xa <= xb) & (x_lo <= x_hi)
+    top = (dr.maximum(normal.x * (x0 - p.x), normal.x * (x1 - p.x))
+           + dr.maximum(normal.y * (y0 - p.y), normal.y * (y0 + g.h - p.y))
+           + dr.maximum(normal.z * (z0 - p.z), normal.z * (z0 + g.h - p.z)))  # fmt: skip
+    keep = (left >= 0) & (top >= -behind) & (xa <= xb)
     return xa, dr.select(keep, xb - xa + 1, 0)
 
 
