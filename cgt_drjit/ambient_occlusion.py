@@ -85,9 +85,9 @@ AO_RAYS_PER_LANE = 1
 # or "cgt", each ray traversing the grid as a packet of its own. The same booleans either
 # way; "lists" needs the sphere-center grid (the standard grid's AO rays take CGT). "auto"
 # (the default) takes the lists where they were measured faster. JP8 at 1024^2, 2-core Zen
-# 3, lists over CGT (the whole AO pass, 7 interleaved rounds, the same AO): 1x1 rays 2.12x
-# (one list serves one ray), 2x2 0.94x, 3x3 0.60x, 4x4 0.39x, 8x8 0.26x at the default D;
-# at 4x4, D = 2 mean radii 0.23x, 6 radii 0.70x, 8 radii 1.03x (the listed ball grows as
+# 3, lists over CGT (the whole AO pass, 7 interleaved rounds, the same AO): 1x1 rays 1.97x
+# (one list serves one ray), 2x2 0.82x, 3x3 0.55x, 4x4 0.39x, 8x8 0.26x at the default D;
+# at 4x4, D = 2 mean radii 0.21x, 6 radii 0.65x, 8 radii 0.97x (the listed ball grows as
 # D^3, a ray's cells as D).
 AO_METHODS = ("auto", "lists", "cgt")
 AO_METHOD = "auto"
