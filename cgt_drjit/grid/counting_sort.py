@@ -15,7 +15,17 @@ The ranks are computed in cell order, not in input order: one lane per position 
 slot listing reads its cell's neighbouring entries, so every read and write after the
 listing itself is local (1M uniform spheres in random order, 2-core AMD EPYC: 33 ms
 against 51 ms for lanes in input order, whose every read is a cache miss; medians of 5
-interleaved builds).
+interleaved builds). The listing stores each key with its cell (one 8-byte store), so a
+position finds its cell's range without a pass of its own (it took a compress, a scatter
+and a prefix sum), and a position compares its cell's first RANK_UNROLLED entries without a
+loop (unmasked reads) before the loop takes any more. With each round's read of ``owner``
+released before the next round's store (Dr.Jit copied the array while a read was pending),
+whole builds took 0.828x (0.696-0.868) the time on 1M uniform spheres, 0.932x
+(0.889-0.974) on JP8 and 0.909x (0.887-1.156) on Cylinder (10 alternating builds in one
+process, identical grids). Ranking in input order instead (each item reading its cell's
+entries, its place then stored directly) took 1.07x. Slots start empty, the atomic counts
+are zeroed only where atomics run and each key's place is stored in the rank kernel: a
+further 0.96x (0.86-1.05, within noise).
 
 The slots themselves (:func:`cell_slots`) come from plain stores where cells are sparse and
 from atomics where they are crowded (see the constants below). An atomic increment that
