@@ -1,4 +1,5 @@
-"""Ambient occlusion through CGT packets, against a float64 oracle and Mitsuba 3's ray_test.
+"""Ambient occlusion (two-phase lists and CGT packets) against a float64 oracle, Mitsuba 3's
+ray_test and each other.
 
 Scene: 150 spheres (radii 0.3-0.55) resting over a large "ground" sphere, so that AO
 ranges from fully open to deep crevices; D = 1.5 (3-5 radii).
@@ -18,7 +19,9 @@ ranges from fully open to deep crevices; D = 1.5 (3-5 radii).
    ``scene.ray_test``: every ray must agree except float ties, a ray being a tie when its
    float64 answer changes with D or every radius scaled by 1 +- 1e-4 or with that origin
    shift; ties are under 0.5 % of the rays (measured: 1 of 28,928 rays; Mitsuba with a
-   2 % longer maxt fails).
+   2 % longer maxt fails). Run for the lists (four and one ray a lane) and for CGT.
+3. The lists against CGT: every AO ray's answer equal, bit for bit, over sample counts,
+   lane sizes, reaches, overflowing lists, range culling, far offsets and JP8.
 """
 
 from __future__ import annotations
@@ -120,13 +123,15 @@ def test_ao_matches_a_float64_brute_force_estimate(particles, grid):
     assert np.abs(z).max() < 4.5, np.abs(z).max()
 
 
-def test_ao_rays_agree_with_mitsuba_ray_test_except_float_ties(particles, grid):
+@pytest.mark.parametrize("method, lane_rays", [("lists", 4), ("lists", 1), ("cgt", 1)])
+def test_ao_rays_agree_with_mitsuba_ray_test_except_float_ties(particles, grid, method,
+                                                               lane_rays):  # fmt: skip
     mi = ensure_variant()
     settings = Settings()
     rays = CAMERA.generate_rays("tile", settings.ray_tile, settings.unroll)
     hits = trace(grid, rays.o, rays.d, rays.valid, settings)
-    ao = ao_rays(hits, rays.o, rays.d, 4, D)
-    open_ = trace_ao_rays(grid, ao).numpy()
+    ao = ao_rays(hits, rays.o, rays.d, 4, D, rays_per_lane=lane_rays)
+    open_ = trace_ao_rays(grid, ao, method=method).numpy()
     active = ao.active.numpy()
     p = _numpy3(ao.rays.point)[active]
     w = _numpy3(ao.direction)[active]
