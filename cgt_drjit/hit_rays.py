@@ -184,19 +184,28 @@ def trace_unoccluded(
     (``traversal/frozen.py``); off by default, see :data:`FREEZE_SECONDARY`.
     """
     reach = reach + dr.zeros(Float, rays.rays)
-    if rays.lane_rays > 1 or frozen:
+    origin, leaves = rays.point, rays.record
+    if frozen:  # a recording's inputs: one entry a ray, in memory
+        dr.eval(origin, direction, reach, active, leaves)
+    elif rays.lane_rays > 1:
         # Every input of the traversal in one kernel: 4 or 8 rays a lane are gathered as
         # packets, and a gather from an unevaluated array evaluates it alone (each component
         # of each vector in a kernel of its own, recomputing the shared work: on JP8, 4x4 AO
-        # rays spent as long in those kernels as in the traversal).
-        dr.eval(rays.point, direction, reach, active, rays.record)
+        # rays spent as long in those kernels as in the traversal). The origin and the
+        # sphere left, shared by a lane's rays, are read from the lane's hit slot instead of
+        # stored once a ray (JP8 4x4 shadow rays: their set-up 26.2 ms instead of 48.3).
+        dr.eval(direction, reach, active)
+        lane = dr.arange(UInt32, rays.rays // rays.lane_rays)
+        slot = Divisor(rays.rays // rays.slots).quotient(lane * rays.lane_rays)
+        origin = dr.gather(Array3f, rays.slot_point, slot)
+        leaves = dr.gather(UInt32, rays.slot_record, slot)
     # One ray a lane reads its inputs as they are made: left unevaluated, the rays are
     # generated inside the traversal kernel instead of written out and read back (AO 4x4
     # on JP8 at 1024^2, 2-core Zen 3: 0.966x the frame, 0.962-0.984, 9 interleaved frames).
     cgt = trace_cgt_frozen if frozen else trace_cgt
-    found = cgt(grid, rays.point, direction, active, rays_per_lane=rays.lane_rays,
+    found = cgt(grid, origin, direction, active, rays_per_lane=rays.lane_rays,
                 culling=culling, ranges=ranges, range_macrocells=range_macrocells,
-                t_max=reach, ignore=rays.record, any_hit=True)  # fmt: skip
+                t_max=reach, ignore=leaves, any_hit=True)  # fmt: skip
     # By record, not by id: an id is a masked gather a ray (a branch a lane on AVX2).
     return active & (found.record == NO_HIT)
 

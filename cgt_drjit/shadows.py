@@ -107,7 +107,7 @@ def shadow_visibility(
     # The weights with the traversal's inputs, in one kernel: evaluated later on their own,
     # they would repeat the light sampling (a 3.3M-ray kernel of 32 ms for 4x4 on JP8).
     weight = dr.select(active, weight, 0.0)
-    dr.eval(rays.point, to_light, reach, active, rays.record, weight)
+    dr.eval(to_light, reach, active, weight)
 
     # Four shadow rays per lane, each lane its own frustum (faster here than lanes sharing
     # the hit point's whole n x n frustum: 4x4 samples cost 7x an unshadowed frame, not 13x).

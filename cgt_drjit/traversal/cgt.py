@@ -128,7 +128,10 @@ def trace_cgt(
 
     Shadow rays: ``t_max`` (per ray) keeps only hits closer than the light, ``ignore``
     (per ray) names a record never to report (the sphere the ray leaves), and
-    ``any_hit`` stops a lane as soon as each of its rays has found a hit.
+    ``any_hit`` stops a lane as soon as each of its rays has found a hit. Where a lane's
+    rays share their origin and the record they ignore (rays from one hit point), ``o``
+    and ``ignore`` may hold one entry a lane instead of one a ray (``rays_per_lane`` > 1,
+    one lane a packet), so that nothing has to store them once per ray.
     """
     options = CgtOptions.of(
         packet_lanes=packet_lanes, rays_per_lane=rays_per_lane, culling=culling, stats=stats,
@@ -200,6 +203,8 @@ def first_pass(
         raise ValueError(f"cgt: {n_rays} rays are not whole packets of {packet_rays}")
     if options.parallel and packet_lanes > 1:
         raise ValueError("cgt: parallel rays from their own origins need one lane a packet")
+    if _per_lane(o, d, rays_per_lane) and (packet_lanes > 1 or options.parallel):
+        raise ValueError("cgt: origins one a lane need one lane a packet of rays sharing it")
     g = view.params
     # The frustum's shift: r_max on the sphere-center grid (spheres are filed by centre),
     # plus on either grid the float32 slack of the cell coordinates and of the eye's.
@@ -244,6 +249,7 @@ def complete_hits(
     """The hits of a first pass: its rays to retry traced one lane a ray (after one look
     at the host: usually there are none), then ids, normals and statistics."""
     t, record = first.t, first.record
+    o, ignore = _per_ray(o, d, options.rays_per_lane), _per_ray(ignore, d, options.rays_per_lane)
     if options.rays_per_lane > 1 and dr.any(first.retry)[0]:
         again_options = replace(options, packet_lanes=1, rays_per_lane=1, stats=False,
                                 lane_work=False)  # fmt: skip
@@ -264,6 +270,21 @@ def complete_hits(
         hits.stats["packet_culled"] = int(dr.sum(culled)[0])
         hits.stats["packets"] = dr.width(d) // (options.packet_lanes * options.rays_per_lane)
     return hits
+
+
+def _per_lane(values, d: Array3f, rays_per_lane: int) -> bool:
+    """Whether ``values`` (origins, or records to ignore) hold one entry a lane of
+    ``rays_per_lane`` rays, shared by its rays, rather than one a ray."""
+    return values is not None and rays_per_lane > 1 and dr.width(values) < dr.width(d)
+
+
+def _per_ray(values, d: Array3f, rays_per_lane: int):
+    """``values`` one entry a ray (a lane's entry for each of its rays where they are one a
+    lane), unevaluated."""
+    if not _per_lane(values, d, rays_per_lane):
+        return values
+    lane = Divisor(rays_per_lane).quotient(dr.arange(UInt32, dr.width(d)))
+    return dr.gather(type(values), values, lane)
 
 
 @dataclass

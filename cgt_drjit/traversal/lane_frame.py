@@ -304,10 +304,21 @@ def gather_lane_rays(
     rays_per_lane: int,
     parallel: bool,
 ) -> LaneRays:
-    """Each lane's ``rays_per_lane`` consecutive rays (parallel rays keep their origins)."""
+    """Each lane's ``rays_per_lane`` consecutive rays (parallel rays keep their origins).
+    ``o``, ``enlarge`` and ``ignore`` may hold one entry a lane (its rays share them)."""
     n_lanes = dr.width(d) // rays_per_lane
     lane = dr.arange(UInt32, n_lanes)
     first_ray = lane * dr.opaque(UInt32, rays_per_lane)
+    if ignore is None or (rays_per_lane > 1 and dr.width(ignore) == n_lanes):
+        ignored = (ignore,) * rays_per_lane  # none, or one record a lane
+    else:
+        ignored = rays_of_lane(ignore, lane, rays_per_lane)
+    t_max_of = (Float(dr.inf),) * rays_per_lane if t_max is None else \
+        rays_of_lane(t_max, lane, rays_per_lane)  # fmt: skip
+    if rays_per_lane > 1 and not parallel and dr.width(o) == n_lanes:  # one origin a lane
+        return LaneRays(o=o, d=rays_of_lane(d, lane, rays_per_lane),
+                        active=rays_of_lane(active, lane, rays_per_lane), t_max=t_max_of,
+                        ignore=ignored, enlarge=enlarge)  # fmt: skip
     origins = None
     if parallel:
         origins = rays_of_lane(o, lane, rays_per_lane)
@@ -323,10 +334,8 @@ def gather_lane_rays(
                                       dr.gather(Array3f, o, first_ray)),
         d=rays_of_lane(d, lane, rays_per_lane),
         active=rays_of_lane(active, lane, rays_per_lane),
-        t_max=(Float(dr.inf),) * rays_per_lane if t_max is None
-        else rays_of_lane(t_max, lane, rays_per_lane),
-        ignore=(None,) * rays_per_lane if ignore is None
-        else rays_of_lane(ignore, lane, rays_per_lane),
+        t_max=t_max_of,
+        ignore=ignored,
         enlarge=shift,
         origins=origins,
     )  # fmt: skip
