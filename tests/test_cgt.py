@@ -373,3 +373,37 @@ def test_15_a_sphere_every_ray_of_a_lane_ignores_is_culled_untested():
     h, stats = run(mixed)
     assert np.all(h["ids"][::4] == 1) and np.all(np.delete(h["ids"], np.s_[::4]) == 2)
     assert stats["ray_sphere_tests"] == 2 * lanes and stats["culled"] == lanes, stats
+
+
+@pytest.mark.parametrize("rays_per_lane", [4, 8])
+def test_16_origins_and_ignored_records_one_a_lane_hit_as_one_a_ray(rays_per_lane):
+    """Rays from shared points (a lane's rays from one point, as shadow rays from a hit):
+    passing their origin and the record they ignore once a lane gives the hits of passing
+    them once a ray, bit for bit, also for lanes whose rays disagree in sign on their major
+    axis (traced again one ray a lane: the per-lane values are spread to their rays)."""
+    rng = np.random.default_rng(16)
+    ps = scene("uniform")
+    grid = SphereCenterGrid.build(ps)
+    lo, hi = ps.bounds
+    n_lanes = 64
+    points = (lo + rng.random((n_lanes, 3)) * (hi - lo)).astype(np.float32)
+    toward = rng.normal(size=(n_lanes, 3))
+    d = toward[:, None, :] + 0.15 * rng.normal(size=(n_lanes, rays_per_lane, 3))
+    d[: n_lanes // 4] = rng.normal(size=(n_lanes // 4, rays_per_lane, 3))  # any direction
+    d = (d / np.linalg.norm(d, axis=-1, keepdims=True)).reshape(-1, 3).astype(np.float32)
+    leave = rng.integers(0, ps.n, n_lanes).astype(np.uint32)
+    Array3f, UInt32 = dr.llvm.Array3f, dr.llvm.UInt32
+    per_ray = np.repeat(points, rays_per_lane, axis=0)
+    active = dr.llvm.Bool(np.ones(len(d), bool))
+    t_max = dr.llvm.Float(np.full(len(d), 50.0, np.float32))
+    kw = dict(rays_per_lane=rays_per_lane, t_max=t_max)
+
+    def run(o, ignore):
+        return trace_cgt(grid, Array3f(o.T), Array3f(d.T), active, ignore=UInt32(ignore),
+                         **kw).numpy()  # fmt: skip
+
+    lane_wise = run(points, leave)
+    ray_wise = run(per_ray, np.repeat(leave, rays_per_lane))
+    for key in ("t", "ids", "normal"):
+        assert np.array_equal(lane_wise[key], ray_wise[key]), key
+    assert 0.2 < np.mean(ray_wise["ids"] != 0xFFFFFFFF) < 0.95
