@@ -128,7 +128,9 @@ def trace_cgt(
 
     Shadow rays: ``t_max`` (per ray) keeps only hits closer than the light, ``ignore``
     (per ray) names a record never to report (the sphere the ray leaves), and
-    ``any_hit`` stops a lane as soon as each of its rays has found a hit. Where a lane's
+    ``any_hit`` stops a lane as soon as each of its rays has found a hit, and reports which
+    sphere each ray hit, not where: a hit's t is the ray's ``t_max`` and its normal is not
+    meaningful (visibility reads ``ids`` or ``record``). Where a lane's
     rays share their origin and the record they ignore (rays from one hit point), ``o``
     and ``ignore`` may hold one entry a lane instead of one a ray (``rays_per_lane`` > 1,
     one lane a packet), so that nothing has to store them once per ray.
@@ -224,6 +226,7 @@ def first_pass(
         mailbox=options.mailbox if view.standard else 0,
         pairs=view.even,  # the view of options.pair_gathers (trace_cgt, frozen.py)
         run_macrocells=options.run_macrocells,
+        any_hit=options.any_hit,
     )  # fmt: skip
     nearest, counters, handled = _traverse(
         rays, packet, scene, flat=options.flat, any_hit=options.any_hit, stats=options.stats,
@@ -302,6 +305,7 @@ class _Scene:
     mailbox: int
     pairs: bool
     run_macrocells: bool
+    any_hit: bool  # rays after any hit: which sphere, not where (their t stays their limit)
 
 
 @dataclass
@@ -595,7 +599,8 @@ def _visit_sphere(
     # sphere for every lane of a vector, no lane tests it.
     test = pending & keep
     while test:
-        nearest = _intersect_rays(rays, center, r, rec, nearest, scene.refs is not None)
+        nearest = _intersect_rays(rays, center, r, rec, nearest, scene.refs is not None,
+                                  track_t=not scene.any_hit)  # fmt: skip
         test = Bool(False)
     box = Mailbox.push(box, rec, pending & ~seen)
     counters = count(
@@ -646,8 +651,17 @@ def _intersect_rays(
     rec: UInt32,
     nearest: _Nearest,
     lower_on_tie: bool = False,
+    track_t: bool = True,
 ) -> _Nearest:
-    """Test one sphere against each of the lane's rays; keep every ray's nearest hit."""
+    """Test one sphere against each of the lane's rays; keep every ray's nearest hit.
+
+    ``track_t=False`` (any-hit rays): a ray keeps the sphere it hits but not where, its t
+    staying its limit, so the loop carries one changing value a ray fewer. Shadowed frames
+    at 1024^2, 4x4 samples, 2-core Zen 3, 9 interleaved rounds, the same images: JP8 with
+    4 rays a lane 0.909x (0.856-0.943) and, in the other order, 0.918x (0.905-0.980); with
+    8, 1.001x (0.956-1.060); Cylinder 0.904x (0.829-1.017) with 8, 0.961x (0.809-1.023)
+    with 4, within noise.
+    """
     origins = rays.origins or (rays.o,) * len(rays.d)
     kept = [
         keep_nearest(oq, dq, center, r, rec, tq, bq, iq, lower_on_tie=lower_on_tie)
@@ -655,4 +669,5 @@ def _intersect_rays(
             origins, rays.d, nearest.t, nearest.record, rays.ignore, strict=True
         )
     ]
-    return _Nearest(t=tuple(t for t, _ in kept), record=tuple(b for _, b in kept))
+    t = tuple(t for t, _ in kept) if track_t else nearest.t
+    return _Nearest(t=t, record=tuple(b for _, b in kept))
