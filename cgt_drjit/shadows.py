@@ -60,7 +60,9 @@ def shadow_visibility(
     2-core Zen 3, 8 interleaved rounds, the same images; 8 a lane over 4 a lane: 4x4 samples
     0.87x on Cylinder, 0.89x on Bullet, 0.96x on Thunder, but 1.08x on JP8, whose lanes of 8
     visit 1.44x the spheres of a lane of 4 (the frustum of half the light takes in more of a
-    dense neighbourhood; on Cylinder 1.06x); 8x8 samples 0.83x on Cylinder, 0.90x on JP8).
+    dense neighbourhood; on Cylinder 1.06x); 8x8 samples 0.83x on Cylinder, 0.90x on JP8;
+    re-measured with lanes reading their origin once and any-hit rays not tracking t, 4 a
+    lane over 8 at 4x4: JP8 0.948x, Cylinder 1.197x, Bullet 1.148x, Thunder 1.105x).
     The sums over a hit's samples run in sample order, so the result is deterministic and
     the same for every mapping.
     """
