@@ -85,10 +85,10 @@ AO_RAYS_PER_LANE = 1
 # or "cgt", each ray traversing the grid as a packet of its own. The same booleans either
 # way; "lists" needs the sphere-center grid (the standard grid's AO rays take CGT). "auto"
 # (the default) takes the lists where they were measured faster. JP8 at 1024^2, 2-core Zen
-# 3, lists over CGT (the whole AO pass, 7 interleaved rounds, the same AO): 1x1 rays 1.97x
-# (one list serves one ray), 2x2 0.82x, 3x3 0.55x, 4x4 0.39x, 8x8 0.26x at the default D;
-# at 4x4, D = 2 mean radii 0.21x, 6 radii 0.65x, 8 radii 0.97x (the listed ball grows as
-# D^3, a ray's cells as D).
+# 3, lists over CGT (the whole AO pass, 7 interleaved rounds, the same AO; two runs agree):
+# 1x1 rays 2.06x (one list serves one ray), 2x2 0.84x, 3x3 0.57x, 4x4 0.385x, 8x8 0.26x at
+# the default D; at 4x4, D = 2 mean radii 0.23x, 6 radii 0.65x, 8 radii 0.945x (near even;
+# the listed ball grows as D^3, a ray's cells as D).
 AO_METHODS = ("auto", "lists", "cgt")
 AO_METHOD = "auto"
 LISTS_MIN_RAYS = 4  # auto: lists from this many rays a hit on ...
