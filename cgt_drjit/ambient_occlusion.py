@@ -58,6 +58,7 @@ from .hit_rays import (
     HitRays,
     hash01,
     hit_rays,
+    lane_slots,
     per_primary_ray,
     stratum,
     sum_per_hit,
@@ -255,9 +256,7 @@ def _trace_ao_lists(
     lane_rays = rays.lane_rays
     if lane_rays > 1:  # read as packets: in memory first, in one kernel
         dr.eval(ao.direction, ao.active)
-    lane = dr.arange(UInt32, rays.rays // lane_rays)
-    origin_of_lane = Divisor(rays.rays // rays.slots).quotient(lane * lane_rays)
-    return trace_near(view, lists, origin_of_lane, origins.point, ao.direction, ao.reach,
+    return trace_near(view, lists, lane_slots(rays), origins.point, ao.direction, ao.reach,
                       ao.active, lane_rays)  # fmt: skip
 
 

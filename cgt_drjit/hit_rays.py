@@ -165,6 +165,12 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
                    slot_record=dr.reinterpret_array(UInt32, per_slot[3]))  # fmt: skip
 
 
+def lane_slots(rays: HitRays) -> UInt32:
+    """The hit slot of each Dr.Jit lane of ``rays.lane_rays`` rays (no lane mixes two)."""
+    lane = dr.arange(UInt32, rays.rays // rays.lane_rays)
+    return Divisor(rays.rays // rays.slots).quotient(lane * rays.lane_rays)
+
+
 def trace_unoccluded(
     grid: SphereCenterGrid | StandardGrid,
     rays: HitRays,
@@ -195,8 +201,7 @@ def trace_unoccluded(
         # sphere left, shared by a lane's rays, are read from the lane's hit slot instead of
         # stored once a ray (JP8 4x4 shadow rays: their set-up 26.2 ms instead of 48.3).
         dr.eval(direction, reach, active)
-        lane = dr.arange(UInt32, rays.rays // rays.lane_rays)
-        slot = Divisor(rays.rays // rays.slots).quotient(lane * rays.lane_rays)
+        slot = lane_slots(rays)
         origin = dr.gather(Array3f, rays.slot_point, slot)
         leaves = dr.gather(UInt32, rays.slot_record, slot)
     # One ray a lane reads its inputs as they are made: left unevaluated, the rays are

@@ -66,6 +66,7 @@ from .lane_frame import (
     gather_lane_rays,
     lane_setup,
     no_packet_frustum,
+    one_a_lane,
     rays_of_lanes,
 )
 from .macrocell_skip import (
@@ -205,7 +206,7 @@ def first_pass(
         raise ValueError(f"cgt: {n_rays} rays are not whole packets of {packet_rays}")
     if options.parallel and packet_lanes > 1:
         raise ValueError("cgt: parallel rays from their own origins need one lane a packet")
-    if _per_lane(o, d, rays_per_lane) and (packet_lanes > 1 or options.parallel):
+    if one_a_lane(o, n_rays, rays_per_lane) and (packet_lanes > 1 or options.parallel):
         raise ValueError("cgt: origins one a lane need one lane a packet of rays sharing it")
     g = view.params
     # The frustum's shift: r_max on the sphere-center grid (spheres are filed by centre),
@@ -275,16 +276,10 @@ def complete_hits(
     return hits
 
 
-def _per_lane(values, d: Array3f, rays_per_lane: int) -> bool:
-    """Whether ``values`` (origins, or records to ignore) hold one entry a lane of
-    ``rays_per_lane`` rays, shared by its rays, rather than one a ray."""
-    return values is not None and rays_per_lane > 1 and dr.width(values) < dr.width(d)
-
-
 def _per_ray(values, d: Array3f, rays_per_lane: int):
     """``values`` one entry a ray (a lane's entry for each of its rays where they are one a
     lane), unevaluated."""
-    if not _per_lane(values, d, rays_per_lane):
+    if not one_a_lane(values, dr.width(d), rays_per_lane):
         return values
     lane = Divisor(rays_per_lane).quotient(dr.arange(UInt32, dr.width(d)))
     return dr.gather(type(values), values, lane)

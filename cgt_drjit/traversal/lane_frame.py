@@ -294,6 +294,13 @@ def rays_of_lane(values, lane: UInt32, rays_per_lane: int) -> tuple:
     return tuple(dr.gather(type(values), values, first + q) for q in range(rays_per_lane))
 
 
+def one_a_lane(values, n_rays: int, rays_per_lane: int) -> bool:
+    """Whether ``values`` (origins, or records to ignore) hold one entry a lane of
+    ``rays_per_lane`` rays, shared by its rays, rather than one a ray."""
+    return (values is not None and rays_per_lane > 1
+            and dr.width(values) * rays_per_lane == n_rays)  # fmt: skip
+
+
 def gather_lane_rays(
     o: Array3f,
     d: Array3f,
@@ -309,13 +316,13 @@ def gather_lane_rays(
     n_lanes = dr.width(d) // rays_per_lane
     lane = dr.arange(UInt32, n_lanes)
     first_ray = lane * dr.opaque(UInt32, rays_per_lane)
-    if ignore is None or (rays_per_lane > 1 and dr.width(ignore) == n_lanes):
+    if ignore is None or one_a_lane(ignore, dr.width(d), rays_per_lane):
         ignored = (ignore,) * rays_per_lane  # none, or one record a lane
     else:
         ignored = rays_of_lane(ignore, lane, rays_per_lane)
     t_max_of = (Float(dr.inf),) * rays_per_lane if t_max is None else \
         rays_of_lane(t_max, lane, rays_per_lane)  # fmt: skip
-    if rays_per_lane > 1 and not parallel and dr.width(o) == n_lanes:  # one origin a lane
+    if not parallel and one_a_lane(o, dr.width(d), rays_per_lane):
         return LaneRays(o=o, d=rays_of_lane(d, lane, rays_per_lane),
                         active=rays_of_lane(active, lane, rays_per_lane), t_max=t_max_of,
                         ignore=ignored, enlarge=enlarge)  # fmt: skip
