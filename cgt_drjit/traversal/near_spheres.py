@@ -150,7 +150,8 @@ def _list_pass(
         return rec + 1, run_end, count + UInt32(keep)
 
     def row(y: UInt32, z: UInt32, count: UInt32):
-        # The row's run of cells (clipped to the ball and the hemisphere), then its spheres.
+        # The row's run of cells (clipped to the ball, none where wholly behind the tangent
+        # plane), then its spheres.
         x0, cells = _row_run(p, normal, box, behind, y, z, lo.x, hi.x, g)
         first_cell = x0 + g.dims.x * (y + g.dims.y * z)
         rec = dr.gather(UInt32, cell_start, first_cell)
