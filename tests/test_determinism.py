@@ -1,7 +1,7 @@
 """Determinism: a frame is bit-identical across runs and across Dr.Jit thread counts.
 
-Each run builds the grid again (the counting sort files particles with atomic
-increments, whose order could depend on thread scheduling) and renders the frame with
+Each run builds the grid again (the standard grid files its references with atomic
+increments, whose order depends on thread scheduling) and renders the frame with
 ``render()``. ids, depth, normals and rgb must then agree bit for bit (compared as raw
 32-bit patterns, so -0.0 vs +0.0 or a NaN would count) between two runs at the default
 thread count and runs with 1, 2 and all cores (``dr.set_thread_count``; restored
@@ -10,7 +10,8 @@ afterwards), for every method, with a headlight and with soft shadows (rectangle
 
 A scene of duplicated particles puts an exact tie on every hit: the sphere reported
 then depends on the order the traversal meets them, i.e. on the grid's cell order, which
-the sphere-center build makes independent of the thread schedule (``grid/counting_sort.py``);
+the sphere-center build makes independent of the thread schedule (``grid/cell_sort.py``: a
+stable sort by cell);
 on the standard grid the traversals give an exact tie to the lower record (input index).
 
 Sizes: Dr.Jit's LLVM backend splits a kernel into blocks of 16,384 lanes that threads
@@ -115,8 +116,8 @@ def test_02_thread_count_is_restored(restore_threads):
 
 
 def test_03_sphere_center_order_is_the_same_for_every_thread_count(restore_threads):
-    """The counting sort's atomic slots follow the thread schedule; the cell order of the
-    sphere-center grid's particles must not: each cell lists them by input index. (The
+    """The cell order of the sphere-center grid's particles must not follow the thread
+    schedule: each cell lists them by input index (a stable sort). (The
     standard grid's references keep the atomic order; its traversals break exact ties
     by record, which test_01's duplicated particles check.)"""
     ps = scene("polydisperse")

@@ -12,8 +12,8 @@ from drjit.llvm import UInt32
 from jit_checks import compiled_kernels
 
 from cgt_drjit import ParticleSet
-from cgt_drjit.grid import SphereCenterGrid, StandardGrid, counting_sort, resolution
-from cgt_drjit.grid.counting_sort import cell_slots
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution
+from cgt_drjit.grid.cell_sort import cell_starts, sort_by_cell
 from cgt_drjit.grid.layout import cell_coords_numpy, linear_cell_numpy
 from cgt_drjit.grid.particle_data import records_numpy
 
@@ -147,69 +147,45 @@ def test_11b_each_cells_particles_in_input_order(name, lambda_):
     assert np.array_equal(grid.ids.numpy(), np.argsort(cells, kind="stable"))
 
 
-def check_slots(cells: np.ndarray, n_cells: int) -> None:
-    """cell_slots on ``cells``: exact counts, and slots that number each cell's items 0..c-1."""
-    counts, slots = cell_slots(UInt32(cells.astype(np.uint32)), n_cells)
-    counts, slots = counts.numpy(), slots.numpy()
-    assert np.array_equal(counts, np.bincount(cells, minlength=n_cells))
-    assert np.all(slots < counts[cells])
-    assert len(np.unique(cells.astype(np.int64) * len(cells) + slots)) == len(cells)
+def check_sort(cells: np.ndarray, n_cells: int) -> None:
+    """sort_by_cell and cell_starts on ``cells``: numpy's stable argsort, the sorted cells,
+    and the CSR starts of the counts."""
+    ids, key = sort_by_cell(UInt32(cells.astype(np.uint32)), n_cells)
+    starts = cell_starts(key, n_cells)
+    expected = np.argsort(cells, kind="stable")
+    assert np.array_equal(ids.numpy(), expected)
+    assert np.array_equal(key.numpy(), cells[expected])
+    counts = np.bincount(cells, minlength=n_cells)
+    assert np.array_equal(starts.numpy(), np.concatenate([[0], np.cumsum(counts)[:-1]]))
 
 
-@pytest.mark.parametrize("path", ["default", "rounds to the end", "atomic", "one round"])
-def test_11c_cell_slots_unique_in_every_path(path, monkeypatch):
-    """Each item's slot is unique in its cell and below its count, whether the slots come
-    from rounds of plain stores, from atomics, or from both (cells of up to 225 items);
-    and the grid built on them is still the stable sort by cell."""
-    rng = np.random.default_rng(4)
-    if path == "rounds to the end":
-        monkeypatch.setattr(counting_sort, "MAX_SLOT_ROUNDS", 400)
-        monkeypatch.setattr(counting_sort, "MAX_ROUND_OCCUPANCY", 1e9)
-        monkeypatch.setattr(counting_sort, "ROUND_MIN_FRACTION", 1e9)
-    elif path != "default":
-        monkeypatch.setattr(counting_sort, "MAX_SLOT_ROUNDS", 0 if path == "atomic" else 1)
-    for n, n_cells in ((1, 3), (2, 2), (50_000, 60_000), (60_000, 1500), (9000, 40)):
-        check_slots(rng.integers(0, n_cells, n), n_cells)
-    ps = ParticleSet(rng.random((150_000, 3)) * 40, 0.3)
-    grid = SphereCenterGrid.build(ps, lambda_=0.2)
-    cells = linear_cell_numpy(cell_coords_numpy(ps.positions, grid.layout, np.float32),
-                              grid.layout)  # fmt: skip
-    assert np.array_equal(grid.ids.numpy(), np.argsort(cells, kind="stable"))
+@pytest.mark.parametrize(
+    "n, n_cells, layout",
+    [(1, 3, "random"), (2, 2, "random"), (5, 1, "random"), (50_000, 60_000, "random"),
+     (60_000, 1500, "random"), (9000, 40, "random"), (160_000, 20_000, "sorted"),
+     (160_000, 20_000, "reversed"), (100_000, 5_000_000, "random"), (3000, 2048, "random"),
+     (3000, 2049, "random")],
+)  # fmt: skip
+def test_11c_sort_by_cell_is_stable_for_any_pass_count(n, n_cells, layout):
+    """The radix sort equals numpy's stable argsort for one pass (up to 2048 cells), two
+    and three (5M cells), for crowded cells (225 and 8 items a cell), sparse ones, and input
+    already sorted or reversed; empty cells take the next filled one's start."""
+    cells = np.random.default_rng(n + n_cells).integers(0, n_cells, n)
+    if layout != "random":
+        cells = np.sort(cells)[:: 1 if layout == "sorted" else -1]
+    check_sort(cells, n_cells)
 
 
-def test_11d_rounds_stop_where_cells_are_crowded():
-    """About one item an occupied cell: rounds until few are left; eight: the first only,
-    then atomics (every cell would need eight rounds over all the items)."""
-    rng = np.random.default_rng(5)
-    for per_cell, expected in ((1, range(3, 6)), (8, range(1, 2))):
-        cells = rng.integers(0, 100_000 // per_cell, 100_000).astype(np.uint32)
-        counts, slots, rounds = counting_sort._slots(UInt32(cells), 100_000 // per_cell,
-                                                     counting_sort.MAX_SLOT_ROUNDS)  # fmt: skip
-        assert rounds in expected, (per_cell, rounds)
-        assert np.array_equal(counts.numpy(), np.bincount(cells, minlength=100_000 // per_cell))
+def test_11d_sort_by_cell_of_nothing():
+    ids, key = sort_by_cell(UInt32(), 7)
+    assert dr.width(ids) == 0 and dr.width(key) == 0
+    assert np.array_equal(cell_starts(key, 7).numpy(), np.zeros(7, np.uint32))
 
 
-def test_11d2_crowded_input_in_spatial_order_skips_the_rounds():
-    """Sorted input whose cells hold 8 items each looks crowded from its first items, and
-    takes atomics alone; the same cells in random order, or sparse sorted ones, do not."""
-    rng = np.random.default_rng(7)
-    crowded = np.sort(rng.integers(0, 20_000, 160_000)).astype(np.uint32)
-    sparse = np.sort(rng.integers(0, 200_000, 160_000)).astype(np.uint32)
-
-    def looks_crowded(cells: np.ndarray, n_cells: int) -> bool:
-        return counting_sort._looks_crowded(UInt32(cells), dr.empty(UInt32, n_cells))
-
-    assert looks_crowded(crowded, 20_000)
-    assert not looks_crowded(rng.permutation(crowded), 20_000)
-    assert not looks_crowded(sparse, 200_000)
-    for cells, n_cells in ((crowded, 20_000), (sparse, 200_000)):
-        check_slots(cells.astype(np.int64), n_cells)
-
-
-def test_11e_builds_with_and_without_atomic_slots_compile_once():
-    """Whether atomics follow the rounds depends on the data (a lattice, one particle a
-    cell, needs none; crowded cells do): in a fresh process the build after the first
-    compiles (or loads from disk) no kernel, in either order."""
+def test_11e_builds_of_any_data_compile_once():
+    """Builds of unlike data (a lattice, one particle a cell, few cells: one radix pass;
+    crowded cells; the same points shuffled, two passes): in a fresh process the build
+    after the first compiles (or loads from disk) no kernel, in either order."""
     script = """
 import sys
 import drjit as dr, numpy as np

@@ -1,12 +1,11 @@
 """The paper's sphere-center grid: each particle stored once, in the cell of its centre.
 
-Build = counting sort by scatter, in three Dr.Jit phases (Table IV's columns):
+Build = a sort by cell, in three Dr.Jit phases (Table IV's columns):
 
-* insert: cell of each centre, the count of each cell and a slot unique inside it for
-  each particle (``counting_sort.cell_slots``: mostly plain stores, few atomics);
-* merge: exclusive prefix sum of the counts (CSR ``cell_start[ncells+1]``),
-  the input ids in cell order (``counting_sort.cell_order``), then each 8-float
-  record stored at its place;
+* insert: the cell of each centre, and the particles sorted by cell, each cell's in input
+  order (``cell_sort.sort_by_cell``: a stable radix sort, two passes up to 4M cells);
+* merge: the CSR cell starts from the sorted cells (``cell_sort.cell_starts``), then each
+  8-float record stored at its place;
 * macrocells: count and attribute min/max per M^3 block, reduced run by run from
   the cell order (``macrocells.macrocells_of_cell_order``: no atomics).
 
@@ -23,7 +22,7 @@ import drjit as dr
 from drjit.llvm import Float, UInt32
 
 from .base import BuildInput, GridBase
-from .counting_sort import cell_order, cell_slots
+from .cell_sort import cell_starts, sort_by_cell
 from .layout import cell_coords, linear_cell
 from .macrocells import macrocells_of_cell_order
 from .particle_data import RECORD_FLOATS
@@ -41,20 +40,22 @@ class SphereCenterGrid(GridBase):
 
     @classmethod
     def build_phases(cls, job: BuildInput) -> dict[str, Any]:
-        """Counting-sort ``n`` input-order records into ``layout``'s cells."""
-        # Insert: the cell of each centre, and the particle's slot in it.
+        """Sort ``n`` input-order records into ``layout``'s cells, each cell's in input order."""
+        # Insert: the cell of each centre, and the particles sorted by it.
         g, n, index, record, timer = job.g, job.n, job.index, job.record, job.timer
         cell_xyz = cell_coords(dr.llvm.Array3f(record[0], record[1], record[2]), g)
         cell = linear_cell(cell_xyz, g)
-        counts, slot = cell_slots(cell, job.layout.ncells + 1)
-        timer.stop("insert", counts, slot, cell)
+        dr.eval(cell)
+        ids, sorted_cell = sort_by_cell(cell, job.layout.ncells + 1)
+        timer.stop("insert", ids, sorted_cell)
 
-        # Merge: CSR cell starts, the input ids in cell order (each cell's by input index:
-        # the slots follow the thread schedule), then each record stored at its place. (Read
-        # in input order and stored there, not gathered by id: 1M uniform spheres, 2-core
-        # AMD EPYC, 10.2 ms against 18.2, stores not waiting on their cache misses as loads do.)
-        cell_start = dr.prefix_sum(counts)
-        ids, place = cell_order(index, cell, slot, counts, cell_start)
+        # Merge: CSR cell starts, then each record stored at its place. (Read in input
+        # order and stored there, not gathered by id: 1M uniform spheres, 2-core AMD EPYC,
+        # 10.2 ms against 18.2, stores not waiting on their cache misses as loads do.)
+        cell_start = cell_starts(sorted_cell, job.layout.ncells + 1)
+        place = dr.empty(UInt32, n)
+        dr.scatter(place, index, ids)
+        dr.eval(cell_start, place)
         sorted_records = dr.empty(Float, RECORD_FLOATS * n)
         dr.scatter(sorted_records, record, place)
         timer.stop("merge", cell_start, sorted_records, ids)
