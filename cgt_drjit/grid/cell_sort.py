@@ -2,7 +2,7 @@
 cell lists its particles in input order (the same grid whatever the thread count).
 
 A least-significant-digit radix sort over the cell index: ``RADIX_BITS`` bits a pass (two
-passes up to 4M cells, three up to 8G), each pass Dr.Jit's stable bucket permutation of one
+passes up to 4M cells, three beyond), each pass Dr.Jit's stable bucket permutation of one
 digit (``dr.detail.block_mkperm``, the primitive under ``dr.argsort``, which always sorts
 all 32 bits in three passes) and the gathers that apply it. The cells' CSR starts then come
 from the sorted cells themselves: each run of equal cells stores where it begins, and an
@@ -11,8 +11,9 @@ empty cell takes the start of the next filled one (a reversed prefix minimum).
 This replaced a counting sort whose slots came from rounds of plain stores and from
 atomics, each cell's items then ranked by index to undo the thread schedule. Whole builds
 against it, 10 alternating in one process, the same grids bit for bit, 2-core Zen 3 EPYC:
-1M uniform spheres 0.832x (0.738-0.957), JP8 0.876x (0.831-0.911), Cylinder 0.939x
-(0.780-0.975). (``dr.argsort`` of 1M cells took 20.0 ms, 17.95-22.58; one bucket per cell,
+1M uniform spheres 0.832x (0.738-0.957) and 0.752x (0.699-0.795) in two runs, JP8 0.876x
+(0.831-0.911) and 0.832x (0.775-0.850); small scenes about even (Cylinder 0.939x and
+1.037x, the LAMMPS heap 0.940x, the slab 0.963x). (``dr.argsort`` of 1M cells took 20.0 ms, 17.95-22.58; one bucket per cell,
 1M buckets in a single ``block_mkperm``, 42.6 ms; a pass of 2048 buckets 3.85 ms.)
 """
 
