@@ -13,8 +13,9 @@ atomics, each cell's items then ranked by index to undo the thread schedule. Who
 against it, 10 alternating in one process, the same grids bit for bit, 2-core Zen 3 EPYC:
 1M uniform spheres 0.832x (0.738-0.957) and 0.752x (0.699-0.795) in two runs, JP8 0.876x
 (0.831-0.911) and 0.832x (0.775-0.850); small scenes about even (Cylinder 0.939x and
-1.037x, the LAMMPS heap 0.940x, the slab 0.963x). (``dr.argsort`` of 1M cells took 20.0 ms, 17.95-22.58; one bucket per cell,
-1M buckets in a single ``block_mkperm``, 42.6 ms; a pass of 2048 buckets 3.85 ms.)
+1.037x, the LAMMPS heap 0.940x, the slab 0.963x). (``dr.argsort`` of 1M cells took 20.0
+ms, 17.95-22.58; one bucket per cell, 1M buckets in a single ``block_mkperm``, 42.6 ms; a
+pass of 2048 buckets 3.85 ms.)
 """
 
 from __future__ import annotations
