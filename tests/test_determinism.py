@@ -10,8 +10,8 @@ afterwards), for every method, with a headlight and with soft shadows (rectangle
 
 A scene of duplicated particles puts an exact tie on every hit: the sphere reported
 then depends on the order the traversal meets them, i.e. on the grid's cell order, which
-the sphere-center build makes independent of the thread schedule (``grid/cell_sort.py``: a
-stable sort by cell);
+the sphere-center build makes independent of the thread schedule (a stable sort by cell:
+``grid/cell_sort.py``, or ``grid/counting_sort.py`` above 3M particles);
 on the standard grid the traversals give an exact tie to the lower record (input index).
 
 Sizes: Dr.Jit's LLVM backend splits a kernel into blocks of 16,384 lanes that threads

@@ -12,8 +12,9 @@ from drjit.llvm import UInt32
 from jit_checks import compiled_kernels
 
 from cgt_drjit import ParticleSet
-from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid, counting_sort, resolution, sphere_center
 from cgt_drjit.grid.cell_sort import cell_starts, sort_by_cell
+from cgt_drjit.grid.counting_sort import cell_slots
 from cgt_drjit.grid.layout import cell_coords_numpy, linear_cell_numpy
 from cgt_drjit.grid.particle_data import records_numpy
 
@@ -182,15 +183,95 @@ def test_11d_sort_by_cell_of_nothing():
     assert np.array_equal(cell_starts(key, 7).numpy(), np.zeros(7, np.uint32))
 
 
-def test_11e_builds_of_any_data_compile_once():
-    """Builds of unlike data (a lattice, one particle a cell, few cells: one radix pass;
-    crowded cells; the same points shuffled, two passes): in a fresh process the build
-    after the first compiles (or loads from disk) no kernel, in either order."""
+def check_slots(cells: np.ndarray, n_cells: int) -> None:
+    """cell_slots on ``cells``: exact counts, and slots that number each cell's items 0..c-1."""
+    counts, slots = cell_slots(UInt32(cells.astype(np.uint32)), n_cells)
+    counts, slots = counts.numpy(), slots.numpy()
+    assert np.array_equal(counts, np.bincount(cells, minlength=n_cells))
+    assert np.all(slots < counts[cells])
+    assert len(np.unique(cells.astype(np.int64) * len(cells) + slots)) == len(cells)
+
+
+@pytest.mark.parametrize("path", ["default", "rounds to the end", "atomic", "one round"])
+def test_11g_cell_slots_unique_in_every_path(path, monkeypatch):
+    """The counting sort (the build's above RADIX_MAX_PARTICLES): each item's slot is unique
+    in its cell and below its count, whether the slots come from rounds of plain stores,
+    from atomics, or from both (cells of up to 225 items); and the grid built on them is
+    still the stable sort by cell."""
+    rng = np.random.default_rng(4)
+    if path == "rounds to the end":
+        monkeypatch.setattr(counting_sort, "MAX_SLOT_ROUNDS", 400)
+        monkeypatch.setattr(counting_sort, "MAX_ROUND_OCCUPANCY", 1e9)
+        monkeypatch.setattr(counting_sort, "ROUND_MIN_FRACTION", 1e9)
+    elif path != "default":
+        monkeypatch.setattr(counting_sort, "MAX_SLOT_ROUNDS", 0 if path == "atomic" else 1)
+    for n, n_cells in ((1, 3), (2, 2), (50_000, 60_000), (60_000, 1500), (9000, 40)):
+        check_slots(rng.integers(0, n_cells, n), n_cells)
+    monkeypatch.setattr(sphere_center, "RADIX_MAX_PARTICLES", 0)
+    ps = ParticleSet(rng.random((150_000, 3)) * 40, 0.3)
+    grid = SphereCenterGrid.build(ps, lambda_=0.2)
+    cells = linear_cell_numpy(cell_coords_numpy(ps.positions, grid.layout, np.float32),
+                              grid.layout)  # fmt: skip
+    assert np.array_equal(grid.ids.numpy(), np.argsort(cells, kind="stable"))
+
+
+def test_11h_rounds_stop_where_cells_are_crowded():
+    """About one item an occupied cell: rounds until few are left; eight: the first only,
+    then atomics (every cell would need eight rounds over all the items)."""
+    rng = np.random.default_rng(5)
+    for per_cell, expected in ((1, range(3, 6)), (8, range(1, 2))):
+        cells = rng.integers(0, 100_000 // per_cell, 100_000).astype(np.uint32)
+        counts, slots, rounds = counting_sort._slots(UInt32(cells), 100_000 // per_cell,
+                                                     counting_sort.MAX_SLOT_ROUNDS)  # fmt: skip
+        assert rounds in expected, (per_cell, rounds)
+        assert np.array_equal(counts.numpy(), np.bincount(cells, minlength=100_000 // per_cell))
+
+
+def test_11i_crowded_input_in_spatial_order_skips_the_rounds():
+    """Sorted input whose cells hold 8 items each looks crowded from its first items, and
+    takes atomics alone; the same cells in random order, or sparse sorted ones, do not."""
+    rng = np.random.default_rng(7)
+    crowded = np.sort(rng.integers(0, 20_000, 160_000)).astype(np.uint32)
+    sparse = np.sort(rng.integers(0, 200_000, 160_000)).astype(np.uint32)
+
+    def looks_crowded(cells: np.ndarray, n_cells: int) -> bool:
+        return counting_sort._looks_crowded(UInt32(cells), dr.empty(UInt32, n_cells))
+
+    assert looks_crowded(crowded, 20_000)
+    assert not looks_crowded(rng.permutation(crowded), 20_000)
+    assert not looks_crowded(sparse, 200_000)
+    for cells, n_cells in ((crowded, 20_000), (sparse, 200_000)):
+        check_slots(cells.astype(np.int64), n_cells)
+
+
+@pytest.mark.parametrize("name", ["uniform", "polydisperse", "one-point", "flat", "line"])
+def test_11f_radix_and_counting_sorts_build_the_same_grid(name, monkeypatch):
+    """Above RADIX_MAX_PARTICLES the build sorts by counting instead of by radix: both give
+    the same grid bit for bit (ids, cell starts, records, macrocells), crowded cells too."""
+    ps = SCENES[name]()
+    built = []
+    for limit in (10**9, 0):
+        monkeypatch.setattr(sphere_center, "RADIX_MAX_PARTICLES", limit)
+        grid = SphereCenterGrid.build(ps, lambda_=4.0)
+        m = grid.macrocells.numpy()
+        built.append([grid.ids.numpy(), grid.cell_start.numpy(), grid.records.numpy(),
+                      m["count"], *m["vmin"], *m["vmax"]])  # fmt: skip
+    for a, b in zip(*built, strict=True):
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("sort", ["radix", "counting"])
+def test_11e_builds_of_any_data_compile_once(sort):
+    """Builds of unlike data (a lattice, one particle a cell, few cells: one radix pass and
+    no atomic slots; crowded cells, atomic slots; the same points shuffled, two passes): in
+    a fresh process the build after the first compiles (or loads from disk) no kernel, in
+    either order, by either sort."""
     script = """
 import sys
 import drjit as dr, numpy as np
 from cgt_drjit import ParticleSet
-from cgt_drjit.grid import SphereCenterGrid
+from cgt_drjit.grid import SphereCenterGrid, sphere_center
+sphere_center.RADIX_MAX_PARTICLES = LIMIT
 lattice = np.stack(np.meshgrid(*[np.arange(20.0)] * 3), -1).reshape(-1, 3)
 pos = np.random.default_rng(6).random((20_000, 3)) * [30, 20, 10]
 scenes = {"lattice": (ParticleSet(lattice, 0.3), 64.0),
@@ -206,7 +287,8 @@ history = dr.kernel_history((dr.KernelType.JIT,))
 print(len(history), sum(1 for k in history if not k["cache_hit"] or k["cache_disk"]))
 """
     for order in (("lattice", "crowded"), ("crowded", "shuffled"), ("shuffled", "lattice")):
-        out = subprocess.run([sys.executable, "-c", script, *order], capture_output=True,
+        code = script.replace("LIMIT", str(10**9 if sort == "radix" else 0))
+        out = subprocess.run([sys.executable, "-c", code, *order], capture_output=True,
                              text=True, timeout=300, check=True).stdout  # fmt: skip
         launched, fresh = map(int, out.split()[-2:])
         assert launched > 0 and fresh == 0, f"{order}: {fresh} of {launched} kernels compiled"

@@ -8,14 +8,14 @@ all 32 bits in three passes) and the gathers that apply it. The cells' CSR start
 from the sorted cells themselves: each run of equal cells stores where it begins, and an
 empty cell takes the start of the next filled one (a reversed prefix minimum).
 
-This replaced a counting sort whose slots came from rounds of plain stores and from
-atomics, each cell's items then ranked by index to undo the thread schedule. Whole builds
-against it, 10 alternating in one process, the same grids bit for bit, 2-core Zen 3 EPYC:
-1M uniform spheres 0.832x (0.738-0.957) and 0.752x (0.699-0.795) in two runs, JP8 0.876x
-(0.831-0.911) and 0.832x (0.775-0.850); small scenes about even (Cylinder 0.939x and
-1.037x, the LAMMPS heap 0.940x, the slab 0.963x). (``dr.argsort`` of 1M cells took 20.0
-ms, 17.95-22.58; one bucket per cell, 1M buckets in a single ``block_mkperm``, 42.6 ms; a
-pass of 2048 buckets 3.85 ms.)
+It takes the place of the counting sort (``counting_sort.py``) up to
+``sphere_center.RADIX_MAX_PARTICLES`` particles: whole builds took 0.75-0.88x the time on
+1M uniform spheres and JP8, but 1.22x on 7.2M particles and 1.68x on 34.9M, where each
+pass's random gathers of whole arrays wait on memory (figures in ``sphere_center.py``).
+(``dr.argsort`` of 1M cells took 20.0 ms, 17.95-22.58; one bucket per cell, 1M buckets in a
+single ``block_mkperm``, 42.6 ms; a pass of 2048 buckets 3.85 ms. Gathering the cell and
+the index packed in one 8-byte value a pass: 0.73x the sort's time at 7.2M and 0.68x at
+34.9M, but 1.18x at 1M: not kept.)
 """
 
 from __future__ import annotations
