@@ -133,11 +133,11 @@ def test_11_records_are_the_input_in_cell_order(name):
 @pytest.mark.parametrize("lambda_", [1.0, 8.0])
 @pytest.mark.parametrize("name", ["uniform", "one-point", "flat", "line", "200k"])
 def test_11b_each_cells_particles_in_input_order(name, lambda_):
-    """The counting sort's order is a stable sort by cell: numpy's stable argsort of the
-    float32 cells, whatever order the atomic slots came in (dense cells included: 8 a
-    cell, and 50 coincident centres in one). Only a scene of many Dr.Jit blocks (200k
-    particles in random order) has threads race for a cell: its atomic slots alone
-    misplaced 624 particles at lambda 8 (measured)."""
+    """The build's order is a stable sort by cell: numpy's stable argsort of the float32
+    cells (dense cells included: 8 a cell, and 50 coincident centres in one; these sizes
+    take the radix sort, test_11f and test_11g the counting sort, whose atomic slots alone
+    misplaced 624 of the 200k particles at lambda 8, measured, where threads race for a
+    cell)."""
     if name == "200k":
         ps = ParticleSet(np.random.default_rng(0).random((200_000, 3)) * 50, 0.3)
     else:
