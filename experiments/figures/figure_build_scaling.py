@@ -1,7 +1,7 @@
 """figures/build_scaling.png: grid build time against particle count (log-log, fitted slope)
 for the sphere-center and the standard grid, uniform random spheres, all cores.
 
-A slope of 1 is linear scaling (a counting sort); below 1 at small N means fixed costs
+A slope of 1 is linear scaling (a sort by cell); below 1 at small N means fixed costs
 (kernel launches) dominate. Writes paper_tables/build_scaling.{json,md} too.
 """
 
