@@ -13,7 +13,9 @@ for one hit point. Here:
    are walked row by row (a row of cells is one contiguous range of records);
 2. **rays** (:func:`trace_near`), a lane per ``lane_rays`` rays of one origin: each listed
    sphere is fetched once for the lane's rays and intersected with each (the same float32
-   test as every traversal), until every ray of the lane has a hit.
+   test as every traversal), until every ray of the lane has a hit. (Reading the lists and
+   the cell starts in pairs, as the traversals do on AMD's AVX2 cores, took 1.05x the AO
+   pass on JP8, 1.022-1.061, and 1.04x on Cylinder: not kept.)
 
 The lists are conservative (float32 slack on the reach and the plane), so a ray is open
 exactly where CGT's any-hit finds nothing: the same booleans, bit for bit
