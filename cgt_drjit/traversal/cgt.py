@@ -233,6 +233,9 @@ def first_pass(
         rays, packet, scene, flat=options.flat, any_hit=options.any_hit, stats=options.stats,
         lane_work=options.lane_work,
     )  # fmt: skip
+    if options.any_hit:  # inactive rays report no record
+        nearest = _Nearest(t=nearest.t, record=tuple(
+            dr.select(rq == SETTLED, UInt32(NO_HIT), rq) for rq in nearest.record))  # fmt: skip
     # One kernel for the traversal loop and all its outputs, then rays back in their order.
     dr.eval(nearest, handled, counters)
     t, record, retry = rays_of_lanes(nearest.t, nearest.record, handled, active, n_rays)
@@ -493,7 +496,7 @@ def _traverse(
     """
     lane, d_k, n_slices, handled = lane_setup(rays, packet, scene.g)
     nearest = _Nearest(t=tuple(Float(tq) for tq in rays.t_max),
-                       record=tuple(UInt32(NO_HIT) for _ in rays.d))  # fmt: skip
+                       record=_first_records(rays, any_hit))  # fmt: skip
     counters = new_counters(stats, lane_work)
     box = Mailbox.empty(scene.mailbox)  # records the lane dealt with last (standard grid)
     walk = _SliceWalk(i=Int32(0), slab_next=Int32(0))
@@ -511,7 +514,7 @@ def _traverse(
                 lane, rays, scene, p, nearest, box, counters, pending
             )
             p = dr.select(pending, p + 1, p)
-            alive = _still(alive, nearest, rays, any_hit)  # any-hit rays: each has one, done
+            alive = _still(alive, nearest, any_hit)  # any-hit rays: each has one, done
             # -- advance step: a lane with nothing pending moves to its next slice ...
             if ~pending & (cb > cells.cb1):
                 walk, cells, ca, cb, done, counters = _enter_slice(
@@ -529,10 +532,10 @@ def _traverse(
             )
             # -- cell loop: rows along B, each one run of cells along A (cut at macrocells
             #    with run_macrocells)
-            while _still(cb <= cells.cb1, nearest, rays, any_hit):
+            while _still(cb <= cells.cb1, nearest, any_hit):
                 p, p_end, ca, cb, counters = _next_run(lane, cells, ca, cb, scene, counters)
                 # -- sphere loop: cull mask, then intersection
-                while _still(p < p_end, nearest, rays, any_hit):
+                while _still(p < p_end, nearest, any_hit):
                     nearest, box, counters = _visit_sphere(
                         lane, rays, scene, p, nearest, box, counters, Bool(True)
                     )
@@ -609,15 +612,31 @@ def _visit_sphere(
     return nearest, box, counters
 
 
-def _still(more: Bool, nearest: _Nearest, rays: LaneRays, any_hit: bool) -> Bool:
+def _still(more: Bool, nearest: _Nearest, any_hit: bool) -> Bool:
     """``more`` work in the current slice, and, for any-hit rays, a real ray without a
-    hit yet: a lane whose rays all have one leaves the slice at once, not at its end."""
+    hit yet (inactive ones start SETTLED): a lane whose rays all have one leaves the slice
+    at once, not at its end."""
     if not any_hit:
         return more
     open_ = Bool(False)
-    for record, real in zip(nearest.record, rays.active, strict=True):
-        open_ |= real & (record == NO_HIT)
+    for record in nearest.record:  # inactive rays start settled (_first_records)
+        open_ |= record == NO_HIT
     return more & open_
+
+
+SETTLED = 0xFFFFFFFE  # an inactive any-hit ray's record until the traversal ends (no record)
+
+
+def _first_records(rays: LaneRays, any_hit: bool) -> tuple:
+    """Each ray's record before the traversal: none; inactive any-hit rays SETTLED, so
+    that the loop's test of open rays needs no mask of the real ones (which then leave the
+    loop's registers). Shadowed frames, JP8 1024^2, 4x4 samples, 8 rays a lane, 9
+    interleaved rounds, the same images: 0.966x (0.946-1.005) and 0.958x (0.827-1.016) in
+    the other order; 4 a lane 0.987x (0.898-1.040), Cylinder 0.989x (0.842-1.111): within
+    noise."""
+    if any_hit:
+        return tuple(dr.select(aq, UInt32(NO_HIT), UInt32(SETTLED)) for aq in rays.active)
+    return tuple(UInt32(NO_HIT) for _ in rays.d)
 
 
 def _all_done(
