@@ -230,9 +230,8 @@ def first_pass(
         any_hit=options.any_hit,
     )  # fmt: skip
     nearest, counters, handled = _traverse(
-        rays, packet, scene, flat=options.flat, any_hit=options.any_hit, stats=options.stats,
-        lane_work=options.lane_work,
-    )  # fmt: skip
+        rays, packet, scene, flat=options.flat, stats=options.stats, lane_work=options.lane_work
+    )
     if options.any_hit:  # inactive rays report no record
         nearest = _Nearest(t=nearest.t, record=tuple(
             dr.select(rq == SETTLED, UInt32(NO_HIT), rq) for rq in nearest.record))  # fmt: skip
@@ -477,7 +476,6 @@ def _traverse(
     scene: _Scene,
     *,
     flat: bool,
-    any_hit: bool,
     stats: bool,
     lane_work: bool,
 ) -> tuple[_Nearest, dict[str, UInt32], Bool]:
@@ -494,6 +492,7 @@ def _traverse(
     Returns per ray the nearest t and record, the counters by name, and whether the lane
     could trace its rays.
     """
+    any_hit = scene.any_hit
     lane, d_k, n_slices, handled = lane_setup(rays, packet, scene.g)
     nearest = _Nearest(t=tuple(Float(tq) for tq in rays.t_max),
                        record=_first_records(rays, any_hit))  # fmt: skip

@@ -352,30 +352,32 @@ def rays_of_lanes(
     t: tuple, record: tuple, handled: Bool, active: Bool, n_rays: int
 ) -> tuple[Float, UInt32, Bool]:
     """Lane results back in ray order: each ray's t and record, and whether it must be
-    traced again (its lane's own rays disagreed in sign on the major axis). 4 or 8 rays
-    a lane write their consecutive entries as one or two packets."""
-    rays_per_lane = len(t)
-    if rays_per_lane == 1:  # a lane of one ray always agrees with itself
+    traced again (its lane's own rays disagreed in sign on the major axis)."""
+    if len(t) == 1:  # a lane of one ray always agrees with itself
         return t[0], record[0], Bool(False)
+    again = to_ray_order((~handled,) * len(t), n_rays)
+    return to_ray_order(t, n_rays), to_ray_order(record, n_rays), again & active
+
+
+def to_ray_order(values: tuple, n_rays: int):
+    """A lane's value for each of its rays (one array each, one entry a lane) as one array
+    in ray order: 4 or 8 rays a lane as one or two packet stores a lane, other counts by a
+    gather a ray (one, where all the lane's rays share the value)."""
+    rays_per_lane, kind = len(values), type(values[0])
+    if rays_per_lane == 1:
+        return values[0]
     if rays_per_lane % 4 == 0:
         k = rays_per_lane // 4
         lane = dr.arange(UInt32, n_rays // rays_per_lane)
-        t_ray, record_ray, again = (
-            dr.empty(Float, n_rays),
-            dr.empty(UInt32, n_rays),
-            dr.empty(Bool, n_rays),
-        )
+        out = dr.empty(kind, n_rays)
         for j in range(k):
-            quad = slice(4 * j, 4 * j + 4)
-            dr.scatter(t_ray, Array4f(*t[quad]), lane * k + j)
-            dr.scatter(record_ray, Array4u(*record[quad]), lane * k + j)
-            dr.scatter(again, Array4b(*(~handled,) * 4), lane * k + j)
-        return t_ray, record_ray, again & active
+            dr.scatter(out, _PACKETS[kind](*values[4 * j : 4 * j + 4]), lane * k + j)
+        return out
     ray = dr.arange(UInt32, n_rays)
     lane_of_ray, q_of_ray = Divisor(rays_per_lane).divmod(ray)
-    t_ray = dr.gather(Float, t[0], lane_of_ray)
-    record_ray = dr.gather(UInt32, record[0], lane_of_ray)
+    out = dr.gather(kind, values[0], lane_of_ray)
+    if all(v is values[0] for v in values):
+        return out
     for q in range(1, rays_per_lane):
-        t_ray = dr.select(q_of_ray == q, dr.gather(Float, t[q], lane_of_ray), t_ray)
-        record_ray = dr.select(q_of_ray == q, dr.gather(UInt32, record[q], lane_of_ray), record_ray)
-    return t_ray, record_ray, dr.gather(Bool, ~handled, lane_of_ray) & active
+        out = dr.select(q_of_ray == q, dr.gather(kind, values[q], lane_of_ray), out)
+    return out

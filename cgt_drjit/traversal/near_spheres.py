@@ -35,13 +35,13 @@ from dataclasses import dataclass
 
 import drjit as dr
 import numpy as np
-from drjit.llvm import Array3f, Array4b, Bool, Float, UInt32
+from drjit.llvm import Array3f, Bool, Float, UInt32
 
 from ..grid.layout import GridParams, cell_coords
 from ..grid.particle_data import fetch_sphere
 from .intersect import intersect_sphere
 from .kernel_grid import KernelGrid
-from .lane_frame import rays_of_lane
+from .lane_frame import rays_of_lane, to_ray_order
 from .macrocell_skip import MacrocellSkip, in_range
 
 FIRST_CAPACITY = 32  # list entries an origin, before a pass has seen the longest list
@@ -247,20 +247,6 @@ def trace_near(
         body=body,
         labels=("j", *(f"open{k}" for k in range(lane_rays))),
     )
-    return _per_ray(tuple(open_), lane, n_rays)
-
-
-def _per_ray(open_: tuple, lane: UInt32, n_rays: int) -> Bool:
-    """A lane's per-ray results back in ray order (4 a packet store where they come in 4s)."""
-    lane_rays = len(open_)
-    if lane_rays == 1:
-        return open_[0]
-    dr.eval(*open_)  # the loop once, its outputs together (not a loop per scatter)
-    out = dr.empty(Bool, n_rays)
-    if lane_rays % 4 == 0:
-        for j in range(lane_rays // 4):
-            dr.scatter(out, Array4b(*open_[4 * j : 4 * j + 4]), lane * (lane_rays // 4) + j)
-    else:
-        for k, open_k in enumerate(open_):
-            dr.scatter(out, open_k, lane * lane_rays + k)
-    return out
+    if lane_rays > 1:
+        dr.eval(*open_)  # the loop once, its outputs together (not a loop per store)
+    return to_ray_order(tuple(open_), n_rays)
