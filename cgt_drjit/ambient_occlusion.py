@@ -15,7 +15,7 @@ for every ray): in two phases (``traversal/near_spheres.py``: each hit's spheres
 D + r in its hemisphere are listed once, then its rays are tested against that list, four
 a Dr.Jit lane), or by the shadow rays' CGT kernel, one ray a lane (``AO_RAYS_PER_LANE``;
 four a lane make a frustum as wide as the hemisphere). ``auto``, the default, takes the
-lists where they were measured faster (from 4 rays a hit, D up to 6 mean radii).
+lists where they were measured faster (from 4 rays a hit, D up to 6 r_max).
 
 Sample sets: a frame traces ``sets`` sets of n x n samples, starting at set ``first_set``;
 set k's offsets depend only on k, so K frames of one set each (``first_set`` 0..K-1) see
@@ -67,7 +67,7 @@ from .hit_rays import (
 from .int_division import Divisor
 from .traversal import Hits
 from .traversal.kernel_grid import kernel_grid
-from .traversal.macrocell_skip import skip_test
+from .traversal.macrocell_skip import range_triples, skip_test
 from .traversal.near_spheres import Origins, near_lists, trace_near
 
 if TYPE_CHECKING:
@@ -88,12 +88,12 @@ AO_RAYS_PER_LANE = 1
 # (the default) takes the lists where they were measured faster. JP8 at 1024^2, 2-core Zen
 # 3, lists over CGT (the whole AO pass, 7 interleaved rounds, the same AO; two runs agree):
 # 1x1 rays 2.06x (one list serves one ray), 2x2 0.84x, 3x3 0.57x, 4x4 0.385x, 8x8 0.26x at
-# the default D; at 4x4, D = 2 mean radii 0.23x, 6 radii 0.65x, 8 radii 0.945x (near even;
-# the listed ball grows as D^3, a ray's cells as D).
+# the default D; at 4x4, D = 2 radii 0.23x, 6 radii 0.65x, 8 radii 0.945x (near even; JP8's
+# radii all equal r_max; the listed ball grows as D^3, a ray's cells as D).
 AO_METHODS = ("auto", "lists", "cgt")
 AO_METHOD = "auto"
 LISTS_MIN_RAYS = 4  # auto: lists from this many rays a hit on ...
-LISTS_MAX_DISTANCE_RADII = 6.0  # ... up to this reach, in mean radii
+LISTS_MAX_DISTANCE_RADII = 6.0  # ... up to this reach, in r_max (known without a read)
 AO_LIST_RAYS_PER_LANE = 4  # rays a lane tests against its hit's list (each sphere read once)
 _SAMPLING_OPTIONS = ("sets", "first_set", "seed", "rays_per_lane", "key")  # ao_rays' keywords
 _TRAVERSAL_OPTIONS = ("culling", "ranges", "range_macrocells", "frozen", "method")
@@ -229,13 +229,14 @@ def resolve_ao_method(
 ) -> str:
     """ "lists" or "cgt" for ``method`` (see :data:`AO_METHODS`): the standard grid always
     takes CGT; "auto" takes the lists from LISTS_MIN_RAYS rays a hit (the slots of its
-    layout) up to a reach of LISTS_MAX_DISTANCE_RADII mean radii."""
+    layout) up to a reach of LISTS_MAX_DISTANCE_RADII times r_max (the listed box's
+    margin; known on the host, where the mean radius would read every record back)."""
     if method not in AO_METHODS:
         raise ValueError(f"ambient occlusion: method {method!r}; expected one of {AO_METHODS}")
     if not isinstance(grid, SphereCenterGrid):
         return "cgt"
     if method == "auto":
-        near = distance <= LISTS_MAX_DISTANCE_RADII * mean_radius(grid) * (1 + 1e-6)
+        near = distance <= LISTS_MAX_DISTANCE_RADII * grid.r_max * (1 + 1e-6)
         return "lists" if rays_per_hit >= LISTS_MIN_RAYS and near else "cgt"
     return method
 
@@ -247,10 +248,9 @@ def _trace_ao_lists(
     (None where the lists would not fit their memory budget: ``near_lists``)."""
     rays = ao.rays
     view = kernel_grid(grid)
-    triples = tuple((k, float(a), float(b)) for k, (a, b) in sorted((ranges or {}).items()))
     origins = Origins(point=rays.slot_point, normal=rays.slot_normal, leaves=rays.slot_record)
     cache = grid.__dict__.setdefault("_near_capacity", {})
-    lists = near_lists(view, origins, ao.distance, skip_test(view, triples), cache)
+    lists = near_lists(view, origins, ao.distance, skip_test(view, range_triples(ranges)), cache)
     if lists is None:
         return None
     lane_rays = rays.lane_rays

@@ -75,8 +75,8 @@ ao_set             int     0         index of the frame's first AO sample set (p
 ao_method          str     "auto"    how AO rays are traced: "lists" (each hit's nearby
                                      spheres listed once, then its rays against them;
                                      sphere-center grid), "cgt" (a CGT packet a ray) or
-                                     "auto" (lists from 2x2 rays a hit up to D = 6 mean
-                                     radii, where they were faster); the same AO each way
+                                     "auto" (lists from 2x2 rays a hit up to D = 6 r_max,
+                                     where they were faster); the same AO each way
 ambient            float   0.15      ambient term
 background         RGB     white     colour of pixels that hit nothing
 =================  ======  ========  ===================================================

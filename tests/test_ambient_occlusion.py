@@ -263,8 +263,8 @@ def test_accumulation_starts_over_when_the_camera_moves(grid):
 
 def test_new_sample_offsets_distance_or_count_compile_nothing(grid):
     """Offsets (ao_set), D, the set count and n of the same parity are opaque, for either
-    AO method (the default takes CGT for one ray a hit or beyond 6 mean radii, 1.08 here,
-    and the lists otherwise; odd and even n sample their strata differently, and the
+    AO method (the default takes CGT for one ray a hit, the lists otherwise: D lies far
+    below 6 r_max here, r_max 100; odd and even n sample their strata differently, and the
     lists read their rays from memory, so the warm-up meets both parities on both)."""
 
     def first():
@@ -275,7 +275,7 @@ def test_new_sample_offsets_distance_or_count_compile_nothing(grid):
         render(grid, CAMERA, Settings(ao=6))  # lists, the default distance
 
     def later():
-        render(grid, CAMERA, Settings(ao=4, ao_distance=7.5, ao_set=3))  # CGT: D > 6 radii
+        render(grid, CAMERA, Settings(ao=4, ao_distance=7.5, ao_set=3))
         render(grid, CAMERA, Settings(ao=2, ao_distance=0.7, ao_set=1, ao_sets=3))
         render(grid, CAMERA, Settings(ao=7, ao_distance=1.2, ao_set=9))
         render(grid, CAMERA, Settings(ao=5, ao_distance=1.0, ao_method="cgt"))

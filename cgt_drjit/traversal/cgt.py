@@ -74,6 +74,7 @@ from .macrocell_skip import (
     in_range,
     macro_of,
     macro_skipped,
+    range_triples,
     skip_test,
     slab_is_empty,
 )
@@ -172,10 +173,8 @@ class CgtOptions:
         pair_gathers: bool | None = None,
         **options,
     ) -> CgtOptions:
-        triples = tuple(
-            (slot, float(a), float(b)) for slot, (a, b) in sorted((ranges or {}).items())
-        )
-        return cls(ranges=triples, pair_gathers=resolve_pairs(pair_gathers), **options)
+        return cls(ranges=range_triples(ranges), pair_gathers=resolve_pairs(pair_gathers),
+                   **options)  # fmt: skip
 
 
 @dataclass

@@ -29,6 +29,12 @@ class MacrocellSkip:
     pairs: bool = False  # counts read in pairs (the view's arrays allow it: index_gather.py)
 
 
+def range_triples(ranges: dict[int, tuple[float, float]] | None) -> tuple:
+    """Attribute ranges ``{slot: (lo, hi)}`` as sorted ``(slot, lo, hi)`` triples (hashable:
+    kernel options key on them)."""
+    return tuple((slot, float(a), float(b)) for slot, (a, b) in sorted((ranges or {}).items()))
+
+
 def skip_test(
     view: KernelGrid, ranges: tuple[tuple[int, float, float], ...], range_macrocells: bool = True
 ) -> MacrocellSkip:
