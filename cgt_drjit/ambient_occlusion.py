@@ -60,6 +60,7 @@ from .hit_rays import (
     hit_rays,
     lane_slots,
     per_primary_ray,
+    slot_fields,
     stratum,
     sum_per_hit,
     trace_unoccluded,
@@ -248,7 +249,8 @@ def _trace_ao_lists(
     (None where the lists would not fit their memory budget: ``near_lists``)."""
     rays = ao.rays
     view = kernel_grid(grid)
-    origins = Origins(point=rays.slot_point, normal=rays.slot_normal, leaves=rays.slot_record)
+    point, normal, leaves, _ = slot_fields(rays.packed, dr.arange(UInt32, rays.slots))
+    origins = Origins(point=point, normal=normal, leaves=leaves)
     cache = grid.__dict__.setdefault("_near_capacity", {})
     lists = near_lists(view, origins, ao.distance, skip_test(view, range_triples(ranges)), cache)
     if lists is None:

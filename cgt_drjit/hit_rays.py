@@ -64,10 +64,9 @@ class HitRays:
     point: Array3f
     normal: Array3f
     record: UInt32
-    # Per hit slot (``slots`` wide): its hit point, eye-side normal and record, once each.
-    slot_point: Array3f
-    slot_normal: Array3f
-    slot_record: UInt32
+    # Per hit slot, 8 floats: hit point, record (bits), eye-side normal, primary ray (bits);
+    # read with slot_fields.
+    packed: Float
 
 
 # Secondary traversals are traced, not frozen: their ray count follows the hit count, which
@@ -120,8 +119,7 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
         return HitRays(count=count, hit_count=0, slots=0, source=none, filled=no, rays=0,
                        lane_rays=lane_rays, per_hit=per_hit, stride=stride, hit_index=none,
                        sample=none, real=no, hit=no, point=nowhere,
-                       normal=nowhere, record=none, slot_point=nowhere, slot_normal=nowhere,
-                       slot_record=none)  # fmt: skip
+                       normal=nowhere, record=none, packed=Float())  # fmt: skip
     # Hit slots: the compacted hits, then copies of the last one (inactive) up to a size
     # that later frames are likely to share.
     slots = padded_hits(hit_count)
@@ -145,24 +143,25 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
                           normal.x, normal.y, normal.z, dr.reinterpret_array(Float, i))  # fmt: skip
     dr.scatter(packed, slot_values, slot_of_hit)
     dr.eval(packed)
-    per_slot = dr.gather(ArrayXf, packed, slot_of_hit, shape=(_SLOT_FLOATS, slots))
     # Per secondary ray: its slot's packet, its sample, whether it is real.
     ray = dr.arange(UInt32, slots * stride_n)
     h, slot = Divisor(stride_n).divmod(ray)
     real = (slot < per_hit) & (h < dr.opaque(UInt32, hit_count))  # False: padding
     q = dr.select(slot < per_hit, slot, per_hit - 1)
-    v = dr.gather(ArrayXf, packed, h, shape=(_SLOT_FLOATS, dr.width(h)))
-    p, normal = Array3f(v[0], v[1], v[2]), Array3f(v[4], v[5], v[6])
-    record = dr.reinterpret_array(UInt32, v[3])
-    i = dr.reinterpret_array(UInt32, v[7])
+    p, normal, record, i = slot_fields(packed, h)
     hit = Bool(True)  # every slot holds a hit (padding slots repeat the last one)
     return HitRays(count=count, hit_count=hit_count, slots=slots, source=source,
                    filled=filled, rays=slots * stride_n, lane_rays=lane_rays,
                    per_hit=per_hit, stride=stride, hit_index=i, sample=q, real=real, hit=hit,
-                   point=p, normal=normal, record=record,
-                   slot_point=Array3f(per_slot[0], per_slot[1], per_slot[2]),
-                   slot_normal=Array3f(per_slot[4], per_slot[5], per_slot[6]),
-                   slot_record=dr.reinterpret_array(UInt32, per_slot[3]))  # fmt: skip
+                   point=p, normal=normal, record=record, packed=packed)  # fmt: skip
+
+
+def slot_fields(packed: Float, slot: UInt32) -> tuple[Array3f, Array3f, UInt32, UInt32]:
+    """Hit point, eye-side normal, record and primary ray of hit slots ``slot`` (one
+    packet load each, from ``HitRays.packed``), unevaluated."""
+    v = dr.gather(ArrayXf, packed, slot, shape=(_SLOT_FLOATS, dr.width(slot)))
+    point, normal = Array3f(v[0], v[1], v[2]), Array3f(v[4], v[5], v[6])
+    return point, normal, dr.reinterpret_array(UInt32, v[3]), dr.reinterpret_array(UInt32, v[7])
 
 
 def lane_slots(rays: HitRays) -> UInt32:
@@ -201,9 +200,7 @@ def trace_unoccluded(
         # sphere left, shared by a lane's rays, are read from the lane's hit slot instead of
         # stored once a ray (JP8 4x4 shadow rays: their set-up 26.2 ms instead of 48.3).
         dr.eval(direction, reach, active)
-        slot = lane_slots(rays)
-        origin = dr.gather(Array3f, rays.slot_point, slot)
-        leaves = dr.gather(UInt32, rays.slot_record, slot)
+        origin, _, leaves, _ = slot_fields(rays.packed, lane_slots(rays))
     # One ray a lane reads its inputs as they are made: left unevaluated, the rays are
     # generated inside the traversal kernel instead of written out and read back (AO 4x4
     # on JP8 at 1024^2, 2-core Zen 3: 0.966x the frame, 0.962-0.984, 9 interleaved frames).

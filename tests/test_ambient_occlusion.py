@@ -26,6 +26,7 @@ ranges from fully open to deep crevices; D = 1.5 (3-5 radii).
 
 from __future__ import annotations
 
+import drjit as dr
 import numpy as np
 import pytest
 from jit_checks import compiled_kernels
@@ -41,6 +42,7 @@ from cgt_drjit.ambient_occlusion import (
 )
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from cgt_drjit.hit_rays import slot_fields
 from cgt_drjit.mitsuba_scene import build_scene, ensure_variant
 from cgt_drjit.reference import trace_reference
 from cgt_drjit.render import Settings, render, trace
@@ -439,7 +441,8 @@ def test_ao_lists_beyond_their_memory_budget_fall_back_to_cgt(particles, monkeyp
     fresh = SphereCenterGrid.build(particles)
     ao = _ao_rays_of(fresh, CAMERA, 4, D, 4)
     rays, view = ao.rays, kernel_grid(fresh)
-    origins = near_spheres.Origins(rays.slot_point, rays.slot_normal, rays.slot_record)
+    point, normal, leaves, _ = slot_fields(rays.packed, dr.arange(dr.llvm.UInt32, rays.slots))
+    origins = near_spheres.Origins(point, normal, leaves)
     assert near_spheres.near_lists(view, origins, D, skip_test(view, ()), None) is None
     assert np.array_equal(trace_ao_rays(fresh, ao, method="lists").numpy(),
                           trace_ao_rays(fresh, ao, method="cgt").numpy())  # fmt: skip
