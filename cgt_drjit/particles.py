@@ -62,6 +62,10 @@ def _as_float32(value: object, source: str, field_name: str) -> np.ndarray:
 
 
 def _check_finite(array: np.ndarray, source: str, field_name: str) -> None:
+    # One pass over all the values first (815k positions: 0.36 ms; a per-row reduction of
+    # the flags, which the error message needs, took 16.8 ms), the details only on failure.
+    if np.isfinite(array).all():
+        return
     bad = ~np.isfinite(array)
     if bad.ndim > 1:
         bad = bad.any(axis=1)
