@@ -61,6 +61,14 @@ def _as_float32(value: object, source: str, field_name: str) -> np.ndarray:
     return result
 
 
+def _column_extrema(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum and maximum of each column of an (N, k) array. (Column by column: numpy's
+    ``min(axis=0)`` over 815k rows of 3 floats took 28.4 ms, the three columns 1.3 ms.)"""
+    lo = np.array([a[:, k].min() for k in range(a.shape[1])], a.dtype)
+    hi = np.array([a[:, k].max() for k in range(a.shape[1])], a.dtype)
+    return lo, hi
+
+
 def _check_finite(array: np.ndarray, source: str, field_name: str) -> None:
     # One pass over all the values first (815k positions: 0.36 ms; a per-row reduction of
     # the flags, which the error message needs, took 16.8 ms), the details only on failure.
@@ -235,13 +243,20 @@ class ParticleSet:
     @property
     def center_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounds of the sphere centres (the grid's domain)."""
-        return self.positions.min(axis=0), self.positions.max(axis=0)
+        return _column_extrema(self.positions)
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounds of the spheres themselves (centres +- radius)."""
+        if self._radius_scalar is not None:  # float32 rounding is monotone: the same bounds
+            r = np.float32(self._radius_scalar)
+            lo, hi = self.center_bounds
+            return lo - r, hi + r
         r = self.radii
-        return (self.positions - r[:, None]).min(axis=0), (self.positions + r[:, None]).max(axis=0)
+        columns = [self.positions[:, k] for k in range(3)]
+        lo = np.array([(c - r).min() for c in columns], np.float32)
+        hi = np.array([(c + r).max() for c in columns], np.float32)
+        return lo, hi
 
     def attribute(self, name: str) -> np.ndarray:
         """The column of one named attribute."""

@@ -16,7 +16,7 @@ from cgt_drjit.grid import SphereCenterGrid, StandardGrid, counting_sort, resolu
 from cgt_drjit.grid.cell_sort import cell_starts, sort_by_cell
 from cgt_drjit.grid.counting_sort import cell_slots
 from cgt_drjit.grid.layout import cell_coords_numpy, linear_cell_numpy
-from cgt_drjit.grid.particle_data import records_numpy
+from cgt_drjit.grid.particle_data import records_numpy, upload_records
 
 
 def random_scene(n: int, seed: int = 0, polydisperse: bool = False, k: int = 2) -> ParticleSet:
@@ -128,6 +128,35 @@ def test_11_records_are_the_input_in_cell_order(name):
     assert np.array_equal(rec[:, 3], ps.radii[ids])
     assert np.array_equal(rec[:, 4 : 4 + k], ps.attributes[ids])
     assert np.all(rec[:, 4 + k :] == 0)
+
+
+def _particle_sets() -> list[ParticleSet]:
+    """One radius or one each, 0-4 attributes, positions a strided view of wider rows."""
+    rng = np.random.default_rng(12)
+    rows = rng.random((3000, 7)) * 20 - 10
+    sets = [ParticleSet(rows[:, :3], 0.3), ParticleSet(rows[:, 2:5], np.abs(rows[:, 5]) + 0.1)]
+    for k in range(1, 5):
+        columns = {f"a{j}": rng.random(3000) * (j + 1) for j in range(k)}
+        radii = 0.2 if k % 2 else rng.random(3000) + 0.05
+        sets.append(ParticleSet(rows[:, 1:4], radii, columns))
+    return sets
+
+
+def test_11j_records_upload_is_the_layout_in_one_kernel():
+    """Each particle's 8 floats are x y z r and its attributes, then zeros; every kind of
+    particle set (one radius or many, any attribute count) runs the one upload kernel."""
+    sets = _particle_sets()
+    for ps in sets:
+        rec = records_numpy(upload_records(ps))
+        k = len(ps.attribute_names)
+        assert rec.shape == (ps.n, 8)
+        assert np.array_equal(rec[:, :3], ps.positions)
+        assert np.array_equal(rec[:, 3], ps.radii)
+        assert np.array_equal(rec[:, 4 : 4 + k], ps.attributes)
+        assert np.all(rec[:, 4 + k :] == 0)
+    _, fresh = compiled_kernels(lambda: upload_records(sets[0]),
+                                lambda: [upload_records(ps) for ps in sets])  # fmt: skip
+    assert fresh == []
 
 
 @pytest.mark.parametrize("lambda_", [1.0, 8.0])

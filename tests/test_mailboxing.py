@@ -10,17 +10,14 @@ same, and each of them is either tested (or culled) or counted as a mailbox skip
 
 from __future__ import annotations
 
-import drjit as dr
 import numpy as np
 import pytest
-from drjit.llvm import Float
 from hit_checks import compare_with_reference
 from jit_checks import compiled_kernels
 
 from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
-from cgt_drjit.grid.particle_data import upload_records
 from cgt_drjit.traversal import trace_cgt, trace_single_ray
 from cgt_drjit.traversal.intersect import MAILBOX_SLOTS
 
@@ -127,18 +124,11 @@ def test_03_sphere_center_grid_has_no_mailbox():
         assert np.array_equal(h0["ids"], h1["ids"]) and np.array_equal(h0["t"], h1["t"])
 
 
-def owned_records(ps: ParticleSet) -> Float:
-    """Records in Dr.Jit-owned (aligned) memory, as test_single_ray's test_10 explains."""
-    records = upload_records(ps) * dr.opaque(Float, 1.0)
-    dr.eval(records)
-    return records
-
-
 def test_04_other_camera_and_scene_compile_nothing():
     ps = spanning_scene(4)
-    grid = StandardGrid.build(ps, lambda_=2.0, records=owned_records(ps))
+    grid = StandardGrid.build(ps, lambda_=2.0)
     other = ParticleSet(np.random.default_rng(5).random((700, 3)) * 9, 0.4)
-    other_grid = StandardGrid.build(other, records=owned_records(other))
+    other_grid = StandardGrid.build(other)
     assert other_grid.layout.dims != grid.layout.dims
     cam = cameras(ps)[0]
     cam2 = Camera(origin=(-20.0, 3, 4), target=(5.0, 5, 5), up=(0, 1, 0), fov=55, width=24,

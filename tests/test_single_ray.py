@@ -16,7 +16,7 @@ from functools import partial
 import drjit as dr
 import numpy as np
 import pytest
-from drjit.llvm import Array3f, Bool, Float
+from drjit.llvm import Array3f, Bool
 from hit_checks import MAX_N_MODEL, MAX_T_MODEL, MEDIAN_T_MODEL, classify, compare_with_reference
 from hypothesis import HealthCheck, given, settings
 from jit_checks import compiled_kernels
@@ -26,7 +26,6 @@ from scenes import scene as shared_scene
 from cgt_drjit import ParticleSet
 from cgt_drjit.camera import Camera
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
-from cgt_drjit.grid.particle_data import upload_records
 from cgt_drjit.traversal import NO_HIT, trace_cgt, trace_single_ray
 
 # This file's scenes: 1,200 uniform spheres (test 10 needs its grid's dims to differ from
@@ -237,26 +236,14 @@ def test_09_statistics(grid_kind):
     assert np.array_equal(ids[found], expect)
 
 
-def owned_records(ps: ParticleSet) -> Float:
-    """The records in Dr.Jit-owned (64-byte aligned) memory.
-
-    ``upload_records`` maps numpy's buffer, which is 64-byte aligned only by chance; Dr.Jit
-    then emits packet gathers or, when unaligned, four scalar gathers: two different
-    kernels. Owned memory keeps this test about the traversal's own literals.
-    """
-    records = upload_records(ps) * dr.opaque(Float, 1.0)
-    dr.eval(records)
-    return records
-
-
 def test_10_other_camera_and_scene_compile_nothing():
     ps = scene("uniform", 10)
-    grids = [SphereCenterGrid.build(ps), StandardGrid.build(ps, records=owned_records(ps))]
+    grids = [SphereCenterGrid.build(ps), StandardGrid.build(ps)]
     rays = _rays(framing(ps))
     other = scene("polydisperse", 11)
     others = [
         SphereCenterGrid.build(other, lambda_=2.0),
-        StandardGrid.build(other, records=owned_records(other)),
+        StandardGrid.build(other),
     ]
     assert others[0].layout.dims != grids[0].layout.dims
     cam2 = Camera(origin=(-20.0, 3, 4), target=(5.0, 5, 5), up=(0, 1, 0), fov=55, width=24,

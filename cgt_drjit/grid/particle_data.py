@@ -15,29 +15,35 @@ from ..particles import MAX_ATTRIBUTES, ParticleSet
 RECORD_FLOATS = 4 + MAX_ATTRIBUTES  # x y z r v0..v3
 
 
-def _aligned_zeros(shape: tuple[int, int], dtype: type, align: int = 64) -> np.ndarray:
-    """A zeroed numpy array whose data starts on an ``align``-byte boundary."""
-    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
-    raw = np.zeros(nbytes + align, np.uint8)
-    offset = (-raw.ctypes.data) % align
-    return raw[offset : offset + nbytes].view(dtype).reshape(shape)
-
-
 def upload_records(particles: ParticleSet) -> Float:
-    """The particles as a flat Float of N records in input order.
+    """The particles as a flat Float of N records in input order, in Dr.Jit's own memory.
 
-    Dr.Jit wraps a numpy buffer without copying and compiles its loads for the buffer's
-    actual alignment; numpy's alignment is chance, which would make kernels differ from
-    scene to scene. The records are therefore laid out in a 64-byte aligned buffer.
+    One kernel reads the validated numpy columns where they lie (Dr.Jit maps them without a
+    copy; scalar reads, so that their chance alignment changes no kernel) and writes each
+    record with one packet store. The radius stride (0 for one radius) and the attribute
+    count are opaque: every particle set runs the same kernel. (JP8, 815k particles, 2-core
+    Zen 3 EPYC: 4.0 ms against 17 ms for interleaving the columns on the host, and 33 ms
+    where that buffer was fresh memory, as every step of a series is.)
     """
-    records = _aligned_zeros((particles.n, RECORD_FLOATS), np.float32)
-    records[:, 0:3] = particles.positions
-    records[:, 3] = particles.radii
-    k = len(particles.attribute_names)
-    records[:, 4 : 4 + k] = particles.attributes
-    flat = Float(records.reshape(-1))
-    dr.eval(flat)
-    return flat
+    n, k = particles.n, len(particles.attribute_names)
+    index = dr.arange(UInt32, n)
+    # The numpy buffers stay referenced here until the kernel has run.
+    host_positions = np.ascontiguousarray(particles.positions).reshape(-1)
+    host_columns = np.ascontiguousarray(particles.attributes).reshape(-1)
+    positions = Float(host_positions)
+    xyz = [dr.gather(Float, positions, index * dr.opaque(UInt32, 3) + c) for c in range(3)]
+    one_radius = particles.radius_scalar is not None
+    # (Stand-ins of two entries: Dr.Jit reads a one-entry array as a constant, another kernel.)
+    radii = dr.opaque(Float, particles.r_max, 2) if one_radius else Float(particles.radii)
+    radius = dr.gather(Float, radii, index * dr.opaque(UInt32, 0 if one_radius else 1))
+    columns = Float(host_columns) if k else dr.opaque(Float, 0.0, 2)
+    count = dr.opaque(UInt32, k)
+    values = [dr.gather(Float, columns, index * count + a, dr.opaque(UInt32, a) < count)
+              for a in range(MAX_ATTRIBUTES)]  # fmt: skip
+    records = dr.empty(Float, RECORD_FLOATS * n)
+    dr.scatter(records, ArrayXf(*xyz, radius, *values), index)
+    dr.eval(records)
+    return records
 
 
 def gather_records(records: Float, index: UInt32, active: object = True) -> ArrayXf:
