@@ -71,6 +71,9 @@ class _JP8State:
     fuel_velocity: np.ndarray  # (n_fuel, 3)
     fuel_ground: np.ndarray  # (n_fuel,) resting height on the ground
     fuel_burn: np.ndarray  # (n_fuel,) how strongly a released droplet burns
+    fuel_rho2: np.ndarray  # (n_fuel,) squared distance from the axis, in wall radii
+    fuel_t_land: np.ndarray  # (n_fuel,) flight time from release to the ground
+    fuel_vh: np.ndarray  # (n_fuel,) horizontal speed
 
 
 _JP8_T_RUPTURE = 0.2  # normalised time at which the first fragment detaches
@@ -211,7 +214,19 @@ def _jp8_state(count: int, seed: int) -> _JP8State:
         fuel_velocity=fuel_velocity,
         fuel_ground=fuel_ground,
         fuel_burn=fuel_burn,
+        **_fuel_constants(pos[n_cont:], fuel_velocity, fuel_ground),
     )
+
+
+def _fuel_constants(p0: np.ndarray, v: np.ndarray, ground: np.ndarray) -> dict[str, np.ndarray]:
+    """The fuel's time-independent terms, made once with the state rather than every step
+    (a JP8 step: about a third of the fuel's numpy operations)."""
+    rho2 = (p0[:, 0] ** 2 + p0[:, 1] ** 2) / F32((_JP8.R - _JP8.WALL) ** 2)
+    gz = F32(_JP8_GRAVITY)
+    drop = np.maximum(p0[:, 2] - ground, F32(0.0))
+    t_land = (v[:, 2] + np.sqrt(v[:, 2] * v[:, 2] + F32(2.0) * gz * drop)) / gz
+    vh = np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2)
+    return {"fuel_rho2": rho2, "fuel_t_land": t_land, "fuel_vh": vh}
 
 
 def _jp8_step(st: _JP8State, t: float, source: str) -> ParticleSet:
@@ -252,22 +267,20 @@ def _jp8_step(st: _JP8State, t: float, source: str) -> ParticleSet:
     # Fuel: at rest and warming until released, then ballistic; it burns and pools on the ground.
     fuel = pos[n_cont:]
     p0 = st.pos0[n_cont:]
-    rho2 = (p0[:, 0] ** 2 + p0[:, 1] ** 2) / F32((_JP8.R - _JP8.WALL) ** 2)
     tau = np.maximum(F32(t) - st.fuel_start, F32(0.0))
-    t_release = 290.0 + 200.0 * np.minimum(F32(t), st.fuel_start) * rho2
+    t_release = 290.0 + 200.0 * np.minimum(F32(t), st.fuel_start) * st.fuel_rho2
     v = st.fuel_velocity
     gz = F32(_JP8_GRAVITY)
     z_free = p0[:, 2] + v[:, 2] * tau - F32(0.5) * gz * tau * tau
     ground = st.fuel_ground
-    drop = np.maximum(p0[:, 2] - ground, F32(0.0))
-    t_land = (v[:, 2] + np.sqrt(v[:, 2] * v[:, 2] + F32(2.0) * gz * drop)) / gz
+    t_land = st.fuel_t_land
     landed = tau > t_land
     t_fly = np.minimum(tau, t_land)
     slide = np.where(landed, F32(0.25) * (tau - t_land), F32(0.0))
     fuel[:, 0] = p0[:, 0] + v[:, 0] * (t_fly + slide)
     fuel[:, 1] = p0[:, 1] + v[:, 1] * (t_fly + slide)
     fuel[:, 2] = np.where(landed, ground, z_free)
-    vh = np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2)
+    vh = st.fuel_vh
     vz = v[:, 2] - gz * tau
     speed[n_cont:] = np.where(
         landed, F32(0.25) * vh, np.where(tau > 0, np.sqrt(vh * vh + vz * vz), F32(0.0))
