@@ -47,6 +47,8 @@ CONFIGS = [
     ("CGT unrolled-2x2 8x8", "cgt", 8, 2, True),
     ("CGT unrolled-2x2 8x8 no cull", "cgt", 8, 2, False),
     ("CGT unrolled-2x2 16x16", "cgt", 16, 2, True),
+    ("CGT unrolled-4x4 4x4 (a lane is a packet)", "cgt", 4, 4, True),
+    ("CGT unrolled-4x4 8x8", "cgt", 8, 4, True),
     ("CGT standard grid 4x4", "standard", 4, 1, True),
     ("CGT standard grid unrolled-2x2 8x8", "standard", 8, 2, True),
     ("single ray, sphere-center grid", "single", 4, 1, True),
