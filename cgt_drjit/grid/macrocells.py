@@ -123,8 +123,8 @@ def macrocells_of_cell_order(
         return p + 1, dr.minimum(lo, v), dr.maximum(hi, v)
 
     # Without attributes only the counts matter: the runs read no record (the stop is
-    # opaque, so that both cases run one kernel; 1M uniform spheres: the phase 1.35 ms
-    # instead of 4.2).
+    # opaque, so that both cases run one kernel; 1M uniform spheres without attributes: the
+    # phase 1.35 ms instead of 4.0-4.5).
     stop = dr.select(dr.opaque(Bool, n_attributes > 0), end, first)
     _, lo, hi = dr.while_loop(
         state=(UInt32(first), dr.full(Array4f, dr.inf, n_runs), dr.full(Array4f, -dr.inf, n_runs)),

@@ -22,8 +22,8 @@ def upload_records(particles: ParticleSet) -> Float:
     copy; scalar reads, so that their chance alignment changes no kernel) and writes each
     record with one packet store. The radius stride (0 for one radius) and the attribute
     count are opaque: every particle set runs the same kernel. (JP8, 815k particles, 2-core
-    Zen 3 EPYC: 4.0 ms against 17 ms for interleaving the columns on the host, and 33 ms
-    where that buffer was fresh memory, as every step of a series is.)
+    Zen 3 EPYC: 2.8-3.1 ms against 16.2-16.8 ms for interleaving the columns on the host,
+    and 33 ms where that host buffer was fresh memory, as in every step of a series.)
     """
     n, k = particles.n, len(particles.attribute_names)
     index = dr.arange(UInt32, n)
