@@ -1,24 +1,30 @@
 """Table II: frame rate against packet size (2x2 ... 16x16), single thread.
 
-For each packet edge P our two kernel mappings: ray lanes (unroll 1, one SIMD lane per
-ray, a P x P packet spans P^2 lanes) and unrolled (unroll 2, 2x2 rays in each lane),
-beside the paper's single-thread rates. The paper's 4-wide SSE favoured 8x8 packets;
-our 16-wide AVX-512 vectors hold several small packets at once.
+For each packet edge P our kernel mappings: ray lanes (unroll 1, one SIMD lane per ray,
+a P x P packet spans P^2 lanes), unrolled (unroll 2, 2x2 rays in each lane) and unrolled-4
+(unroll 4, 4x4 rays in each lane, for packets from 4x4), beside the paper's single-thread
+rates. The paper's 4-wide SSE favoured 8x8 packets; our 8-wide (AVX2) or 16-wide
+(AVX-512) vectors hold several small packets at once.
 """
 
 from __future__ import annotations
 
 from cgt_drjit.render import Settings
 
-from ..lib.claims import Claim, load
-from ..lib.common import within_noise
+from ..lib.claims import Claim, load, median
+from ..lib.common import machine_info, within_noise
 from ..lib.describe import caption, describe, packets_of
 from ..lib.paper_values import TABLE_II, TABLE_II_PACKETS
 from ..lib.tables import fps, framed_datasets, frames_ms, parse_mode, threads, write_table
 
 CAPTION = caption(__doc__)  # the table's heading and --help
 
-MAPPINGS = {"lanes": 1, "unrolled": 2}  # label -> unroll
+MAPPINGS = {"lanes": 1, "unrolled": 2, "unrolled-4": 4}  # label -> unroll
+
+
+def packets_for(unroll: int) -> list[int]:
+    """The packet edges a mapping can trace (a lane's U x U rays tile the packet)."""
+    return [p for p in TABLE_II_PACKETS if p % unroll == 0]
 
 
 def label(p: int) -> str:
@@ -39,30 +45,31 @@ def main() -> None:
             configs = {
                 (mapping, p): (grid, cam, Settings(packet=p, unroll=unroll))
                 for mapping, unroll in MAPPINGS.items()
-                for p in TABLE_II_PACKETS
+                for p in packets_for(unroll)
             }
-            times, _ = frames_ms(configs, mode.repeats)  # all eight interleaved
-            for mapping in MAPPINGS:
-                res[mapping] = {p: fps(times[mapping, p]) for p in TABLE_II_PACKETS}
+            times, _ = frames_ms(configs, mode.repeats)  # all of a dataset interleaved
+            for mapping, unroll in MAPPINGS.items():
+                res[mapping] = {p: fps(times[mapping, p]) for p in packets_for(unroll)}
             results[name] = res
             print(name, {k: label(argmax(v)) for k, v in res.items()}, flush=True)
             del grid, ps
         header = ["dataset"]
+        columns = (*MAPPINGS, "paper")
         for p in TABLE_II_PACKETS:
-            header += [f"{label(p)} lanes", f"{label(p)} unrolled", f"{label(p)} paper"]
-        header += ["best lanes", "best unrolled", "best paper"]
+            header += [f"{label(p)} {k}" for k in columns]
+        header += [f"best {k}" for k in columns]
         rows: list[list[object]] = []
         for name, res in results.items():
             row: list[object] = [name]
             for p in TABLE_II_PACKETS:
-                row += [res["lanes"][p], res["unrolled"][p], res["paper"][p]]
-            row += [label(argmax(res[k])) for k in ("lanes", "unrolled", "paper")]
+                row += [res[k].get(p, "-") for k in columns]
+            row += [label(argmax(res[k])) for k in columns]
             rows.append(row)
         best = {d: {k: argmax(v) for k, v in res.items()} for d, res in results.items()}
         # packets whose fps range overlaps the best one's: not distinguishable from it
         ties = {
             d: {
-                k: [p for p in TABLE_II_PACKETS if within_noise(v[p], v[argmax(v)])]
+                k: [p for p in v if within_noise(v[p], v[argmax(v)])]
                 for k, v in res.items()
                 if k in MAPPINGS
             }
@@ -84,9 +91,9 @@ def main() -> None:
                         for k, u in MAPPINGS.items()
                     ),
                 ),
-                "frames": "all eight of a dataset interleaved",
+                "frames": "all configurations of a dataset interleaved",
             },
-            reading(results),
+            reading(results, machine_info()["simd"]),
             "1 (single thread)",
             {
                 "best_packet": best,
@@ -96,8 +103,9 @@ def main() -> None:
         )
 
 
-def reading(results: dict[str, dict[str, dict[int, float]]]) -> str:
-    """Two to four sentences computed from the measured rates."""
+def reading(results: dict[str, dict[str, dict[int, float]]], simd: str) -> str:
+    """Three to five sentences computed from the measured rates (``simd``: this machine's
+    vector width, as ``machine_info`` names it)."""
     n = len(results)
     ours = {d: argmax(r["unrolled"]) for d, r in results.items()}
     paper = {d: argmax(r["paper"]) for d, r in results.items()}
@@ -126,15 +134,21 @@ def reading(results: dict[str, dict[str, dict[int, float]]]) -> str:
         f"with us and {paper_drop} of {n} in the paper (wide frusta visit more cells and "
         "cull less). "
     )
+    four = {d: r["unrolled-4"][4] / r["unrolled"][2] for d, r in results.items()}
+    text += (
+        "4x4 packets unrolled in one lane (16 rays a lane) run at "
+        f"{min(four.values()):.2f}-{max(four.values()):.2f}x the rate of 2x2 ones in one lane"
+        f" ({sum(v > 1.0 for v in four.values())} of {n} datasets faster). "
+    )
     if smaller > n // 2:
         text += (
-            "The shift to smaller packets is what 16-wide AVX-512 predicts against the "
-            "paper's 4-wide SSE: one small packet per lane already fills the vector."
+            f"The shift to smaller packets is what {simd} predicts against the paper's "
+            "4-wide SSE: small packets, one a lane, already fill the vector."
         )
     else:
         text += (
-            "The paper's 8x8 optimum came from 4-wide SSE; with our 16-wide AVX-512 "
-            "mapping the optimum did not move to smaller packets for most datasets here."
+            f"The paper's 8x8 optimum came from 4-wide SSE; with {simd} the optimum did "
+            "not move to smaller packets for most datasets here."
         )
     return text
 
@@ -164,6 +178,30 @@ def claim_packet_size() -> tuple[str, str]:
         parts.append(f"best ({label}): " + ", ".join(f"{k} {b}" for k, b in best.items())
                      + f" ({good} of {len(best)} at 4x4/8x8"
                      + (f", {tied} more within noise of one" if tied else "") + ")")  # fmt: skip
+    # Packets in either unrolled mapping (2x2 or 4x4 rays a lane): which packet is fastest?
+    if any(h.endswith(" unrolled-4") for h in t.header):
+        fastest, tied = {}, []
+        spans = t.data.get("ranges") or [None] * len(t.rows())
+        for r, span in zip(t.rows(), spans, strict=True):
+            rates, ranges = {}, {}
+            for mapping in ("unrolled", "unrolled-4"):
+                for p in TABLE_II_PACKETS:
+                    i = t.header.index(f"{p}x{p} {mapping}")
+                    if r[i] != "-":
+                        rates[f"{p}x{p}", mapping] = median(r[i])
+                        ranges[f"{p}x{p}", mapping] = span[i] if span and span[i] else None
+            best = max(rates, key=rates.__getitem__)
+            fastest[str(r[0])] = best
+            lo_hi, small = ranges[best], ranges["2x2", "unrolled"]
+            if best[0] != "2x2" and lo_hi and small and lo_hi[0] <= small[1]:
+                tied.append(str(r[0]))  # the 2x2 packet's range reaches the best one's
+        good = sum(p in ("4x4", "8x8") for p, _ in fastest.values())
+        v = "holds" if good == len(fastest) else "partly holds" if good else "does not hold"
+        verdicts.append(f"either unrolled mapping: {v}")
+        parts.append("fastest packet over both unrolled mappings: " + ", ".join(
+            f"{d} {p} ({m})" for d, (p, m) in fastest.items()) + f" ({good} of {len(fastest)} "
+            "at 4x4/8x8" + (f"; {', '.join(tied)} within noise of 2x2" if tied else "")
+            + ")")  # fmt: skip
     return "; ".join(verdicts), "; ".join(parts)
 
 
