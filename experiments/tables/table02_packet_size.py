@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from cgt_drjit.render import Settings
 
-from ..lib.claims import Claim, load, median
+from ..lib.claims import Claim, load
 from ..lib.common import machine_info, within_noise
 from ..lib.describe import caption, describe, packets_of
 from ..lib.paper_values import TABLE_II, TABLE_II_PACKETS
@@ -98,9 +98,19 @@ def main() -> None:
             {
                 "best_packet": best,
                 "within_noise_of_best": ties,
+                "fastest_unrolled": {d: fastest_unrolled(res) for d, res in results.items()},
                 "default": {"packet": Settings().packet, "unroll": Settings().unroll},
             },
         )
+
+
+def fastest_unrolled(res: dict[str, dict[int, float]]) -> dict[str, object]:
+    """The fastest packet over both unrolled mappings (2x2 or 4x4 rays a lane), and
+    whether 2x2 packets of the default mapping are within its noise."""
+    rates = {(m, p): v for m in ("unrolled", "unrolled-4") for p, v in res[m].items()}
+    mapping, packet = max(rates, key=rates.__getitem__)
+    near = within_noise(rates[mapping, packet], res["unrolled"][2])
+    return {"mapping": mapping, "packet": packet, "2x2_within_noise": near}
 
 
 def reading(results: dict[str, dict[str, dict[int, float]]], simd: str) -> str:
@@ -164,7 +174,7 @@ def claim_packet_size() -> tuple[str, str]:
     ties = t.data.get("within_noise_of_best", {})
     default = t.data.get("default", {"packet": 2, "unroll": 2})
     parts, verdicts = [], []
-    for mapping, label in (("lanes", "paper's mapping, a lane per ray"),
+    for mapping, name in (("lanes", "paper's mapping, a lane per ray"),
                            ("unrolled", f"default mapping, {default['unroll']}x"
                                         f"{default['unroll']} rays per lane")):  # fmt: skip
         best = {str(r[0]): str(r[t.col(f"best {mapping}")]) for r in t.rows()}
@@ -175,33 +185,20 @@ def claim_packet_size() -> tuple[str, str]:
         v = ("holds" if good == len(best) else "holds only within noise" if good + tied == len(best)
              else "partly holds" if good + tied else "does not hold")  # fmt: skip
         verdicts.append(f"{mapping}: {v}")
-        parts.append(f"best ({label}): " + ", ".join(f"{k} {b}" for k, b in best.items())
+        parts.append(f"best ({name}): " + ", ".join(f"{k} {b}" for k, b in best.items())
                      + f" ({good} of {len(best)} at 4x4/8x8"
                      + (f", {tied} more within noise of one" if tied else "") + ")")  # fmt: skip
     # Packets in either unrolled mapping (2x2 or 4x4 rays a lane): which packet is fastest?
-    if any(h.endswith(" unrolled-4") for h in t.header):
-        fastest, tied = {}, []
-        spans = t.data.get("ranges") or [None] * len(t.rows())
-        for r, span in zip(t.rows(), spans, strict=True):
-            rates, ranges = {}, {}
-            for mapping in ("unrolled", "unrolled-4"):
-                for p in TABLE_II_PACKETS:
-                    i = t.header.index(f"{p}x{p} {mapping}")
-                    if r[i] != "-":
-                        rates[f"{p}x{p}", mapping] = median(r[i])
-                        ranges[f"{p}x{p}", mapping] = span[i] if span and span[i] else None
-            best = max(rates, key=rates.__getitem__)
-            fastest[str(r[0])] = best
-            lo_hi, small = ranges[best], ranges["2x2", "unrolled"]
-            if best[0] != "2x2" and lo_hi and small and lo_hi[0] <= small[1]:
-                tied.append(str(r[0]))  # the 2x2 packet's range reaches the best one's
-        good = sum(p in ("4x4", "8x8") for p, _ in fastest.values())
+    fastest = t.data.get("fastest_unrolled")
+    if fastest:
+        good = sum(f["packet"] in (4, 8) for f in fastest.values())
+        tied = [d for d, f in fastest.items() if f["packet"] != 2 and f["2x2_within_noise"]]
         v = "holds" if good == len(fastest) else "partly holds" if good else "does not hold"
         verdicts.append(f"either unrolled mapping: {v}")
         parts.append("fastest packet over both unrolled mappings: " + ", ".join(
-            f"{d} {p} ({m})" for d, (p, m) in fastest.items()) + f" ({good} of {len(fastest)} "
-            "at 4x4/8x8" + (f"; {', '.join(tied)} within noise of 2x2" if tied else "")
-            + ")")  # fmt: skip
+            f"{d} {label(f['packet'])} ({f['mapping']})" for d, f in fastest.items())
+            + f" ({good} of {len(fastest)} at 4x4/8x8"
+            + (f"; {', '.join(tied)} within noise of 2x2" if tied else "") + ")")  # fmt: skip
     return "; ".join(verdicts), "; ".join(parts)
 
 
