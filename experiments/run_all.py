@@ -8,7 +8,8 @@ paper's claims, each with the verdict computed from the JSON of the table it com
 (the ``claim_*`` functions beside each table, listed in its ``CLAIMS``; a difference smaller
 than the measured spread reads "within noise"), then consistency checks between tables; a
 missing table reads "not measured yet".
-``--readme-only`` skips the runs and rebuilds the README from the JSON there.
+``--readme-only`` skips the runs and rebuilds the README (and the packet study's goals,
+``packet_goals.py``) from the JSON there.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from . import packet_goals
 from .bench import ablations, bench_timeseries
 from .lib import claims
 from .lib.claims import Claim, Missing
@@ -109,6 +111,7 @@ def write_readme() -> None:
     lines += machine_section()
     (claims.TABLES / "README.md").write_text("\n".join(lines) + "\n")
     print("wrote paper_tables/README.md")
+    packet_goals.write()  # the packet study's goals, from the same JSON
 
 
 def machine_section() -> list[str]:

@@ -208,3 +208,72 @@ def test_14_load_note_reports_the_measured_load_not_a_fixed_claim():
     assert "0.3 before the run and 2.1 after it, on 2 cores" in note and "shared" not in note
     assert "keeps no load average" in common.load_note(None, 2)  # a record from before
     assert common.load_average() >= 0.0
+
+
+def timed(median_, lo, hi):
+    return {"median": median_, "min": lo, "max": hi, "n": 3, "samples": [lo, median_, hi]}
+
+
+def test_15_packet_goals_follow_the_json_and_say_what_is_missing(tables_dir):
+    """Each goal of the packet study is judged on the benchmarks' JSON: the verdict moves
+    with the numbers, the build's profile names its kernels, and an absent benchmark reads
+    'not measured yet' without stopping the page."""
+    from experiments import packet_goals
+
+    def build_json(ms, lo, hi):
+        sc = {
+            "build_ms": timed(ms, lo, hi),
+            "phase_ms": {"insert": ms / 2, "merge": ms / 3, "macrocells": ms / 6},
+        }
+        kernels = [["MkPerm", 10, 0, 2.0], ["JIT", 10, 18, 5.0], ["Memset", 10, 0, 0.5]]
+        return {"results": [{"scene": "uniform 1,000,000", "sphere_center": sc}],
+                "kernels": {"kernels": kernels, "kernels_ms": 7.5, "record_bytes": 32e6,
+                            "copy_records_ms": timed(1.6, 1.5, 1.8)}}  # fmt: skip
+
+    write(tables_dir, "bench_build", build_json(28.0, 26.0, 31.0))
+    verdict, measured, why = packet_goals.goal_build()
+    assert verdict == "missed" and "28.00 (26.00-31.00) ms" in measured
+    assert "3 kernels" in why and "2.0 ms" in why and "5.0 ms" in why and "1.6 ms" in why
+    write(tables_dir, "bench_build", build_json(18.0, 17.0, 19.0))
+    assert packet_goals.goal_build()[0] == "met"
+    write(tables_dir, "bench_build", build_json(21.0, 19.0, 23.0))
+    assert packet_goals.goal_build()[0] == "within noise"
+
+    # The series is judged across it (frames over their summed time), not by its median step.
+    steps = [{"step": i, "build_ms": 20.0, "render_ms": r}
+             for i, r in enumerate([500.0, 400.0, 30.0, 30.0, 30.0, 250.0])]  # fmt: skip
+    series = {
+        "size": 1024,
+        "per_step": steps,
+        "build_ms": timed(20, 20, 20),
+        "frames_per_s": timed(20.0, 3.7, 20.0),
+        "wall_frames_per_s_mean": 12.0,
+    }
+    write(tables_dir, "bench_timeseries", {"results": [series], "peers": []})
+    verdict, measured, why = packet_goals.goal_series()
+    assert verdict == "missed" and "9.52 frames/s" in measured  # 4 frames in 420 ms
+    assert "1 of the 4 timed steps" in why
+    for s in steps[5:]:
+        s["render_ms"] = 30.0
+    write(tables_dir, "bench_timeseries", {"results": [series], "peers": []})
+    assert packet_goals.goal_series()[0] == "met"
+
+    packet_goals.write()  # the other benchmarks are absent here
+    page = (tables_dir / "packet_goals.md").read_text()
+    assert page.count("| **not measured yet** |") == len(packet_goals.GOALS) - 2
+    assert "bench_traversal.json is absent" in page
+    saved = json.loads((tables_dir / "packet_goals.json").read_text())
+    verdicts = [g["verdict"] for g in saved["goals"]]
+    assert verdicts.count("met") == 1 and verdicts.count("within noise") == 1  # series, build
+
+
+def test_16_goal_verdicts_at_least_and_at_most():
+    from experiments.packet_goals import verdict_at_least, verdict_at_most
+
+    assert verdict_at_least(timed(3.2, 3.1, 3.3), 3.0) == "met"
+    assert verdict_at_least(timed(3.1, 2.9, 3.3), 3.0) == "met (within noise)"
+    assert verdict_at_least(timed(2.9, 2.7, 3.1), 3.0) == "within noise"
+    assert verdict_at_least(timed(1.0, 0.9, 1.1), 3.0) == "missed"
+    assert verdict_at_most(timed(6.3, 5.4, 6.8), 6.0) == "within noise"
+    assert verdict_at_most(timed(6.3, 6.1, 6.8), 6.0) == "missed"
+    assert verdict_at_most(timed(5.0, 4.0, 5.5), 6.0) == "met"

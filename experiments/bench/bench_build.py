@@ -14,11 +14,14 @@ from __future__ import annotations
 
 import argparse
 
+import drjit as dr
 import numpy as np
+from drjit.llvm import Float
 
 from cgt_drjit import ParticleSet
 from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
+from cgt_drjit.grid.particle_data import upload_records
 
 from ..lib import common
 from ..lib.tables import time_builds
@@ -41,6 +44,57 @@ def bench_grids(ps: ParticleSet, repeats: int) -> dict[str, dict]:
     return timing
 
 
+# Kernels listed one by one in the Markdown from this many ms (the rest summed).
+LISTED_KERNEL_MS = 0.3
+
+
+def build_kernels(ps: ParticleSet, repeats: int) -> dict[str, object]:
+    """Where a sphere-center build's time goes: Dr.Jit's kernels of one warm build (kind,
+    width, operations, ms, in launch order), and beside them a plain sequential copy of the
+    same records (``repeats`` times, after a warm-up): the memory reference, since a build
+    moves every record's bytes more than once, the sorted records at random."""
+    records = upload_records(ps)
+    dr.eval(records)
+    SphereCenterGrid.build(ps, records=records)  # warm: every kernel compiled
+    _, history = common.jit_history(lambda: SphereCenterGrid.build(ps, records=records),
+                                    every_kind=True)  # fmt: skip
+    kernels = [[str(k["type"]).rsplit(".", 1)[-1], int(k.get("size", 0)),
+                int(k.get("operation_count", 0)), float(k.get("execution_time", 0.0))]
+               for k in history]  # fmt: skip
+    zero = dr.opaque(Float, 0.0)
+    copy = common.time_ms(lambda: records + zero, repeats)
+    return {
+        "kernels": kernels,
+        "kernels_ms": sum(k[3] for k in kernels),
+        "record_bytes": 4 * dr.width(records),
+        "copy_records_ms": copy,
+    }
+
+
+def kernel_lines(scene: str, profile: dict[str, object]) -> list[str]:
+    """The Markdown of ``build_kernels``: the larger kernels, the rest summed, the copy."""
+    kernels = profile["kernels"]
+    big = [k for k in kernels if k[3] >= LISTED_KERNEL_MS]
+    rest = [k for k in kernels if k[3] < LISTED_KERNEL_MS]
+    rows = [[kind, size, ops, ms] for kind, size, ops, ms in big]
+    rows.append([f"{len(rest)} others", "", "", sum(k[3] for k in rest)])
+    copy = profile["copy_records_ms"]
+    mb = profile["record_bytes"] / 1e6
+    return [
+        "", f"## Kernels of one {scene} build", "",
+        f"Dr.Jit's kernel history of one warm sphere-center build, in launch order "
+        f"(execution ms as Dr.Jit reports them; kernels under {LISTED_KERNEL_MS} ms summed): "
+        f"{len(kernels)} kernels, {profile['kernels_ms']:.2f} ms in all. 'MkPerm' is a radix "
+        "pass's stable bucket permutation, the other kinds Dr.Jit's own memsets and prefix "
+        "sums; 'JIT' kernels are the build's code (cells, gathers, scatters, macrocells).",
+        "", common.markdown_table(["kind", "width", "ops", "ms"], rows), "",
+        f"Reference: a plain sequential copy of the {mb:.0f} MB of records (read and write "
+        f"once) takes {copy:.2f} ms ({copy.lo:.2f}-{copy.hi:.2f}) on this machine; a build "
+        "reads the records twice (cells, macrocell attributes) and stores them once at "
+        "random, beside the sort's passes over the 4-byte cells and ids.",
+    ]  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=common.REPEATS)
@@ -53,15 +107,19 @@ def main() -> None:
         "JP8": make_dataset("jp8", scale=scale),
     }
     results = []
+    profile: dict[str, object] = {}
     for name, ps in scenes.items():
         timing = bench_grids(ps, args.repeats)
+        if not profile:  # the first scene's, after its timed builds
+            profile = {"scene": name, **build_kernels(ps, args.repeats)}
         sc, std = timing["sphere_center"], timing["standard"]
         results.append({"scene": name, "particles": ps.n, "sphere_center": sc, "standard": std,
                         "speedup": common.ratio(std["build_ms"], sc["build_ms"])})  # fmt: skip
         print(f"{name}: sc {sc['build_ms']:.1f} ms, std {std['build_ms']:.1f} ms")
     info = common.machine_info()
     common.write_json(common.TABLES / "bench_build.json", {"machine": info, "repeats": args.repeats,
-                                             "results": results})  # fmt: skip
+                                             "results": results,
+                                             "kernels": profile})  # fmt: skip
     rows = []
     for r in results:
         sc, std = r["sphere_center"], r["standard"]
@@ -90,6 +148,7 @@ def main() -> None:
         "",
         "Goal: sphere-center build of 1M particles <= 20 ms, >= 3x faster than the standard "
         "grid, <= 40 bytes per particle.",
+        *kernel_lines(str(profile["scene"]), profile),
     ]
     (common.TABLES / "bench_build.md").write_text("\n".join(md) + "\n")
 

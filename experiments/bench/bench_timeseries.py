@@ -70,6 +70,7 @@ def main() -> None:
                "build_share": float(build) / float(frame),
                "wall_frames_per_s": wall_fps,
                "wall_frames_per_s_mean": (len(wall) - 3) / (wall[-1] - wall[2]),
+               "series_frames_per_s": series_rate(per_step),
                "warmup_frame_ms": [f["build_ms"] + f["render_ms"] for f in per_step[:2]],
                "per_step": per_step,
                "goal_frames_per_s": GOAL_FPS, "paper_build_ms": PAPER_BUILD_MS}  # fmt: skip
@@ -87,15 +88,20 @@ def main() -> None:
           f"{JP8_STEPS}; median (min-max) from the third frame on; all cores. Paper: sphere-center "
           f"build of a JP8 step {PAPER_BUILD_MS} ms on 8 threads (Table IV).", "",
           markdown_table(["image", "build ms", "render ms", "frame ms", "frames/s",
-                          "build share", "wall frames/s", "paper build ms"],
+                          "build share", "wall frames/s", "series frames/s",
+                          "series wall frames/s", "paper build ms"],
                          [[f"{r['size']}^2", r["build_ms"], r["render_ms"], r["frame_ms"],
                            r["frames_per_s"], f"{100 * r['build_share']:.0f} %",
-                           r["wall_frames_per_s"], PAPER_BUILD_MS] for r in results]), "",
-          f"Goal: >= {GOAL_FPS:g} frames/s at 1024^2 (frame = build + render, timed on the "
-          "steps generated beforehand, in memory). The wall rate is a second pass that also "
-          "waits for the next step's data: the JP8 analog is generated procedurally on the "
-          "host (numpy) while the current step renders, competing with the renderer for "
-          "the two cores.", "", *step_markdown(results[-1], peers)]  # fmt: skip
+                           r["wall_frames_per_s"], r["series_frames_per_s"],
+                           r["wall_frames_per_s_mean"], PAPER_BUILD_MS] for r in results]), "",
+          f"Goal: >= {GOAL_FPS:g} frames/s at 1024^2 across the series (frame = build + "
+          "render, timed on the steps generated beforehand, in memory). The per-frame "
+          "columns are medians (min-max) over the steps, whose spread is the data's growth, "
+          "not noise; 'series frames/s' is the frames from the third on over their summed "
+          "time, 'series wall frames/s' the same for the wall clock. The wall rate is a "
+          "second pass that also waits for the next step's data: the JP8 analog is generated "
+          "procedurally on the host (numpy) while the current step renders, competing with "
+          "the renderer for the two cores.", "", *step_markdown(results[-1], peers)]  # fmt: skip
     (TABLES / "bench_timeseries.md").write_text("\n".join(md) + "\n")
 
 
@@ -185,6 +191,14 @@ def step_markdown(largest: dict, peers: list[dict]) -> list[str]:
 # --- the paper's claims judged on this table's JSON (run_all gathers CLAIMS) ---
 
 
+def series_rate(per_step: list[dict[str, float]]) -> float:
+    """Frames a second across the series: the frames from the third on over their summed
+    build + render time (the median step's rate overstates it, as later steps are slower)."""
+    later = per_step[2:]
+    total_ms = sum(f["build_ms"] + f["render_ms"] for f in later)
+    return 1e3 * len(later) / total_ms if total_ms > 0 else float("nan")
+
+
 def claim_timeseries() -> tuple[str, str]:
     t = load("bench_timeseries")
     results = t.data.get("results", [])
@@ -192,16 +206,18 @@ def claim_timeseries() -> tuple[str, str]:
         raise Missing("bench_timeseries.json has no results")
     r = max(results, key=lambda r: r["size"])
     frame_fps, wall_fps = median(r["frames_per_s"]), median(r["wall_frames_per_s"])
+    series_fps, series_wall = series_rate(r["per_step"]), float(r["wall_frames_per_s_mean"])
     goal = float(r.get("goal_frames_per_s", GOAL_FPS))
-    verdict = (("holds" if frame_fps >= INTERACTIVE_FPS else "partly holds")
-               + f"; {goal:g} fps goal " + ("met" if wall_fps >= goal else "missed")
+    verdict = (("holds" if series_fps >= INTERACTIVE_FPS else "partly holds")
+               + f"; {goal:g} fps goal " + ("met" if series_wall >= goal else "missed")
                + " at the wall rate")  # fmt: skip
     return verdict, (
-        f"{r['size']}^2, {r['particles']:,} particles a step: build "
-        f"{median(r['build_ms']):.1f} ms + render {median(r['render_ms']):.1f} ms = "
-        f"{frame_fps:.1f} fps (build + render); wall rate {wall_fps:.1f} fps (with waiting "
-        f"for the next step's data) against the {goal:g} fps goal; interactive threshold "
-        f"{INTERACTIVE_FPS:g} fps (paper build: {r['paper_build_ms']} ms)"
+        f"{r['size']}^2, {r['particles']:,} particles a step: across the series "
+        f"{series_fps:.1f} fps (build + render), wall {series_wall:.1f} fps (with waiting for "
+        f"the next step's data), against the {goal:g} fps goal and the interactive threshold "
+        f"{INTERACTIVE_FPS:g} fps; the median step: build {median(r['build_ms']):.1f} ms + "
+        f"render {median(r['render_ms']):.1f} ms = {frame_fps:.1f} fps, wall {wall_fps:.1f} "
+        f"fps (paper build: {r['paper_build_ms']} ms)"
     )
 
 

@@ -189,14 +189,15 @@ def within_noise(a: float, b: float) -> bool:
     return lo_a <= hi_b and lo_b <= hi_a
 
 
-def jit_history(call: Callable[[], Any]) -> tuple[Any, list[dict]]:
-    """(result, the JIT kernels it launched) of one call of ``call`` (Dr.Jit's history)."""
+def jit_history(call: Callable[[], Any], every_kind: bool = False) -> tuple[Any, list[dict]]:
+    """(result, the JIT kernels it launched) of one call of ``call`` (Dr.Jit's history);
+    ``every_kind``: Dr.Jit's built-in kernels too (sorts' permutations, prefix sums, memsets)."""
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     try:
         dr.kernel_history()
         result = call()
         dr.sync_thread()
-        history = dr.kernel_history((dr.KernelType.JIT,))
+        history = dr.kernel_history() if every_kind else dr.kernel_history((dr.KernelType.JIT,))
     finally:
         dr.set_flag(dr.JitFlag.KernelHistory, False)
     return result, history
