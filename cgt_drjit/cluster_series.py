@@ -129,7 +129,7 @@ def render_step(job: SeriesJob, step: int) -> dict[str, Any]:
             else:
                 camera = job.frame_camera(particles) if job.frame_camera else job.camera
                 grid = SphereCenterGrid.build(particles, job.lambda_, job.macrocell)
-                build_ms = grid.build_ms
+                build_ms = grid.total_ms
                 frame = render(grid, camera, job.settings)
                 del grid
             dr.sync_thread()

@@ -61,11 +61,24 @@ def _as_float32(value: object, source: str, field_name: str) -> np.ndarray:
     return result
 
 
+# Rows of an (N, k) array reduced together as one row of EXTREMA_ROWS * k values: numpy
+# reduces along axis 0 with SIMD only over a long inner dimension. 1M rows of 3 float32,
+# 2-core Zen 3 EPYC, medians of 21: 0.91 ms against 4.6 ms column by column, and 28 ms for
+# ``min(axis=0)`` over the (N, 3) array itself.
+EXTREMA_ROWS = 512
+
+
 def _column_extrema(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum and maximum of each column of an (N, k) array. (Column by column: numpy's
-    ``min(axis=0)`` over 815k rows of 3 floats took 28.4 ms, the three columns 1.3 ms.)"""
-    lo = np.array([a[:, k].min() for k in range(a.shape[1])], a.dtype)
-    hi = np.array([a[:, k].max() for k in range(a.shape[1])], a.dtype)
+    """Minimum and maximum of each column of an (N, k) array, N >= 1."""
+    n, k = a.shape
+    whole = n - n % EXTREMA_ROWS
+    wide = np.ascontiguousarray(a[:whole]).reshape(-1, EXTREMA_ROWS * k)
+    parts_lo, parts_hi = [a[whole:]], [a[whole:]]
+    if whole:
+        parts_lo.append(wide.min(axis=0).reshape(EXTREMA_ROWS, k))
+        parts_hi.append(wide.max(axis=0).reshape(EXTREMA_ROWS, k))
+    lo = np.concatenate(parts_lo).min(axis=0).astype(a.dtype)
+    hi = np.concatenate(parts_hi).max(axis=0).astype(a.dtype)
     return lo, hi
 
 

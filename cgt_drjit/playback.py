@@ -32,7 +32,7 @@ class PlaybackFrame:
     particles: int
     frame: Frame
     load_ms: float  # time the render loop waited for the step (0 when prefetched in time)
-    build_ms: float
+    build_ms: float  # the whole grid build from the step's particles (GridBase.total_ms)
     render_ms: float
     note: str | None = None  # why the frame is empty, when it is
 
@@ -112,7 +112,7 @@ def play(
                 particles=particles.n,
                 frame=frame,
                 load_ms=load_ms,
-                build_ms=grid.build_ms,
+                build_ms=grid.total_ms,
                 render_ms=frame.render_ms,
             )
             del grid, particles

@@ -75,6 +75,10 @@ def test_timing_json_fields(tmp_path, capsys, method):
     assert len(report["render_ms_all"]) == 2
     assert report["kernels_compiled_after_warmup"] == 0
     assert report["stats"].get("ray_sphere_tests", 0) > 0
+    # The build from the particles: its host side (bounds, upload) and then its phases.
+    phases = sum(report["build_phase_ms"].values())
+    assert report["build_prepare_ms"] > 0
+    assert report["build_ms"] == pytest.approx(report["build_prepare_ms"] + phases)
 
 
 def camera_file(path, target, width: int, height: int):

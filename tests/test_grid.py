@@ -353,6 +353,12 @@ def test_13_memory_accounting():
     assert grid.memory_bytes == expected
     assert set(grid.phase_ms) == {"insert", "merge", "macrocells"}
     assert all(v >= 0 for v in grid.phase_ms.values())
+    # A build from particles also times its host side (bounds, layout, upload), which a
+    # series step pays; one from records already uploaded has none.
+    assert grid.prepare_ms > 0
+    assert grid.total_ms == grid.prepare_ms + grid.build_ms
+    again = SphereCenterGrid.build_from_records(grid.records, grid.layout, ps.n, ps.r_max)
+    assert again.prepare_ms == 0.0 and again.total_ms == again.build_ms
 
 
 def test_14_second_build_of_another_scene_compiles_nothing():

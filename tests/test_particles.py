@@ -291,6 +291,20 @@ def test_bounds_and_center_bounds():
     np.testing.assert_array_equal(hi, [1.5, 5.5, 3.5])
 
 
+@pytest.mark.parametrize("n", [1, 2, 511, 512, 513, 1024, 1537, 20_000])
+def test_center_bounds_in_blocks_of_rows_equal_numpys_own(n):
+    """Bounds reduce EXTREMA_ROWS rows at a time, then the rest: every row counts once,
+    wherever the extremes lie (first row, last row, inside a block, in the tail)."""
+    rng = np.random.default_rng(n)
+    for row in {0, n - 1, n // 2}:
+        pos = (rng.standard_normal((n, 3)) * 50).astype(np.float32)
+        pos[row] = [1e4, -1e4, 2e4]
+        lo, hi = ParticleSet(pos, 0.5).center_bounds
+        np.testing.assert_array_equal(lo, pos.min(axis=0))
+        np.testing.assert_array_equal(hi, pos.max(axis=0))
+        assert lo.dtype == np.float32
+
+
 def test_attribute_by_name():
     speed, kind = np.arange(N) * 1.5, np.arange(N) % 2
     ps = ParticleSet(positions(), 0.1, {"speed": speed, "type": kind}, source=SRC)

@@ -93,7 +93,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "rays": camera.width * camera.height,
         "timed": bool(timed),
         "load_ms": load_ms,
-        "build_ms": grid.build_ms,
+        "build_ms": grid.total_ms,  # from the particles: bounds, upload, then the phases
+        "build_prepare_ms": grid.prepare_ms,
         "build_phase_ms": grid.phase_ms,
         "build_compile_ms": build_compile_ms,
         "compile_ms": compile_ms,

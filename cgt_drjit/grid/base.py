@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Self
 
@@ -44,6 +45,8 @@ class GridBase:
     n, r_max          int, float                  particle count, largest radius
     attribute_names   tuple of str                names of v0..v{k-1}
     phase_ms          dict                        insert / merge / macrocells times
+    prepare_ms        float                       before the phases (``build`` only):
+                                                  bounds, layout, records upload
     ================  ==========================  ==================================
 
     Subclasses say whether their grid spans the spheres or only their centres
@@ -61,6 +64,7 @@ class GridBase:
     r_max: float
     attribute_names: tuple[str, ...]
     phase_ms: dict[str, float] = field(default_factory=dict)
+    prepare_ms: float = 0.0
 
     @classmethod
     def domain(cls, particles: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
@@ -75,14 +79,21 @@ class GridBase:
         macrocell: int = DEFAULT_MACROCELL,
         records: Float | None = None,
     ):
-        """Build from a ParticleSet (``records`` may pass an already uploaded copy)."""
+        """Build from a ParticleSet (``records`` may pass an already uploaded copy); the host
+        side before the phases (bounds, layout, upload) is timed as ``prepare_ms``."""
+        dr.sync_thread()
+        start = time.perf_counter()
         lo, hi = cls.domain(particles)
         layout = resolution(lo, hi, particles.n, lambda_, macrocell, particles.r_max)
         if records is None:
             records = upload_records(particles)
-        return cls.build_from_records(
+        dr.sync_thread()
+        prepare_ms = (time.perf_counter() - start) * 1e3
+        grid = cls.build_from_records(
             records, layout, particles.n, particles.r_max, particles.attribute_names
         )
+        grid.prepare_ms = prepare_ms
+        return grid
 
     @classmethod
     def build_from_records(
@@ -132,7 +143,13 @@ class GridBase:
 
     @property
     def build_ms(self) -> float:
+        """The build phases (insert, merge, macrocells), from records in Dr.Jit memory."""
         return sum(self.phase_ms.values())
+
+    @property
+    def total_ms(self) -> float:
+        """A whole ``build`` from particles: ``prepare_ms`` and the phases."""
+        return self.prepare_ms + self.build_ms
 
     def cell_counts_numpy(self) -> np.ndarray:
         """Entries (particles or references) per cell, host copy, from the CSR starts."""

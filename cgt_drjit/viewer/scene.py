@@ -81,7 +81,7 @@ class SceneSource:
         particles = self._particles(step)
         load_ms = (time.perf_counter() - start) * 1e3
         grid = SphereCenterGrid.build(particles, self.lambda_, self.macrocell)
-        entry = StepGrid(step, grid, particles.n, grid.build_ms, load_ms)
+        entry = StepGrid(step, grid, particles.n, grid.total_ms, load_ms)
         self._grids[step] = entry
         while len(self._grids) > GRID_CACHE:
             self._grids.popitem(last=False)
