@@ -248,6 +248,9 @@ def goal_build() -> tuple[str, str, str]:
     measured = (f"{first['scene']}: {spread(sc['build_ms'])} ms (insert "
                 f"{sc['phase_ms']['insert']:.1f}, merge {sc['phase_ms']['merge']:.1f}, "
                 f"macrocells {sc['phase_ms']['macrocells']:.1f})")  # fmt: skip
+    if "whole_ms" in sc:
+        measured += (f"; from the particles (bounds, layout, upload too) "
+                     f"{spread(sc['whole_ms'])} ms")  # fmt: skip
     prof = t.get("kernels")
     if prof:
         kernels = prof["kernels"]

@@ -41,6 +41,7 @@ def bench_grids(ps: ParticleSet, repeats: int) -> dict[str, dict]:
                          repeats)  # fmt: skip
     for t in timing.values():
         t["build_ms"], t["phase_ms"] = t.pop("total"), t.pop("phases")
+        t["prepare_ms"], t["whole_ms"] = t.pop("prepare"), t.pop("whole")
     return timing
 
 
@@ -125,11 +126,13 @@ def main() -> None:
         sc, std = r["sphere_center"], r["standard"]
         rows.append([r["scene"], r["particles"],
                      sc["build_ms"], sc["phase_ms"]["insert"], sc["phase_ms"]["merge"],
-                     sc["phase_ms"]["macrocells"], sc["bytes_per_particle"],
+                     sc["phase_ms"]["macrocells"], sc["prepare_ms"], sc["whole_ms"],
+                     sc["bytes_per_particle"],
                      std["build_ms"], std["phase_ms"]["insert"], std["phase_ms"]["merge"],
                      std["phase_ms"]["macrocells"], std["bytes_per_particle"],
                      std["refs_per_particle"], r["speedup"]])  # fmt: skip
-    header = ["scene", "N", "sc ms", "sc insert", "sc merge", "sc mcell", "sc B/particle",
+    header = ["scene", "N", "sc ms", "sc insert", "sc merge", "sc mcell", "sc host ms",
+              "sc from particles ms", "sc B/particle",
               "std ms", "std insert", "std merge", "std mcell", "std B/particle",
               "std refs/particle", "speed-up"]  # fmt: skip
     md = [
@@ -142,12 +145,15 @@ def main() -> None:
         "Dr.Jit memory (each grid released before the next build); each phase evaluated and "
         "synced, phases those of the median build. Bytes per particle count everything a "
         "traversal reads: 32-byte records, CSR cell starts, the id map (sphere-center) or the "
-        "4-byte references (standard), and macrocells.",
+        "4-byte references (standard), and macrocells. 'sc host ms' is what a build from "
+        "particles adds before its phases (the bounds, the layout and the records' upload, "
+        "timed warm in every round), 'sc from particles ms' both together, round by round: "
+        "what a time series pays a step.",
         "",
         common.markdown_table(header, rows),
         "",
-        "Goal: sphere-center build of 1M particles <= 20 ms, >= 3x faster than the standard "
-        "grid, <= 40 bytes per particle.",
+        "Goal: sphere-center build of 1M particles <= 20 ms (the build phases, 'sc ms'), "
+        ">= 3x faster than the standard grid, <= 40 bytes per particle.",
         *kernel_lines(str(profile["scene"]), profile),
     ]
     (common.TABLES / "bench_build.md").write_text("\n".join(md) + "\n")

@@ -170,8 +170,11 @@ def time_builds(classes: Mapping[str, GridClass], ps: ParticleSet, repeats: int,
     ``repeats`` rounds build each class once (the first class alternating), each grid
     released before the next (as a time series rebuilding per frame does). Per class:
     ``total`` (a Spread of the build ms), ``phases`` of the median build (so they add up
-    to the median total; the phases' own ranges are in ``phase_ranges``), ``upload_ms``,
-    ``dims``, ``bytes_per_particle`` and for the standard grid ``refs_per_particle``.
+    to the median total; the phases' own ranges are in ``phase_ranges``), ``prepare`` (a
+    Spread of the host side a build from particles adds, timed warm in every round: the
+    class's bounds, the layout, the records' upload), ``whole`` (prepare + build, round by
+    round), ``upload_ms`` (the first upload, with its compilation), ``dims``,
+    ``bytes_per_particle`` and for the standard grid ``refs_per_particle``.
     """
     dr.sync_thread()
     start = time.perf_counter()
@@ -184,7 +187,18 @@ def time_builds(classes: Mapping[str, GridClass], ps: ParticleSet, repeats: int,
         lo, hi = cls.domain(ps)
         layouts[name] = resolution(lo, hi, ps.n, r_max=ps.r_max, **grid_args)
     runs: dict[str, list[dict[str, float]]] = {name: [] for name in classes}
+    prepared: dict[str, list[float]] = {name: [] for name in classes}
     out: dict[str, dict[str, object]] = {}
+
+    def prepare(name: str) -> float:
+        """The host side of a build from particles (``GridBase.build``'s prepare_ms)."""
+        dr.sync_thread()
+        start = time.perf_counter()
+        lo, hi = classes[name].domain(ps)
+        resolution(lo, hi, ps.n, r_max=ps.r_max, **grid_args)
+        dr.eval(upload_records(ps))
+        dr.sync_thread()
+        return (time.perf_counter() - start) * 1e3
 
     def build(name: str) -> SphereCenterGrid | StandardGrid:
         return classes[name].build_from_records(records, layouts[name], ps.n, ps.r_max,
@@ -202,6 +216,7 @@ def time_builds(classes: Mapping[str, GridClass], ps: ParticleSet, repeats: int,
     for i in range(repeats):
         for k in range(len(names)):
             name = names[(i + k) % len(names)]
+            prepared[name].append(prepare(name))
             grid = build(name)
             runs[name].append(dict(grid.phase_ms))
             del grid
@@ -210,6 +225,8 @@ def time_builds(classes: Mapping[str, GridClass], ps: ParticleSet, repeats: int,
         order = sorted(range(len(totals)), key=totals.__getitem__)
         median_run = phase_runs[order[len(order) // 2]]
         out[name]["total"] = Spread(totals)
+        out[name]["prepare"] = Spread(prepared[name])
+        out[name]["whole"] = Spread([a + b for a, b in zip(prepared[name], totals, strict=True)])
         out[name]["phases"] = dict(median_run)
         out[name]["phase_ranges"] = {p: [min(r[p] for r in phase_runs),
                                          max(r[p] for r in phase_runs)]

@@ -402,10 +402,12 @@ def write(results: list[dict[str, Any]], mode: Mode, ovito_ok: bool, ovito_note:
         order = {o: best_of(mit, [f"preliminary_{o}", f"preliminary_{o}_coherent"])
                  for o in ("scanline", "tile")} if "preliminary" in mit else {}  # fmt: skip
         build = r["cgt_build"]["total"] if "cgt_build" in r else ABSENT
+        # Charged against OVITO's whole call: the build from particles (host side too).
+        whole = r["cgt_build"].get("whole", build) if "cgt_build" in r else ABSENT
         ovito_best = best_of(ov, ["tachyon", "ospray"]) if ov.get("tachyon") else None
         r["ovito_best"] = ovito_best
-        with_build = (ratio(ov[ovito_best], a["cgt"] + float(build))
-                      if ovito_best and "cgt" in a and build != ABSENT else ABSENT)  # fmt: skip
+        with_build = (ratio(ov[ovito_best], a["cgt"] + float(whole))
+                      if ovito_best and "cgt" in a and whole != ABSENT else ABSENT)  # fmt: skip
         p_cgt, p_rtrt, p_gpu = TABLE_X[name]
         rows.append([name, r.get("particles", ABSENT), peer_fps(a, "cgt"),
                      *(peer_fps(a, f"single_{g}_{o}") for g in ("sc", "std")
@@ -476,8 +478,9 @@ def write(results: list[dict[str, Any]], mode: Mode, ovito_ok: bool, ovito_note:
             "refinement pass, denoiser off), wall ms of the whole call, which includes "
             "OVITO's per-call scene preparation (it grows with the particle count) while "
             "'CGT / OVITO' excludes our grid build; 'CGT build + frame / faster OVITO' "
-            "charges CGT its sphere-center build too (the 'CGT build ms' column, the median "
-            "of its own builds). The first OVITO call is discarded."
+            "charges CGT its sphere-center build from the particles too (the 'CGT build ms' "
+            "column, the median of its own builds, plus the host side before them: bounds, "
+            "layout and the records' upload, timed warm). The first OVITO call is discarded."
             if ovito_ok
             else f"absent: {ovito_note}."
         )
