@@ -189,9 +189,9 @@ def goal_packet_size() -> tuple[str, str, str]:
         steps.append(f"{edge}x{edge} {r['sphere_visits_per_ray']:.2f} visits and "
                      f"{r['ray_sphere_tests_per_ray']:.2f} tests a ray, "
                      f"{claims.median(r['render_ms']):.1f} ms")  # fmt: skip
-    why = ("a lane shares a sphere visit among its own 2x2 rays only, and the lanes of a "
-           "vector trace different packets, so a bigger packet's wider frustum adds cells "
-           "and spheres to every lane and shares nothing more (1M uniform, all cores: "
+    why = ("each lane walks its packet's frustum on its own and shares a sphere visit only "
+           "among the 2x2 rays it holds, so a bigger packet's wider frustum adds cells and "
+           "spheres to every lane and saves none of them (1M uniform, all cores: "
            + "; ".join(steps) + ")")  # fmt: skip
     verdict = "met" if all(p >= 4 for p in sizes.values()) else "missed"
     return verdict, measured, why
