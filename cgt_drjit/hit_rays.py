@@ -24,6 +24,7 @@ of the same kind compiles nothing.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import drjit as dr
@@ -67,6 +68,34 @@ class HitRays:
     # Per hit slot, 8 floats: hit point, record (bits), eye-side normal, primary ray (bits);
     # read with slot_fields.
     packed: Float
+
+    def fields_at(self, ray: UInt32) -> RayFields:
+        """The fields above of secondary rays ``ray`` (any indices, e.g. a lane's rays inside
+        a traversal kernel), unevaluated; ``hit_rays`` fills them for every ray."""
+        return ray_fields(self.packed, ray, self.rays // self.slots, self.per_hit,
+                          self.hit_count)  # fmt: skip
+
+
+@dataclass
+class RayFields:
+    """One secondary ray's origin data (see ``HitRays``)."""
+
+    hit_index: UInt32
+    sample: UInt32
+    real: Bool
+    point: Array3f
+    normal: Array3f
+    record: UInt32
+
+
+def ray_fields(packed: Float, ray: UInt32, stride: int, per_hit: UInt32,
+               hit_count: int) -> RayFields:  # fmt: skip
+    """Fields of secondary rays ``ray`` from the hit slots' packets (``stride`` rays a slot)."""
+    h, slot = Divisor(stride).divmod(ray)
+    real = (slot < per_hit) & (h < dr.opaque(UInt32, hit_count))  # False: padding
+    q = dr.select(slot < per_hit, slot, per_hit - 1)
+    p, normal, record, i = slot_fields(packed, h)
+    return RayFields(hit_index=i, sample=q, real=real, point=p, normal=normal, record=record)
 
 
 # Secondary traversals are traced, not frozen: their ray count follows the hit count, which
@@ -144,16 +173,13 @@ def hit_rays(hits: Hits, o: Array3f, d: Array3f, s: int, rays_per_lane: int = 4)
     dr.scatter(packed, slot_values, slot_of_hit)
     dr.eval(packed)
     # Per secondary ray: its slot's packet, its sample, whether it is real.
-    ray = dr.arange(UInt32, slots * stride_n)
-    h, slot = Divisor(stride_n).divmod(ray)
-    real = (slot < per_hit) & (h < dr.opaque(UInt32, hit_count))  # False: padding
-    q = dr.select(slot < per_hit, slot, per_hit - 1)
-    p, normal, record, i = slot_fields(packed, h)
+    f = ray_fields(packed, dr.arange(UInt32, slots * stride_n), stride_n, per_hit, hit_count)
     hit = Bool(True)  # every slot holds a hit (padding slots repeat the last one)
     return HitRays(count=count, hit_count=hit_count, slots=slots, source=source,
                    filled=filled, rays=slots * stride_n, lane_rays=lane_rays,
-                   per_hit=per_hit, stride=stride, hit_index=i, sample=q, real=real, hit=hit,
-                   point=p, normal=normal, record=record, packed=packed)  # fmt: skip
+                   per_hit=per_hit, stride=stride, hit_index=f.hit_index, sample=f.sample,
+                   real=f.real, hit=hit, point=f.point, normal=f.normal, record=f.record,
+                   packed=packed)  # fmt: skip
 
 
 def slot_fields(packed: Float, slot: UInt32) -> tuple[Array3f, Array3f, UInt32, UInt32]:
@@ -180,13 +206,17 @@ def trace_unoccluded(
     ranges: dict[int, tuple[float, float]] | None = None,
     range_macrocells: bool = True,
     frozen: bool = False,
+    rays_at: Callable[[UInt32], tuple[Array3f, Float]] | None = None,
 ) -> Bool:
     """Per ray: True where no sphere (other than the one it leaves) lies within ``reach``.
 
     Inactive rays report False. ``direction`` must be unit length. Each lane traces its
     ``lane_rays`` rays as its own packet (for shadow rays faster here than lanes sharing a
     hit's whole frustum). ``frozen``: the traversal replayed from a recording
-    (``traversal/frozen.py``); off by default, see :data:`FREEZE_SECONDARY`.
+    (``traversal/frozen.py``); off by default, see :data:`FREEZE_SECONDARY`. ``rays_at``
+    (ray indices -> direction and reach, the same values as ``direction`` and ``reach``):
+    lanes of 4 or 8 rays make their rays in the traversal kernel instead of reading them
+    from memory, and ``direction`` and ``reach`` are never stored (traced, not frozen).
     """
     reach = reach + dr.zeros(Float, rays.rays)
     origin, leaves = rays.point, rays.record
@@ -196,18 +226,25 @@ def trace_unoccluded(
         # Every input of the traversal in one kernel: 4 or 8 rays a lane are gathered as
         # packets, and a gather from an unevaluated array evaluates it alone (each component
         # of each vector in a kernel of its own, recomputing the shared work: on JP8, 4x4 AO
-        # rays spent as long in those kernels as in the traversal). The origin and the
-        # sphere left, shared by a lane's rays, are read from the lane's hit slot instead of
-        # stored once a ray (JP8 4x4 shadow rays: their set-up 26.2 ms instead of 48.3).
-        dr.eval(direction, reach, active)
+        # rays spent as long in those kernels as in the traversal); with ``rays_at``, only
+        # ``active`` is read from memory. The origin and the sphere left, shared by a lane's
+        # rays, are read from the lane's hit slot instead of stored once a ray (JP8 4x4
+        # shadow rays: their set-up 26.2 ms instead of 48.3).
+        if rays_at is None:
+            dr.eval(direction, reach, active)
+        else:
+            dr.eval(active)
         origin, _, leaves, _ = slot_fields(rays.packed, lane_slots(rays))
     # One ray a lane reads its inputs as they are made: left unevaluated, the rays are
     # generated inside the traversal kernel instead of written out and read back (AO 4x4
     # on JP8 at 1024^2, 2-core Zen 3: 0.966x the frame, 0.962-0.984, 9 interleaved frames).
+    made = {}
+    if rays_at is not None and not frozen and rays.lane_rays > 1:
+        made["rays_at"] = rays_at
     cgt = trace_cgt_frozen if frozen else trace_cgt
     found = cgt(grid, origin, direction, active, rays_per_lane=rays.lane_rays,
                 culling=culling, ranges=ranges, range_macrocells=range_macrocells,
-                t_max=reach, ignore=leaves, any_hit=True)  # fmt: skip
+                t_max=reach, ignore=leaves, any_hit=True, **made)  # fmt: skip
     # By record, not by id: an id is a masked gather a ray (a branch a lane on AVX2).
     return active & (found.record == NO_HIT)
 

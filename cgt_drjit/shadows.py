@@ -17,7 +17,15 @@ import drjit as dr
 from drjit.llvm import Array3f, Float, UInt32
 
 from .grid import SphereCenterGrid, StandardGrid
-from .hit_rays import hash01, hit_rays, per_primary_ray, stratum, sum_per_hit, trace_unoccluded
+from .hit_rays import (
+    RayFields,
+    hash01,
+    hit_rays,
+    per_primary_ray,
+    stratum,
+    sum_per_hit,
+    trace_unoccluded,
+)
 from .shading import DirectionalLight, Headlight, Light, PointLight, RectangleLight
 from .traversal import Hits
 
@@ -72,49 +80,80 @@ def shadow_visibility(
     rays = hit_rays(hits, o, d, s, rays_per_lane)
     if rays.hit_count == 0:
         return dr.full(Float, 1.0, rays.count)
-    total_rays, per_hit, i, q = rays.rays, rays.per_hit, rays.hit_index, rays.sample
-    p, normal = rays.point, rays.normal
+
+    samples = _LightSamples(light, n, seed, rays.per_hit)
+
+    def rays_at(ray: UInt32) -> tuple[Array3f, Float]:
+        """Direction and reach of shadow rays ``ray``, made where they are traced."""
+        to_light, reach, _ = samples.towards(rays.fields_at(ray))
+        return to_light, reach
 
     # Direction and reach of every shadow ray, and the sample's unshadowed weight.
-    weight = Float(1.0)
-    if isinstance(light, DirectionalLight):
-        to_light = dr.normalize(-dr.opaque(Array3f, list(light.direction)))
-        to_light = to_light + dr.zeros(Array3f, total_rays)
-        reach = Float(dr.inf)
-    else:
-        if isinstance(light, PointLight):
-            target = dr.opaque(Array3f, list(light.position)) + dr.zeros(Array3f, total_rays)
-        else:
-            side = dr.opaque(UInt32, n)
-            qu, qv = stratum(q, n)
-            salt = dr.opaque(UInt32, seed & 0xFFFFFFFF)
-            sample = i * per_hit + q  # the key of the jitter: the sample, not its slot
-            jitter_u = dr.select(side > 1, hash01(sample, salt), 0.5)
-            jitter_v = dr.select(side > 1, hash01(sample, salt ^ 0x5BD1E995), 0.5)
-            u = (Float(qu) + jitter_u) / Float(side) - 0.5
-            v = (Float(qv) + jitter_v) / Float(side) - 0.5
-            centre = dr.opaque(Array3f, list(light.center))
-            edge_u = dr.opaque(Array3f, list(light.edge_u))
-            edge_v = dr.opaque(Array3f, list(light.edge_v))
-            target = centre + edge_u * u + edge_v * v
-        offset = target - p
-        dist = dr.norm(offset)
-        to_light = offset / dist
-        reach = dist * (1.0 - 1e-5)
-        if isinstance(light, RectangleLight):
-            emit_normal = dr.normalize(dr.cross(edge_u, edge_v))
-            cos_light = dr.maximum(-dr.dot(emit_normal, to_light), 0.0)
-            weight = dr.maximum(dr.dot(normal, to_light), 0.0) * cos_light / (dist * dist)
-    active = rays.real & rays.hit & (dr.dot(normal, to_light) > 0) & (weight > 0)
-    # The weights with the traversal's inputs, in one kernel: evaluated later on their own,
-    # they would repeat the light sampling (a 3.3M-ray kernel of 32 ms for 4x4 on JP8).
+    f = rays.fields_at(dr.arange(UInt32, rays.rays))
+    to_light, reach, weight = samples.towards(f)
+    active = rays.real & rays.hit & (dr.dot(f.normal, to_light) > 0) & (weight > 0)
+    # The weights with the rays' activity, in one kernel. Lanes of 4 or 8 rays make their
+    # directions and reaches in the traversal kernel (``rays_at``) instead of reading them
+    # back, so this kernel stores 5 bytes a ray, not 21 (JP8 4x4: 21-22 ms instead of
+    # 31-38). Frames against the directions and reaches stored, 9 interleaved rounds, the
+    # same images, 1024^2, 2-core Zen 3 EPYC, two runs: 8x8 samples JP8 0.950x and 0.959x,
+    # Cylinder 0.892x and 0.925x, Bullet 0.957x, Thunder 0.978x; 4x4 samples within noise
+    # (JP8 0.987x and 1.024x, Cylinder 0.943x and 0.967x, Bullet 0.974x, Thunder 1.032x):
+    # the traversal kernel's extra arithmetic takes back most of what the stores cost.
     weight = dr.select(active, weight, 0.0)
-    dr.eval(to_light, reach, active, weight)
+    dr.eval(active, weight)
 
-    # Four shadow rays per lane, each lane its own frustum (faster here than lanes sharing
-    # the hit point's whole n x n frustum: 4x4 samples cost 7x an unshadowed frame, not 13x).
+    # Four shadow rays per lane, each lane its own frustum (faster here than lanes sharing the
+    # hit point's whole n x n frustum: 4x4 samples cost 7x an unshadowed frame, not 13x).
     open_ = trace_unoccluded(grid, rays, to_light, reach, active, culling, ranges,
-                             range_macrocells)  # fmt: skip
+                             range_macrocells, rays_at=rays_at)  # fmt: skip
     lit = dr.select(open_, weight, 0.0)
     total, reached = sum_per_hit((weight, lit), rays)
     return per_primary_ray(dr.select(total > 0, reached / total, 1.0), rays, 1.0)
+
+
+class _LightSamples:
+    """Where secondary rays aim: the light's n x n jittered samples (a rectangle), its
+    position or its direction, as opaque values made once a frame, so that the shadow
+    rays made in the traversal kernel (``rays_at``) add no constants of their own."""
+
+    def __init__(self, light: Light, n: int, seed: int, per_hit: UInt32) -> None:
+        self.light, self.n, self.per_hit = light, n, per_hit
+        if isinstance(light, DirectionalLight):
+            self.direction = dr.normalize(-dr.opaque(Array3f, list(light.direction)))
+        elif isinstance(light, PointLight):
+            self.position = dr.opaque(Array3f, list(light.position))
+        else:
+            self.side = dr.opaque(UInt32, n)
+            self.salt = dr.opaque(UInt32, seed & 0xFFFFFFFF)
+            self.centre = dr.opaque(Array3f, list(light.center))
+            self.edge_u = dr.opaque(Array3f, list(light.edge_u))
+            self.edge_v = dr.opaque(Array3f, list(light.edge_v))
+            self.emit_normal = dr.normalize(dr.cross(self.edge_u, self.edge_v))
+
+    def towards(self, f: RayFields) -> tuple[Array3f, Float, Float]:
+        """Unit direction towards each ray's sample, its reach (just short of the light) and
+        the sample's unshadowed weight (cos at the surface x cos at the light / r^2; 1 for
+        a point or directional light), for secondary rays with fields ``f``."""
+        width = dr.width(f.sample)
+        if isinstance(self.light, DirectionalLight):
+            return self.direction + dr.zeros(Array3f, width), Float(dr.inf), Float(1.0)
+        if isinstance(self.light, PointLight):
+            target = self.position + dr.zeros(Array3f, width)
+        else:
+            qu, qv = stratum(f.sample, self.n)
+            sample = f.hit_index * self.per_hit + f.sample  # the jitter's key: the sample
+            jitter_u = dr.select(self.side > 1, hash01(sample, self.salt), 0.5)
+            jitter_v = dr.select(self.side > 1, hash01(sample, self.salt ^ 0x5BD1E995), 0.5)
+            u = (Float(qu) + jitter_u) / Float(self.side) - 0.5
+            v = (Float(qv) + jitter_v) / Float(self.side) - 0.5
+            target = self.centre + self.edge_u * u + self.edge_v * v
+        offset = target - f.point
+        dist = dr.norm(offset)
+        to_light = offset / dist
+        reach = dist * (1.0 - 1e-5)
+        weight = Float(1.0)
+        if isinstance(self.light, RectangleLight):
+            cos_light = dr.maximum(-dr.dot(self.emit_normal, to_light), 0.0)
+            weight = dr.maximum(dr.dot(f.normal, to_light), 0.0) * cos_light / (dist * dist)
+        return to_light, reach, weight

@@ -39,6 +39,7 @@ Per packet, in the paper's order:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import drjit as dr
@@ -101,6 +102,7 @@ def trace_cgt(
     parallel: bool = False,
     pair_gathers: bool | None = None,
     run_macrocells: bool = False,
+    rays_at: Callable[[UInt32], tuple[Array3f, Float]] | None = None,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * rays_per_lane`` a packet.
 
@@ -135,7 +137,10 @@ def trace_cgt(
     meaningful (visibility reads ``ids`` or ``record``). Where a lane's
     rays share their origin and the record they ignore (rays from one hit point), ``o``
     and ``ignore`` may hold one entry a lane instead of one a ray (``rays_per_lane`` > 1,
-    one lane a packet), so that nothing has to store them once per ray.
+    one lane a packet), so that nothing has to store them once per ray. ``rays_at`` (ray
+    indices -> direction and t_max, the values ``d`` and ``t_max`` hold; one lane a packet):
+    each lane makes its rays in the traversal kernel instead of reading them from memory
+    (``d`` and ``t_max``, unevaluated, serve only the rays traced again).
     """
     options = CgtOptions.of(
         packet_lanes=packet_lanes, rays_per_lane=rays_per_lane, culling=culling, stats=stats,
@@ -144,7 +149,7 @@ def trace_cgt(
         pair_gathers=pair_gathers, run_macrocells=run_macrocells,
     )  # fmt: skip
     view = kernel_grid(grid, options.pair_gathers)
-    first = first_pass(view, o, d, active, t_max, ignore, options)
+    first = first_pass(view, o, d, active, t_max, ignore, options, rays_at)
     return complete_hits(view, o, d, active, t_max, ignore, options, first)
 
 
@@ -196,8 +201,10 @@ def first_pass(
     t_max: Float | None,
     ignore: UInt32 | None,
     options: CgtOptions,
+    rays_at: Callable[[UInt32], tuple[Array3f, Float]] | None = None,
 ) -> FirstPass:
-    """The traversal proper, which reads nothing back to the host (``frozen.py``)."""
+    """The traversal proper, which reads nothing back to the host (``frozen.py``);
+    ``rays_at``: see ``trace_cgt``."""
     n_rays = dr.width(d)
     packet_lanes, rays_per_lane = options.packet_lanes, options.rays_per_lane
     packet_rays = packet_lanes * rays_per_lane
@@ -207,6 +214,8 @@ def first_pass(
         raise ValueError("cgt: parallel rays from their own origins need one lane a packet")
     if one_a_lane(o, n_rays, rays_per_lane) and (packet_lanes > 1 or options.parallel):
         raise ValueError("cgt: origins one a lane need one lane a packet of rays sharing it")
+    if rays_at is not None and (packet_lanes > 1 or options.parallel):
+        raise ValueError("cgt: rays made in the kernel need one lane a packet of rays")
     g = view.params
     # The frustum's shift: r_max on the sphere-center grid (spheres are filed by centre),
     # plus on either grid the float32 slack of the cell coordinates and of the eye's.
@@ -218,7 +227,8 @@ def first_pass(
         packet = dr.gather(type(frustum), frustum, Divisor(packet_lanes).quotient(lane))
     else:  # a lane is a whole packet: its own-ray frustum (computed in the kernel) is exact
         packet = no_packet_frustum()
-    rays = gather_lane_rays(o, d, active, t_max, ignore, enlarge, rays_per_lane, options.parallel)
+    rays = gather_lane_rays(o, d, active, t_max, ignore, enlarge, rays_per_lane, options.parallel,
+                            rays_at)  # fmt: skip
     scene = _Scene(
         g=g, records=view.records, cell_start=view.cell_start, refs=view.refs,
         skip=skip_test(view, options.ranges, options.range_macrocells),

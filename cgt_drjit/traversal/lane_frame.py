@@ -4,6 +4,7 @@ strides and the slices to walk."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import drjit as dr
@@ -310,9 +311,13 @@ def gather_lane_rays(
     enlarge: Float,
     rays_per_lane: int,
     parallel: bool,
+    rays_at: Callable[[UInt32], tuple[Array3f, Float]] | None = None,
 ) -> LaneRays:
     """Each lane's ``rays_per_lane`` consecutive rays (parallel rays keep their origins).
-    ``o``, ``enlarge`` and ``ignore`` may hold one entry a lane (its rays share them)."""
+    ``o``, ``enlarge`` and ``ignore`` may hold one entry a lane (its rays share them).
+    ``rays_at`` (ray indices -> direction, t_max; lanes sharing an origin): the lane's rays
+    made from their indices, where the lane is traced, instead of read from ``d`` and
+    ``t_max``."""
     n_lanes = dr.width(d) // rays_per_lane
     lane = dr.arange(UInt32, n_lanes)
     first_ray = lane * dr.opaque(UInt32, rays_per_lane)
@@ -320,12 +325,18 @@ def gather_lane_rays(
         ignored = (ignore,) * rays_per_lane  # none, or one record a lane
     else:
         ignored = rays_of_lane(ignore, lane, rays_per_lane)
-    t_max_of = (Float(dr.inf),) * rays_per_lane if t_max is None else \
-        rays_of_lane(t_max, lane, rays_per_lane)  # fmt: skip
     if not parallel and one_a_lane(o, dr.width(d), rays_per_lane):
-        return LaneRays(o=o, d=rays_of_lane(d, lane, rays_per_lane),
-                        active=rays_of_lane(active, lane, rays_per_lane), t_max=t_max_of,
-                        ignore=ignored, enlarge=enlarge)  # fmt: skip
+        if rays_at is not None:  # made here, from the rays' indices
+            made = [rays_at(first_ray + q) for q in range(rays_per_lane)]
+            d_of, t_max_of = tuple(dq for dq, _ in made), tuple(tq for _, tq in made)
+        else:
+            d_of, t_max_of = (
+                rays_of_lane(d, lane, rays_per_lane),
+                _limits(t_max, lane, rays_per_lane),
+            )
+        return LaneRays(o=o, d=d_of, active=rays_of_lane(active, lane, rays_per_lane),
+                        t_max=t_max_of, ignore=ignored, enlarge=enlarge)  # fmt: skip
+    t_max_of = _limits(t_max, lane, rays_per_lane)
     origins = None
     if parallel:
         origins = rays_of_lane(o, lane, rays_per_lane)
@@ -346,6 +357,13 @@ def gather_lane_rays(
         enlarge=shift,
         origins=origins,
     )  # fmt: skip
+
+
+def _limits(t_max: Float | None, lane: UInt32, rays_per_lane: int) -> tuple:
+    """Each of a lane's rays' t_max (unbounded where none is given)."""
+    if t_max is None:
+        return (Float(dr.inf),) * rays_per_lane
+    return rays_of_lane(t_max, lane, rays_per_lane)
 
 
 def rays_of_lanes(
