@@ -69,6 +69,12 @@ class HitRays:
     # read with slot_fields.
     packed: Float
 
+    @property
+    def fields(self) -> RayFields:
+        """Every secondary ray's fields above, as one RayFields."""
+        return RayFields(hit_index=self.hit_index, sample=self.sample, real=self.real,
+                         point=self.point, normal=self.normal, record=self.record)  # fmt: skip
+
     def fields_at(self, ray: UInt32) -> RayFields:
         """The fields above of secondary rays ``ray`` (any indices, e.g. a lane's rays inside
         a traversal kernel), unevaluated; ``hit_rays`` fills them for every ray."""

@@ -89,9 +89,8 @@ def shadow_visibility(
         return to_light, reach
 
     # Direction and reach of every shadow ray, and the sample's unshadowed weight.
-    f = rays.fields_at(dr.arange(UInt32, rays.rays))
-    to_light, reach, weight = samples.towards(f)
-    active = rays.real & rays.hit & (dr.dot(f.normal, to_light) > 0) & (weight > 0)
+    to_light, reach, weight = samples.towards(rays.fields)
+    active = rays.real & rays.hit & (dr.dot(rays.normal, to_light) > 0) & (weight > 0)
     # The weights with the rays' activity, in one kernel. Lanes of 4 or 8 rays make their
     # directions and reaches in the traversal kernel (``rays_at``) instead of reading them
     # back, so this kernel stores 5 bytes a ray, not 21 (JP8 4x4: 21-22 ms instead of
