@@ -80,13 +80,10 @@ class GridBase:
         records: Float | None = None,
     ):
         """Build from a ParticleSet (``records`` may pass an already uploaded copy); the host
-        side before the phases (bounds, layout, upload) is timed as ``prepare_ms``."""
+        side before the phases (``prepare``) is timed as ``prepare_ms``."""
         dr.sync_thread()
         start = time.perf_counter()
-        lo, hi = cls.domain(particles)
-        layout = resolution(lo, hi, particles.n, lambda_, macrocell, particles.r_max)
-        if records is None:
-            records = upload_records(particles)
+        layout, records = cls.prepare(particles, lambda_, macrocell, records)
         dr.sync_thread()
         prepare_ms = (time.perf_counter() - start) * 1e3
         grid = cls.build_from_records(
@@ -94,6 +91,23 @@ class GridBase:
         )
         grid.prepare_ms = prepare_ms
         return grid
+
+    @classmethod
+    def prepare(
+        cls,
+        particles: ParticleSet,
+        lambda_: float = DEFAULT_LAMBDA,
+        macrocell: int = DEFAULT_MACROCELL,
+        records: Float | None = None,
+    ) -> tuple[GridLayout, Float]:
+        """What a build needs before its phases: the layout over the particles' bounds and
+        the records in Dr.Jit memory (uploaded here unless given), evaluated."""
+        lo, hi = cls.domain(particles)
+        layout = resolution(lo, hi, particles.n, lambda_, macrocell, particles.r_max)
+        if records is None:
+            records = upload_records(particles)
+        dr.eval(records)
+        return layout, records
 
     @classmethod
     def build_from_records(

@@ -20,7 +20,7 @@ import drjit as dr
 
 from cgt_drjit.camera import Camera, Rays
 from cgt_drjit.datasets import make_dataset
-from cgt_drjit.grid import SphereCenterGrid, StandardGrid, resolution
+from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.grid.particle_data import upload_records
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Frame, Settings, _scatter_image, render, shade_hits, trace
@@ -182,10 +182,8 @@ def time_builds(classes: Mapping[str, GridClass], ps: ParticleSet, repeats: int,
     dr.eval(records)
     dr.sync_thread()
     upload_ms = (time.perf_counter() - start) * 1e3
-    layouts = {}
-    for name, cls in classes.items():
-        lo, hi = cls.domain(ps)
-        layouts[name] = resolution(lo, hi, ps.n, r_max=ps.r_max, **grid_args)
+    layouts = {name: cls.prepare(ps, records=records, **grid_args)[0]
+               for name, cls in classes.items()}  # fmt: skip
     runs: dict[str, list[dict[str, float]]] = {name: [] for name in classes}
     prepared: dict[str, list[float]] = {name: [] for name in classes}
     out: dict[str, dict[str, object]] = {}
@@ -194,9 +192,7 @@ def time_builds(classes: Mapping[str, GridClass], ps: ParticleSet, repeats: int,
         """The host side of a build from particles (``GridBase.build``'s prepare_ms)."""
         dr.sync_thread()
         start = time.perf_counter()
-        lo, hi = classes[name].domain(ps)
-        resolution(lo, hi, ps.n, r_max=ps.r_max, **grid_args)
-        dr.eval(upload_records(ps))
+        classes[name].prepare(ps, **grid_args)
         dr.sync_thread()
         return (time.perf_counter() - start) * 1e3
 
