@@ -24,7 +24,6 @@ of the same kind compiles nothing.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import drjit as dr
@@ -34,6 +33,7 @@ from .grid import SphereCenterGrid, StandardGrid
 from .int_division import Divisor
 from .traversal import NO_HIT, Hits, trace_cgt
 from .traversal.frozen import trace_cgt_frozen
+from .traversal.lane_frame import RaysAt
 
 
 @dataclass
@@ -75,11 +75,12 @@ class HitRays:
         return RayFields(hit_index=self.hit_index, sample=self.sample, real=self.real,
                          point=self.point, normal=self.normal, record=self.record)  # fmt: skip
 
-    def fields_at(self, ray: UInt32) -> RayFields:
-        """The fields above of secondary rays ``ray`` (any indices, e.g. a lane's rays inside
-        a traversal kernel), unevaluated; ``hit_rays`` fills them for every ray."""
-        return ray_fields(self.packed, ray, self.rays // self.slots, self.per_hit,
-                          self.hit_count)  # fmt: skip
+    def lane_fields(self, first: UInt32, count: int) -> list[RayFields]:
+        """The fields of ``count`` consecutive rays from rays ``first``, all of one hit slot
+        (a lane's rays), unevaluated: the slot is found and read once for all of them."""
+        h, slot = Divisor(self.rays // self.slots).divmod(first)
+        read = slot_fields(self.packed, h)
+        return [_fields(read, h, slot + q, self.per_hit, self.hit_count) for q in range(count)]
 
 
 @dataclass
@@ -98,9 +99,15 @@ def ray_fields(packed: Float, ray: UInt32, stride: int, per_hit: UInt32,
                hit_count: int) -> RayFields:  # fmt: skip
     """Fields of secondary rays ``ray`` from the hit slots' packets (``stride`` rays a slot)."""
     h, slot = Divisor(stride).divmod(ray)
+    return _fields(slot_fields(packed, h), h, slot, per_hit, hit_count)
+
+
+def _fields(read: tuple, h: UInt32, slot: UInt32, per_hit: UInt32, hit_count: int) -> RayFields:
+    """A ray's fields from its hit slot ``h``'s packet (``read``: ``slot_fields``) and its
+    place ``slot`` in that hit's rays (at ``per_hit`` and beyond: padding)."""
+    p, normal, record, i = read
     real = (slot < per_hit) & (h < dr.opaque(UInt32, hit_count))  # False: padding
     q = dr.select(slot < per_hit, slot, per_hit - 1)
-    p, normal, record, i = slot_fields(packed, h)
     return RayFields(hit_index=i, sample=q, real=real, point=p, normal=normal, record=record)
 
 
@@ -212,7 +219,7 @@ def trace_unoccluded(
     ranges: dict[int, tuple[float, float]] | None = None,
     range_macrocells: bool = True,
     frozen: bool = False,
-    rays_at: Callable[[UInt32], tuple[Array3f, Float]] | None = None,
+    rays_at: RaysAt | None = None,
 ) -> Bool:
     """Per ray: True where no sphere (other than the one it leaves) lies within ``reach``.
 
@@ -220,9 +227,9 @@ def trace_unoccluded(
     ``lane_rays`` rays as its own packet (for shadow rays faster here than lanes sharing a
     hit's whole frustum). ``frozen``: the traversal replayed from a recording
     (``traversal/frozen.py``); off by default, see :data:`FREEZE_SECONDARY`. ``rays_at``
-    (ray indices -> direction and reach, the same values as ``direction`` and ``reach``):
-    lanes of 4 or 8 rays make their rays in the traversal kernel instead of reading them
-    from memory, and ``direction`` and ``reach`` are never stored (traced, not frozen).
+    (``traversal.lane_frame.RaysAt``, the values of ``direction`` and ``reach``): lanes of 4
+    or 8 rays make their rays in the traversal kernel instead of reading them from memory,
+    and ``direction`` and ``reach`` are never stored (traced, not frozen).
     """
     reach = reach + dr.zeros(Float, rays.rays)
     origin, leaves = rays.point, rays.record

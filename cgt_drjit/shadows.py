@@ -83,10 +83,10 @@ def shadow_visibility(
 
     samples = _LightSamples(light, n, seed, rays.per_hit)
 
-    def rays_at(ray: UInt32) -> tuple[Array3f, Float]:
-        """Direction and reach of shadow rays ``ray``, made where they are traced."""
-        to_light, reach, _ = samples.towards(rays.fields_at(ray))
-        return to_light, reach
+    def rays_at(first: UInt32, count: int) -> tuple[tuple, tuple]:
+        """Directions and reaches of a lane's shadow rays, made where they are traced."""
+        made = [samples.towards(f)[:2] for f in rays.lane_fields(first, count)]
+        return tuple(d for d, _ in made), tuple(t for _, t in made)
 
     # Direction and reach of every shadow ray, and the sample's unshadowed weight.
     to_light, reach, weight = samples.towards(rays.fields)

@@ -39,7 +39,6 @@ Per packet, in the paper's order:
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import drjit as dr
@@ -64,6 +63,7 @@ from .kernel_grid import KernelGrid, kernel_grid
 from .lane_frame import (
     LaneFrame,
     LaneRays,
+    RaysAt,
     gather_lane_rays,
     lane_setup,
     no_packet_frustum,
@@ -102,7 +102,7 @@ def trace_cgt(
     parallel: bool = False,
     pair_gathers: bool | None = None,
     run_macrocells: bool = False,
-    rays_at: Callable[[UInt32], tuple[Array3f, Float]] | None = None,
+    rays_at: RaysAt | None = None,
 ) -> Hits:
     """Nearest hit of each ray; rays packet-major, ``packet_lanes * rays_per_lane`` a packet.
 
@@ -137,10 +137,10 @@ def trace_cgt(
     meaningful (visibility reads ``ids`` or ``record``). Where a lane's
     rays share their origin and the record they ignore (rays from one hit point), ``o``
     and ``ignore`` may hold one entry a lane instead of one a ray (``rays_per_lane`` > 1,
-    one lane a packet), so that nothing has to store them once per ray. ``rays_at`` (ray
-    indices -> direction and t_max, the values ``d`` and ``t_max`` hold; one lane a packet):
-    each lane makes its rays in the traversal kernel instead of reading them from memory
-    (``d`` and ``t_max``, unevaluated, serve only the rays traced again).
+    one lane a packet), so that nothing has to store them once per ray. ``rays_at``
+    (``lane_frame.RaysAt``; one lane a packet): each lane makes its rays in the traversal
+    kernel instead of reading them from memory (``d`` and ``t_max``, unevaluated, serve only
+    the rays traced again).
     """
     options = CgtOptions.of(
         packet_lanes=packet_lanes, rays_per_lane=rays_per_lane, culling=culling, stats=stats,
@@ -201,7 +201,7 @@ def first_pass(
     t_max: Float | None,
     ignore: UInt32 | None,
     options: CgtOptions,
-    rays_at: Callable[[UInt32], tuple[Array3f, Float]] | None = None,
+    rays_at: RaysAt | None = None,
 ) -> FirstPass:
     """The traversal proper, which reads nothing back to the host (``frozen.py``);
     ``rays_at``: see ``trace_cgt``."""

@@ -23,6 +23,10 @@ from .frustum import (
 )
 from .hits import NO_HIT
 
+# A lane's rays made where they are traced: (the first ray of each lane, rays a lane) ->
+# (each of the lane's rays' direction, each one's t_max), the values ``d`` and ``t_max`` hold.
+RaysAt = Callable[[UInt32, int], tuple[tuple, tuple]]
+
 
 @dataclass
 class LaneRays:
@@ -311,13 +315,12 @@ def gather_lane_rays(
     enlarge: Float,
     rays_per_lane: int,
     parallel: bool,
-    rays_at: Callable[[UInt32], tuple[Array3f, Float]] | None = None,
+    rays_at: RaysAt | None = None,
 ) -> LaneRays:
     """Each lane's ``rays_per_lane`` consecutive rays (parallel rays keep their origins).
     ``o``, ``enlarge`` and ``ignore`` may hold one entry a lane (its rays share them).
-    ``rays_at`` (ray indices -> direction, t_max; lanes sharing an origin): the lane's rays
-    made from their indices, where the lane is traced, instead of read from ``d`` and
-    ``t_max``."""
+    ``rays_at`` (``RaysAt``; lanes sharing an origin): the lane's rays made where the lane is
+    traced, instead of read from ``d`` and ``t_max``."""
     n_lanes = dr.width(d) // rays_per_lane
     lane = dr.arange(UInt32, n_lanes)
     first_ray = lane * dr.opaque(UInt32, rays_per_lane)
@@ -326,9 +329,8 @@ def gather_lane_rays(
     else:
         ignored = rays_of_lane(ignore, lane, rays_per_lane)
     if not parallel and one_a_lane(o, dr.width(d), rays_per_lane):
-        if rays_at is not None:  # made here, from the rays' indices
-            made = [rays_at(first_ray + q) for q in range(rays_per_lane)]
-            d_of, t_max_of = tuple(dq for dq, _ in made), tuple(tq for _, tq in made)
+        if rays_at is not None:  # made here, from the lane's first ray
+            d_of, t_max_of = rays_at(first_ray, rays_per_lane)
         else:
             d_of, t_max_of = (
                 rays_of_lane(d, lane, rays_per_lane),
