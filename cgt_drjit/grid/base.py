@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Self
 
@@ -81,15 +80,14 @@ class GridBase:
     ):
         """Build from a ParticleSet (``records`` may pass an already uploaded copy); the host
         side before the phases (``prepare``) is timed as ``prepare_ms``."""
-        dr.sync_thread()
-        start = time.perf_counter()
+        timer = PhaseTimer()
+        timer.start()
         layout, records = cls.prepare(particles, lambda_, macrocell, records)
-        dr.sync_thread()
-        prepare_ms = (time.perf_counter() - start) * 1e3
+        timer.stop("prepare")
         grid = cls.build_from_records(
             records, layout, particles.n, particles.r_max, particles.attribute_names
         )
-        grid.prepare_ms = prepare_ms
+        grid.prepare_ms = timer.ms["prepare"]
         return grid
 
     @classmethod

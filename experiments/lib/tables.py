@@ -22,6 +22,7 @@ from cgt_drjit.camera import Camera, Rays
 from cgt_drjit.datasets import make_dataset
 from cgt_drjit.grid import SphereCenterGrid, StandardGrid
 from cgt_drjit.grid.particle_data import upload_records
+from cgt_drjit.grid.phases import PhaseTimer
 from cgt_drjit.particles import ParticleSet
 from cgt_drjit.render import Frame, Settings, _scatter_image, render, shade_hits, trace
 
@@ -190,11 +191,11 @@ def time_builds(classes: Mapping[str, GridClass], ps: ParticleSet, repeats: int,
 
     def prepare(name: str) -> float:
         """The host side of a build from particles (``GridBase.build``'s prepare_ms)."""
-        dr.sync_thread()
-        start = time.perf_counter()
+        timer = PhaseTimer()
+        timer.start()
         classes[name].prepare(ps, **grid_args)
-        dr.sync_thread()
-        return (time.perf_counter() - start) * 1e3
+        timer.stop("prepare")
+        return timer.ms["prepare"]
 
     def build(name: str) -> SphereCenterGrid | StandardGrid:
         return classes[name].build_from_records(records, layouts[name], ps.n, ps.r_max,
