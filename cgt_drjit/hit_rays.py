@@ -79,8 +79,8 @@ class HitRays:
         """The fields of ``count`` consecutive rays from rays ``first``, all of one hit slot
         (a lane's rays), unevaluated: the slot is found and read once for all of them."""
         h, slot = Divisor(self.rays // self.slots).divmod(first)
-        read = slot_fields(self.packed, h)
-        return [_fields(read, h, slot + q, self.per_hit, self.hit_count) for q in range(count)]
+        read, filled = slot_fields(self.packed, h), h < dr.opaque(UInt32, self.hit_count)
+        return [_fields(read, filled, slot + q, self.per_hit) for q in range(count)]
 
 
 @dataclass
@@ -99,14 +99,14 @@ def ray_fields(packed: Float, ray: UInt32, stride: int, per_hit: UInt32,
                hit_count: int) -> RayFields:  # fmt: skip
     """Fields of secondary rays ``ray`` from the hit slots' packets (``stride`` rays a slot)."""
     h, slot = Divisor(stride).divmod(ray)
-    return _fields(slot_fields(packed, h), h, slot, per_hit, hit_count)
+    return _fields(slot_fields(packed, h), h < dr.opaque(UInt32, hit_count), slot, per_hit)
 
 
-def _fields(read: tuple, h: UInt32, slot: UInt32, per_hit: UInt32, hit_count: int) -> RayFields:
-    """A ray's fields from its hit slot ``h``'s packet (``read``: ``slot_fields``) and its
-    place ``slot`` in that hit's rays (at ``per_hit`` and beyond: padding)."""
+def _fields(read: tuple, filled: Bool, slot: UInt32, per_hit: UInt32) -> RayFields:
+    """A ray's fields from its hit slot's packet (``read``: ``slot_fields``; ``filled``: the
+    slot holds a hit) and its place ``slot`` in that hit's rays (``per_hit`` on: padding)."""
     p, normal, record, i = read
-    real = (slot < per_hit) & (h < dr.opaque(UInt32, hit_count))  # False: padding
+    real = (slot < per_hit) & filled  # False: padding
     q = dr.select(slot < per_hit, slot, per_hit - 1)
     return RayFields(hit_index=i, sample=q, real=real, point=p, normal=normal, record=record)
 
